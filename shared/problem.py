@@ -14,7 +14,7 @@ placement manifold ``placement`` and ``motion[-1]`` (grasp) in the grasp manifol
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from enum import Enum
+from enum import StrEnum
 from typing import Any
 
 import numpy as np
@@ -28,7 +28,7 @@ from folifarm.shared.scene import Scene, scene_from_dict
 from folifarm.shared.transforms import inverse
 
 
-class FoliationKind(str, Enum):
+class FoliationKind(StrEnum):
     PLACEMENT = "placement"
     GRASP = "grasp"
 

@@ -116,7 +116,7 @@ class Scene:
             obstacles.append(entry)
         return {
             "obstacles": obstacles,
-            "supports": [{"name": s.name, "on": s.obstacle} for s in self.supports],
+            "supports": [{"name": s.name, "top_of": s.obstacle} for s in self.supports],
             "object": {"name": self.object.name, "radius": self.object.radius,
                        "height": self.object.height},
         }
@@ -221,9 +221,9 @@ def scene_from_dict(raw: Any, field_name: str = "scene",
         f = f"{field_name}.supports[{i}]"
         if not isinstance(entry, dict) or not isinstance(entry.get("name"), str):
             raise SceneError(f, "expected a mapping with a 'name'")
-        on = entry.get("on")
+        on = entry.get("top_of")
         if on not in by_name:
-            raise SceneError(f"{f}.on", f"obstacle {on!r} does not exist")
+            raise SceneError(f"{f}.top_of", f"obstacle {on!r} does not exist")
         supports.append(_support_of(entry["name"], by_name[on], f))
     obj = raw.get("object")
     f = f"{field_name}.object"

@@ -44,7 +44,7 @@ def similarity_matrix(poses: NDArray[np.float64], sigma: float = DEFAULT_SIGMA_M
     g = np.exp(-(d**2) / (2 * sigma**2))
     gmax = np.exp(-(dmax**2) / (2 * sigma**2))
     S = (g - gmax) / (1.0 - gmax)
-    S[S < floor] = 0.0
+    S[floor > S] = 0.0
     S = np.clip((S + S.T) / 2.0, 0.0, 1.0)
     np.fill_diagonal(S, 1.0)
     return S

@@ -1,0 +1,262 @@
+"""Build a :class:`~folifarm.shared.problem.Problem` from a problem file, with a disk cache.
+
+Steps (SPEC §1–2): placements per placement foliation; side grasps per grasp foliation;
+start/goal validated against the scene; intersections for every placement × grasp of the
+paired foliations (in parallel processes, one placement per job, each with its own seeded
+generator so the result does not depend on the number of processes); grasps without the
+required intersections dropped; similarity matrices. The result is cached under a key of
+the problem file's content, the seed and :data:`CONSTRUCTION_VERSION`.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+from tqdm import tqdm
+
+from folifarm.coordinator.construction.grasps import side_grasps
+from folifarm.coordinator.construction.intersections import (
+    GraspSide,
+    PlacementIntersector,
+    grasp_constraint,
+    held_world,
+)
+from folifarm.coordinator.construction.placements import placements
+from folifarm.coordinator.construction.spec import ProblemSpec, load_spec
+from folifarm.shared.collision import CollisionWorld, ObjectState
+from folifarm.shared.errors import MessageError, ProblemError, UnknownNameError
+from folifarm.shared.problem import (
+    Endpoint,
+    Foliation,
+    FoliationKind,
+    GraspConstraintSpec,
+    Intersection,
+    ManifoldRef,
+    Problem,
+)
+from folifarm.shared.robot import load_panda
+from folifarm.shared.scene import Scene, scene_from_dict
+from folifarm.shared.similarity import similarity_matrix
+
+CONSTRUCTION_VERSION = "1"
+
+
+def shipped_problems() -> list[str]:
+    """Names of the problem files shipped with the package."""
+    root = resources.files("folifarm.shared") / "problems"
+    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".yaml"))
+
+
+def resolve_problem_file(name_or_path: str) -> Path:
+    """A shipped problem's file, or ``name_or_path`` itself if it is a file."""
+    p = Path(name_or_path)
+    if p.suffix in (".yaml", ".yml", ".json") or os.sep in name_or_path:
+        if not p.is_file():
+            raise ProblemError(name_or_path, "problem file does not exist")
+        return p
+    names = shipped_problems()
+    if name_or_path not in names:
+        raise UnknownNameError("problem", name_or_path, names)
+    return Path(str(resources.files("folifarm.shared") / "problems" / f"{name_or_path}.yaml"))
+
+
+def cache_dir() -> Path:
+    env = os.environ.get("FOLIFARM_CACHE_DIR")
+    base = Path(env) if env else Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")
+                                      ) / "folifarm"
+    return base / "problems"
+
+
+@dataclass(frozen=True)
+class _Chunk:
+    scene: dict
+    X_WorldObject: NDArray[np.float64]
+    sides: tuple[tuple[int, GraspSide], ...]
+    spec_construction: object
+    seed: tuple[int, ...]
+
+
+_HELD_CACHE: dict[tuple[int, int, bytes], tuple[CollisionWorld, object]] = {}
+
+
+def _run_chunk(chunk: _Chunk) -> list[tuple[int, int, NDArray[np.float64]]]:
+    """Intersections of one placement: ``(grasp foliation, grasp index, motion)``."""
+    robot = load_panda()
+    scene: Scene = scene_from_dict(chunk.scene)
+    rng = np.random.default_rng(list(chunk.seed))
+    inter = PlacementIntersector(robot, scene, chunk.X_WorldObject, chunk.spec_construction,
+                                 rng)  # type: ignore[arg-type]
+    out = []
+    for fol_index, side in chunk.sides:
+        for g, X_ObjectHand in enumerate(side.grasps):
+            key = (fol_index, g, X_ObjectHand.tobytes())
+            if key not in _HELD_CACHE:
+                _HELD_CACHE[key] = (held_world(robot, scene, X_ObjectHand, side,
+                                               chunk.spec_construction.clearance),  # type: ignore[attr-defined]
+                                    grasp_constraint(X_ObjectHand, side))
+            world, constraint = _HELD_CACHE[key]
+            for motion in inter.intersect(X_ObjectHand, world, constraint):  # type: ignore[arg-type]
+                out.append((fol_index, g, motion))
+    return out
+
+
+def _check_endpoint(spec: ProblemSpec, which: str, coparams: dict[str, NDArray[np.float64]],
+                    scene: Scene, clearance: float) -> tuple[int, int, NDArray[np.float64]]:
+    ep = getattr(spec, which)
+    names = [f.name for f in spec.foliations]
+    poses = coparams[ep.foliation]
+    index = ep.index
+    if ep.xy is not None:
+        d = np.linalg.norm(poses[:, :2, 3] - np.asarray(ep.xy), axis=1)
+        index = int(np.argmin(d))
+        if d[index] > 0.01:
+            raise ProblemError(f"{which}.xy", f"no placement of {ep.foliation!r} at {ep.xy}")
+    elif index >= len(poses):
+        raise ProblemError(f"{which}.index", f"{ep.foliation!r} has only {len(poses)} placements")
+    q = np.asarray(ep.q, dtype=float)
+    world = CollisionWorld(load_panda(), scene, ObjectState.standing(poses[index]), clearance)
+    if not world.is_free(q):
+        pairs = ", ".join(f"{a}/{b}" for a, b in world.colliding_pairs(q)[:3]) or "limits"
+        raise ProblemError(f"{which}.q", f"configuration is in collision ({pairs})")
+    return names.index(ep.foliation), index, q
+
+
+def build_problem(spec: ProblemSpec, seed: int = 0, workers: int | None = None,
+                  progress: bool = False) -> Problem:
+    """Construct the problem (no cache). ``workers``: processes (default: all cores)."""
+    t0 = time.perf_counter()
+    scene = spec.scene
+    coparams: dict[str, NDArray[np.float64]] = {}
+    for i, fs in enumerate(spec.foliations):
+        if fs.kind is FoliationKind.PLACEMENT:
+            coparams[fs.name] = placements(scene, fs.placements, f"foliations[{i}]")  # type: ignore[arg-type]
+        else:
+            g = fs.grasps
+            coparams[fs.name] = side_grasps(g.count, g.heights, g.pitches_deg, g.yaw_range_deg)  # type: ignore[union-attr]
+    clearance = spec.construction.clearance
+    start = _check_endpoint(spec, "start", coparams, scene, clearance)
+    goal = _check_endpoint(spec, "goal", coparams, scene, clearance)
+
+    names = [f.name for f in spec.foliations]
+    sides: dict[str, GraspSide] = {}
+    for fs in spec.foliations:
+        if fs.kind is FoliationKind.GRASP:
+            c = fs.constraint
+            slide = scene.support(c.slide_on) if c and c.slide_on else None  # type: ignore[union-attr]
+            lift = _slide_lift(spec, fs.name, slide.name) if slide else 0.0
+            sides[fs.name] = GraspSide(
+                coparams[fs.name], c.tilt_tolerance,  # type: ignore[union-attr]
+                None if slide is None else slide.height + lift,
+                c.height_tolerance,  # type: ignore[union-attr]
+                None if slide is None else slide.obstacle)
+    chunks: list[tuple[int, int, _Chunk]] = []
+    scene_dict = scene.to_dict()
+    for pi, pname in enumerate(names):
+        if spec.foliations[pi].kind is not FoliationKind.PLACEMENT:
+            continue
+        paired = tuple((names.index(g), sides[g]) for p, g in spec.intersect if p == pname)
+        if not paired:
+            continue
+        for k, X in enumerate(coparams[pname]):
+            chunks.append((pi, k, _Chunk(scene_dict, X, paired, spec.construction,
+                                         (seed, pi, k))))
+    n_workers = min(workers or os.cpu_count() or 1, len(chunks))
+    raw: list[tuple[int, int, int, int, NDArray[np.float64]]] = []
+    bar = tqdm(total=len(chunks), desc=f"intersections {spec.name}", unit="placement",
+               disable=not progress, leave=False)
+    if n_workers <= 1:
+        results = map(_run_chunk, (c for _, _, c in chunks))
+        pool = None
+    else:
+        pool = ProcessPoolExecutor(max_workers=n_workers)
+        results = pool.map(_run_chunk, [c for _, _, c in chunks])
+    try:
+        for (pi, k, _), res in zip(chunks, results, strict=True):
+            raw.extend((pi, k, gi, g, m) for gi, g, m in res)
+            bar.update()
+    finally:
+        bar.close()
+        if pool is not None:
+            pool.shutdown()
+
+    # keep grasps with the required intersections, re-index them
+    keep: dict[int, NDArray[np.int64]] = {}
+    for gi, fs in enumerate(spec.foliations):
+        if fs.kind is not FoliationKind.GRASP:
+            continue
+        n = len(coparams[fs.name])
+        partners = {names.index(p) for p, g in spec.intersect if g == fs.name}
+        met: list[set[tuple[int, int]]] = [set() for _ in range(n)]
+        for pi, k, gj, g, _ in raw:
+            if gj == gi:
+                met[g].add((pi, k))
+        if fs.min_placements > 0:
+            ok = [len(m) >= fs.min_placements for m in met]
+        else:
+            ok = [partners <= {pi for pi, _ in m} for m in met]
+        keep[gi] = np.flatnonzero(ok)
+    foliations = []
+    for i, fs in enumerate(spec.foliations):
+        poses = coparams[fs.name]
+        if fs.kind is FoliationKind.GRASP:
+            poses = poses[keep[i]]
+            side = sides[fs.name]
+            c = fs.constraint
+            foliations.append(Foliation(
+                fs.name, fs.kind, poses, similarity_matrix(poses),
+                GraspConstraintSpec(c.tilt_tolerance, c.slide_on, side.slide_height,  # type: ignore[union-attr]
+                                    c.height_tolerance, side.slide_obstacle),  # type: ignore[union-attr]
+                n_generated=len(coparams[fs.name])))
+        else:
+            ps = fs.placements
+            foliations.append(Foliation(
+                fs.name, fs.kind, poses, similarity_matrix(poses), None, support=ps.support,  # type: ignore[union-attr]
+                support_obstacle=scene.support(ps.support).obstacle,  # type: ignore[union-attr]
+                n_generated=len(poses)))
+    remap = {gi: {int(old): new for new, old in enumerate(idx)} for gi, idx in keep.items()}
+    intersections = tuple(
+        Intersection(ManifoldRef(pi, k), ManifoldRef(gi, remap[gi][g]), m)
+        for pi, k, gi, g, m in raw if g in remap[gi])
+    return Problem(
+        name=spec.name, robot=spec.robot, scene=scene, foliations=tuple(foliations),
+        intersections=intersections,
+        start=Endpoint(ManifoldRef(start[0], start[1]), start[2]),
+        goal=Endpoint(ManifoldRef(goal[0], goal[1]), goal[2]),
+        seed=seed, build_seconds=time.perf_counter() - t0,
+        cache_key=spec.cache_key(seed, CONSTRUCTION_VERSION))
+
+
+def _slide_lift(spec: ProblemSpec, grasp_name: str, support: str) -> float:
+    """The sliding height above the support: the lift of the placements it meets there."""
+    for p, g in spec.intersect:
+        ps = spec.foliation(p).placements
+        if g == grasp_name and ps is not None and ps.support == support:
+            return ps.lift
+    return 0.005
+
+
+def load_problem(name_or_path: str, seed: int = 0, *, use_cache: bool = True,
+                 workers: int | None = None, progress: bool = False) -> Problem:
+    """Shipped problem name or problem-file path → built :class:`Problem` (cached on disk)."""
+    spec = load_spec(resolve_problem_file(name_or_path))
+    key = spec.cache_key(seed, CONSTRUCTION_VERSION)
+    path = cache_dir() / f"{spec.name}-{key}.msgpack"
+    if use_cache and path.is_file():
+        try:
+            return Problem.from_bytes(path.read_bytes())
+        except MessageError:
+            pass  # stale or corrupt cache entry: rebuild it
+    problem = build_problem(spec, seed, workers, progress)
+    if use_cache:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".tmp{os.getpid()}")
+        tmp.write_bytes(problem.to_bytes())
+        tmp.replace(path)
+    return problem

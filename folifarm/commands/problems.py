@@ -1,0 +1,75 @@
+"""``folifarm problems list|show``: the shipped problems and what a problem file builds."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+from folifarm.coordinator.construction import load_problem, shipped_problems
+from folifarm.coordinator.construction.builder import cache_dir, resolve_problem_file
+from folifarm.coordinator.construction.spec import load_spec
+from folifarm.coordinator.construction.summary import problem_summary
+
+
+def _list(args: argparse.Namespace) -> int:
+    for name in shipped_problems():
+        print(name)
+    return 0
+
+
+def _show(args: argparse.Namespace) -> int:
+    path = resolve_problem_file(args.problem)
+    spec = load_spec(path)
+    from folifarm.coordinator.construction.builder import CONSTRUCTION_VERSION
+
+    key = spec.cache_key(args.seed, CONSTRUCTION_VERSION)
+    cached = (not args.no_cache) and (cache_dir() / f"{spec.name}-{key}.msgpack").is_file()
+    t0 = time.perf_counter()
+    problem = load_problem(args.problem, args.seed, use_cache=not args.no_cache,
+                           workers=args.workers, progress=not args.json)
+    summary = problem_summary(problem, time.perf_counter() - t0, cached)
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    print(f"{summary['name']}: {spec.description}")
+    print(f"  file: {path}")
+    print(f"  robot: {summary['robot']} ({summary['dof']} DoF, tool frame "
+          f"{summary['tool_frame']})")
+    print("  foliations:")
+    for f in summary["foliations"]:
+        print(f"    {f['name']:<24} {f['kind']:<10} {f['n_manifolds']:>4} manifolds "
+              f"(of {f['n_coparams_generated']} generated)")
+    print(f"  intersections: {summary['n_intersections']}")
+    for pair, n in summary["intersections_by_pair"].items():
+        print(f"    {pair:<40} {n:>5}")
+    for key_ in ("start", "goal"):
+        ep = summary[key_]
+        print(f"  {key_}: {ep['manifold']['name']}  q = {ep['q']}")
+    how = "cached" if cached else "built"
+    print(f"  {how} in {summary['build_seconds']:.2f} s "
+          f"(construction {summary['construction_seconds']:.2f} s)")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("problems", help="list the shipped problems or show what one builds",
+                       description="Shipped foliated problems (simple, simple-obstacles, "
+                       "sequential, crossing) and user problem files (YAML/JSON; see "
+                       "docs/problem-format.md).")
+    s = p.add_subparsers(dest="problems_command", metavar="ACTION")
+    s.required = True
+    lp = s.add_parser("list", help="one line per shipped problem name")
+    lp.set_defaults(func=_list)
+    sp = s.add_parser("show", help="build (or load from cache) a problem and summarise it",
+                      description="Build the problem's grasps, placements and intersections "
+                      "(cached on disk; FOLIFARM_CACHE_DIR overrides the cache folder) and "
+                      "print a summary.")
+    sp.add_argument("problem", metavar="NAME_OR_PATH",
+                    help="a shipped problem name or a problem file (.yaml/.json)")
+    sp.add_argument("--json", action="store_true", help="print one JSON object")
+    sp.add_argument("--seed", type=int, default=0, help="construction seed (default 0)")
+    sp.add_argument("--workers", type=int, default=None,
+                    help="processes for the intersection search (default: all cores)")
+    sp.add_argument("--no-cache", action="store_true", help="rebuild, ignore the cache")
+    sp.set_defaults(func=_show)
