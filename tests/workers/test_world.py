@@ -1,0 +1,83 @@
+"""One tag per configuration, cheap constraint first; dense edge checks."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from folifarm.shared.collision import ObjectState
+from folifarm.shared.scene import scene_from_dict
+from folifarm.shared.tags import SampleTag
+from folifarm.workers.world import PlanningWorld, bisection_order
+
+from .conftest import CUP, TABLE
+
+# Hand-made configurations (rad): the hand pushed into the table; the arm folded onto itself.
+Q_HAND_IN_TABLE = np.array([0.0, 1.7, 0.0, -0.2, 0.0, 1.0, 0.785])
+Q_SELF_COLLISION = np.array([0.0, 0.0, 0.0, -3.0, 0.0, 0.0, 0.0])
+# A low block behind the start placement of the cup: it hits the held cup, not the hand.
+BLOCK = {"name": "block", "box": [0.04, 0.04, 0.02], "xyz": [0.545, 0.22, 0.01]}
+
+
+def world_for(task, obstacles=None, constraint=True):
+    scene = task.scene if obstacles is None else scene_from_dict(
+        {"obstacles": obstacles, "supports": [], "object": CUP})
+    return PlanningWorld(task.robot, scene, task.object_state,
+                         task.constraint if constraint else None, clearance=0.003)
+
+
+def tipped(q, angle=0.2):
+    out = q.copy()
+    out[6] += angle  # joint 7 turns about the horizontal approach axis: tilts the cup
+    return out
+
+
+def test_tags_of_hand_made_configurations(slide_task):
+    w = world_for(slide_task)
+    assert w.classify(slide_task.q_start) is SampleTag.VALID
+    assert w.classify(tipped(slide_task.q_start)) is SampleTag.CONSTRAINT_VIOLATION
+    free = world_for(slide_task, constraint=False)
+    assert free.classify(Q_HAND_IN_TABLE) is SampleTag.ROBOT_ENV_COLLISION
+    assert free.classify(Q_SELF_COLLISION) is SampleTag.ROBOT_ENV_COLLISION
+    out = slide_task.q_start.copy()
+    out[0] = slide_task.robot.upper[0] + 0.1
+    assert w.classify(out) is SampleTag.ROBOT_ENV_COLLISION
+    blocked = world_for(slide_task, [TABLE, BLOCK])
+    assert blocked.classify(slide_task.q_start) is SampleTag.OBJECT_COLLISION
+
+
+def test_constraint_is_checked_before_collisions(slide_task):
+    blocked = world_for(slide_task, [TABLE, BLOCK])
+    before = blocked.collision_checks
+    assert blocked.classify(tipped(slide_task.q_start)) is SampleTag.CONSTRAINT_VIOLATION
+    assert blocked.collision_checks == before  # no collision query was needed
+
+
+def test_without_constraint_never_constraint_violation(slide_task):
+    free = world_for(slide_task, constraint=False)
+    assert free.classify(tipped(slide_task.q_start)) is SampleTag.VALID
+    assert free.project(tipped(slide_task.q_start))[1]
+
+
+def test_standing_object_collides_with_the_arm(slide_task):
+    robot = slide_task.robot
+    X_WorldCup = robot.fk(Q_HAND_IN_TABLE)  # the cup stands where the hand is
+    X_WorldCup[:3, :3] = np.eye(3)
+    scene = scene_from_dict({"obstacles": [], "supports": [], "object": CUP})
+    w = PlanningWorld(robot, scene, ObjectState.standing(X_WorldCup))
+    assert w.classify(Q_HAND_IN_TABLE) is SampleTag.OBJECT_COLLISION
+
+
+def test_edge_check_finds_an_obstacle_between_valid_ends(pillar_task):
+    w = world_for(pillar_task)
+    a, b = pillar_task.q_start, pillar_task.q_goal
+    assert w.is_valid(a) and w.is_valid(b)
+    assert not w.edge_valid(a, b)  # straight through the pillar (or off the manifold)
+    assert not w.path_valid(np.array([a, b]))
+    assert w.path_valid(np.array([a]))
+
+
+def test_bisection_order_covers_every_interior_point_once():
+    for n in (1, 2, 3, 8, 13):
+        t = bisection_order(n)
+        assert sorted(np.round(t * n).astype(int).tolist()) == list(range(1, n))
+    assert bisection_order(8)[0] == 0.5

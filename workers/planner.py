@@ -1,0 +1,358 @@
+"""Constrained bidirectional RRT (CBiRRT) with ρ-biased sampling and tagged samples (SPEC §4).
+
+One loop iteration: draw a configuration (:class:`BiasedSampler`), project it onto the
+manifold, tag it, extend the active tree greedily toward it with projected steps, then
+connect the other tree greedily toward the reached node; the trees swap roles each
+iteration. The first iteration aims at the goal directly.
+
+Every tree node is projected and tagged valid; the edges are checked **lazily**: when the
+trees meet, the candidate path's unchecked edges are checked densely
+(:attr:`PlannerOptions.resolution`, joint limits, constraint and collisions); a failing edge
+removes its child's subtree and planning goes on. A solution is shortcut (segments that
+stay on the manifold and collision-free) while time remains (at most
+:attr:`PlannerOptions.shortcut_seconds`).
+
+Guarantees of a solved result: consecutive waypoints at most ``step_size`` apart (L2, rad);
+every waypoint and every segment valid at ``resolution`` in the planning world.
+Cancellation (a callable returning true, or a :class:`threading.Event`) and the time limit
+are checked at every extension step and between edge checks.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from folifarm.shared.collision import ObjectState
+from folifarm.shared.constraint import ManifoldConstraint
+from folifarm.shared.robot import Robot
+from folifarm.shared.scene import Scene
+from folifarm.shared.tags import SampleTag
+from folifarm.workers.constraints import ProjectionOptions
+from folifarm.workers.result import MotionResult, MotionStatus, path_length
+from folifarm.workers.sampler import BiasedSampler, Gaussian
+from folifarm.workers.tree import Tree
+from folifarm.workers.world import DEFAULT_RESOLUTION, NO_OBJECT, PlanningWorld
+
+Cancel = Callable[[], bool] | threading.Event | None
+
+
+@dataclass(frozen=True)
+class PlannerOptions:
+    """Options of :class:`MotionPlanner`.
+
+    ``rho``: probability of sampling from the Gaussians (0 = uniform). ``step_size``: largest
+    joint-space step between waypoints (rad, L2). ``projection_tolerance`` /
+    ``projection_iterations``: Newton projection stop (residual norm) and bound.
+    ``max_iterations``: loop iterations at most. ``time_limit``: wall-clock budget (s).
+    ``clearance``: collision margin (m). ``seed``: of the planner's random generator.
+    ``resolution``: dense edge-check spacing (rad, L2). ``lazy_shortcuts`` /
+    ``dense_shortcuts``: shortcut attempts on a candidate path before its dense check (node
+    checks only) and on the checked solution (dense checks); counts, not time, so that a
+    seeded run is reproducible (the time limit still applies).
+    """
+
+    rho: float = 0.0
+    step_size: float = 0.1
+    projection_tolerance: float = 1e-4
+    projection_iterations: int = 30
+    max_iterations: int = 1_000_000
+    time_limit: float = 2.0
+    clearance: float = 0.003
+    seed: int = 0
+    resolution: float = DEFAULT_RESOLUTION
+    lazy_shortcuts: int = 100
+    dense_shortcuts: int = 20
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.rho, int | float) and math.isfinite(self.rho)
+                and 0.0 <= self.rho <= 1.0):
+            raise ValueError(f"rho must be a number in [0, 1], got {self.rho!r}")
+        for name in ("step_size", "projection_tolerance", "time_limit", "resolution"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a positive number, got {v!r}")
+        for name in ("clearance",):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be a non-negative number, got {v!r}")
+        if self.projection_iterations < 1 or self.max_iterations < 1:
+            raise ValueError("projection_iterations and max_iterations must be at least 1")
+        if self.lazy_shortcuts < 0 or self.dense_shortcuts < 0:
+            raise ValueError("shortcut attempts must not be negative")
+        if self.resolution > self.step_size:
+            raise ValueError("resolution must not exceed step_size")
+
+    @property
+    def projection(self) -> ProjectionOptions:
+        return ProjectionOptions(tolerance=self.projection_tolerance,
+                                 max_iterations=self.projection_iterations)
+
+
+class _StopError(Exception):
+    """Raised inside the loop when the time is up or the caller cancelled."""
+
+    def __init__(self, status: MotionStatus) -> None:
+        self.status = status
+
+
+def _cancel_check(cancel: Cancel) -> Callable[[], bool]:
+    if cancel is None:
+        return lambda: False
+    if isinstance(cancel, threading.Event):
+        return cancel.is_set
+    if callable(cancel):
+        return cancel
+    raise TypeError("cancel must be a callable, a threading.Event or None")
+
+
+class MotionPlanner:
+    """CBiRRT in one manifold: the object at ``object_state``, ``constraint`` ``None`` for a
+    free arm (placement manifolds). Builds its :class:`PlanningWorld` (``self.world``) from
+    the options' clearance, projection and resolution. Not thread-safe; the random
+    generator (seeded by ``options.seed``) lives as long as the planner."""
+
+    def __init__(self, robot: Robot, scene: Scene, object_state: ObjectState = NO_OBJECT,
+                 constraint: ManifoldConstraint | None = None,
+                 options: PlannerOptions | None = None) -> None:
+        options = PlannerOptions() if options is None else options
+        self.robot = robot
+        self.options = options
+        self.world = PlanningWorld(robot, scene, object_state, constraint,
+                                   clearance=options.clearance, projection=options.projection,
+                                   resolution=options.resolution)
+        self.rng = np.random.default_rng(options.seed)
+
+    # -- public ---------------------------------------------------------------------------
+    def plan(self, start: ArrayLike, goal: ArrayLike,
+             gaussians: Sequence[Gaussian | tuple[ArrayLike, ArrayLike]] = (),
+             cancel: Cancel = None) -> MotionResult:
+        """Plan from ``start`` to ``goal`` (configurations, rad) inside the manifold.
+
+        ``gaussians``: the task's distribution list (sampled with probability ``rho``).
+        Malformed options/distributions raise :class:`ValueError`; a bad start or goal
+        (NaN, wrong size, out of limits, in collision, off the manifold) gives the status
+        ``INVALID_START``/``INVALID_GOAL``.
+        """
+        t0 = time.perf_counter()
+        sampler = BiasedSampler(self.robot.lower, self.robot.upper, self.options.rho,
+                                gaussians, self.rng)
+        self._should_cancel = _cancel_check(cancel)
+        self._deadline = t0 + self.options.time_limit
+        self._samples: list[NDArray[np.float64]] = []
+        self._tags: list[int] = []
+        self._iterations = 0
+        q_start, why = self._endpoint(start, "start")
+        if q_start is None:
+            return self._result(MotionStatus.INVALID_START, None, t0, why)
+        q_goal, why = self._endpoint(goal, "goal")
+        if q_goal is None:
+            return self._result(MotionStatus.INVALID_GOAL, None, t0, why)
+        try:
+            path = self._search(q_start, q_goal, sampler)
+            if path is None:
+                return self._result(MotionStatus.TIMEOUT, None, t0,
+                                    f"no path within {self.options.max_iterations} iterations")
+        except _StopError as stop:
+            return self._result(stop.status, None, t0, stop.status.value)
+        path = self._shortcut(path, dense=True, attempts=self.options.dense_shortcuts)
+        return self._result(MotionStatus.SOLVED, path, t0, "")
+
+    # -- bookkeeping ----------------------------------------------------------------------
+    def _endpoint(self, q: ArrayLike, name: str) -> tuple[NDArray[np.float64] | None, str]:
+        try:
+            arr = np.asarray(q, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            return None, f"{name}: not a numeric vector"
+        if arr.shape != (self.robot.dof,):
+            return None, f"{name}: expected {self.robot.dof} joint values, got {arr.size}"
+        if not np.all(np.isfinite(arr)):
+            return None, f"{name}: contains NaN or inf"
+        tag = self._tag(arr)
+        if tag is not SampleTag.VALID:
+            return None, f"{name}: {tag.name.lower()}"
+        return arr, ""
+
+    def _tag(self, q: NDArray[np.float64]) -> SampleTag:
+        tag = self.world.classify(q)
+        self._samples.append(q)
+        self._tags.append(int(tag))
+        return tag
+
+    def _tick(self) -> None:
+        if self._should_cancel():
+            raise _StopError(MotionStatus.CANCELLED)
+        if time.perf_counter() > self._deadline:
+            raise _StopError(MotionStatus.TIMEOUT)
+
+    def _result(self, status: MotionStatus, path: NDArray[np.float64] | None, t0: float,
+                message: str) -> MotionResult:
+        dof = self.robot.dof
+        samples = (np.array(self._samples, dtype=np.float64).reshape(-1, dof)
+                   if self._samples else np.empty((0, dof)))
+        p = np.empty((0, dof)) if path is None else path
+        return MotionResult(status=status, path=p, path_length=path_length(p),
+                            iterations=self._iterations,
+                            planning_seconds=time.perf_counter() - t0, samples=samples,
+                            tags=np.asarray(self._tags, dtype=np.uint8), message=message)
+
+    # -- search ---------------------------------------------------------------------------
+    def _search(self, q_start: NDArray[np.float64], q_goal: NDArray[np.float64],
+                sampler: BiasedSampler) -> NDArray[np.float64] | None:
+        trees = [Tree(q_start), Tree(q_goal)]
+        a = 0
+        target, target_tag = q_goal, SampleTag.VALID
+        for it in range(self.options.max_iterations):
+            self._iterations = it + 1
+            self._tick()
+            if it > 0:
+                target, target_tag = self._draw(sampler)
+            ta, tb = trees[a], trees[1 - a]
+            ia, reached = self._extend(ta, target, target_tag)
+            if ia > 0 or reached:
+                ib, met = self._extend(tb, ta.Q[ia], SampleTag.VALID)
+                if met:
+                    path = self._candidate(trees, a, ia, ib)
+                    if path is not None:
+                        return path
+            a = 1 - a
+        return None
+
+    def _draw(self, sampler: BiasedSampler) -> tuple[NDArray[np.float64], SampleTag]:
+        q = sampler.sample()
+        q_proj, ok = self.world.project(q)
+        if not ok:
+            self._samples.append(q)
+            self._tags.append(int(SampleTag.CONSTRAINT_VIOLATION))
+            return q_proj, SampleTag.CONSTRAINT_VIOLATION
+        return q_proj, self._tag(q_proj)
+
+    def _extend(self, tree: Tree, target: NDArray[np.float64], target_tag: SampleTag
+                ) -> tuple[int, bool]:
+        """Grow ``tree`` from its node nearest to ``target`` toward it in projected steps.
+
+        Returns the last node added (or the start node) and whether ``target`` was reached.
+        """
+        step = self.options.step_size
+        i = tree.nearest(target)
+        q = tree.Q[i]
+        d = target - q
+        dist = math.sqrt(d @ d)
+        while True:
+            self._tick()
+            if dist <= step:
+                if target_tag is not SampleTag.VALID:
+                    return i, False
+                return tree.add(target.copy(), i), True
+            q_new, ok = self.world.project(q + d * (0.9 * step / dist))
+            if not ok:
+                return i, False
+            dn = q_new - q
+            if dn @ dn > step * step:
+                return i, False
+            d_new = target - q_new
+            dist_new = math.sqrt(d_new @ d_new)
+            if dist_new >= dist - 1e-9:
+                return i, False
+            if self._tag(q_new) is not SampleTag.VALID:
+                return i, False
+            i = tree.add(q_new, i)
+            q, d, dist = q_new, d_new, dist_new
+
+    def _candidate(self, trees: list[Tree], a: int, ia: int, ib: int
+                   ) -> NDArray[np.float64] | None:
+        """The start-to-goal path through node ``ia`` of tree ``a`` and node ``ib`` of the
+        other tree (same configuration), with every edge densely checked, or ``None``.
+
+        The tree path is first shortcut with node checks only; if the shorter path passes
+        the dense check it is returned, otherwise the tree edges themselves are checked
+        (the first failing edge's subtree is pruned)."""
+        branch_a = trees[a].branch(ia)
+        branch_b = trees[1 - a].branch(ib)
+        raw = np.vstack([trees[a].Q[branch_a], trees[1 - a].Q[branch_b[::-1]][1:]])
+        if a == 1:
+            raw = raw[::-1].copy()
+        short = self._shortcut(raw, dense=False, attempts=self.options.lazy_shortcuts)
+        if len(short) < len(raw) and self._edges_valid(short):
+            return short
+        for tree, leaf in ((trees[a], ia), (trees[1 - a], ib)):
+            for k in reversed(tree.branch(leaf)[1:]):
+                if tree.verified[k]:
+                    continue
+                self._tick()
+                if not self.world.edge_valid(tree.Q[tree.parent[k]], tree.Q[k]):
+                    tree.remove_subtree(k)
+                    return None
+                tree.verified[k] = True
+        return raw
+
+    def _edges_valid(self, path: NDArray[np.float64]) -> bool:
+        """Dense check of every segment of ``path`` (its waypoints are already valid)."""
+        for q_a, q_b in zip(path[:-1], path[1:], strict=True):
+            self._tick()
+            if not self.world.edge_valid(q_a, q_b):
+                return False
+        return True
+
+    # -- shortcutting ---------------------------------------------------------------------
+    def _steer(self, q_a: NDArray[np.float64], q_b: NDArray[np.float64], dense: bool
+               ) -> list[NDArray[np.float64]] | None:
+        """Configurations after ``q_a`` up to and including ``q_b`` (both valid) along a
+        projected straight line in steps of at most ``step_size``, each new one tagged
+        valid (and, if ``dense``, each segment densely checked); ``None`` if blocked."""
+        step = self.options.step_size
+        out: list[NDArray[np.float64]] = []
+        q = q_a
+        d = q_b - q
+        dist = math.sqrt(d @ d)
+        while dist > step:
+            self._tick()
+            q_new, ok = self.world.project(q + d * (0.9 * step / dist))
+            dn = q_new - q
+            d = q_b - q_new
+            dist_new = math.sqrt(d @ d)
+            if not ok or dn @ dn > step * step or dist_new >= dist - 1e-9:
+                return None
+            if self._tag(q_new) is not SampleTag.VALID:
+                return None
+            if dense and not self.world.edge_valid(q, q_new):
+                return None
+            out.append(q_new)
+            q, dist = q_new, dist_new
+        if dense and not self.world.edge_valid(q, q_b):
+            return None
+        out.append(q_b)
+        return out
+
+    def _shortcut(self, path: NDArray[np.float64], dense: bool, attempts: int
+                  ) -> NDArray[np.float64]:
+        """Random shortcuts between two waypoints, kept when shorter: ``attempts`` at most,
+        fewer when the path is nearly straight or ``n`` attempts in a row failed."""
+        pts = list(path)
+        failures = 0
+        direct = float(np.linalg.norm(path[-1] - path[0]))
+        try:
+            for _ in range(attempts):
+                if (len(pts) <= 2 or failures >= len(pts)
+                        or path_length(np.array(pts)) <= 1.01 * direct):
+                    break
+                i, j = sorted(self.rng.choice(len(pts), size=2, replace=False))
+                if j - i < 2:
+                    failures += 1
+                    continue
+                seg = self._steer(pts[i], pts[j], dense)
+                old = path_length(np.array(pts[i:j + 1]))
+                if seg is None or path_length(np.array([pts[i], *seg])) >= old - 1e-6:
+                    failures += 1
+                    continue
+                failures = 0
+                pts = pts[:i + 1] + seg + pts[j + 1:]
+        except _StopError:
+            pass  # out of time or cancelled: the path found so far is valid
+        return np.array(pts)

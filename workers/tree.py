@@ -1,0 +1,89 @@
+"""A joint-space search tree with linear nearest-neighbour queries and subtree removal.
+
+Nodes are rows of a preallocated ``[capacity, dof]`` array (rad) that doubles when full.
+Each node knows its parent, its children and whether the edge to its parent has been
+checked densely (the planner checks edges lazily, only on candidate solution paths).
+A removed subtree's rows are moved far away so that :meth:`nearest` never returns them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+_FAR = 1e6  # rad: where removed nodes are parked
+
+
+class Tree:
+    """Rooted at ``root`` (``[dof]``, rad)."""
+
+    def __init__(self, root: NDArray[np.float64], capacity: int = 1024) -> None:
+        root = np.asarray(root, dtype=float)
+        self.dof = root.size
+        self.Q = np.full((capacity, self.dof), _FAR)
+        self.parent = np.full(capacity, -1, dtype=np.int64)
+        self.verified = np.zeros(capacity, dtype=bool)
+        self.alive = np.zeros(capacity, dtype=bool)
+        self.children: list[list[int]] = [[]]
+        self.Q[0] = root
+        self.verified[0] = True
+        self.alive[0] = True
+        self.n = 1
+        self.n_alive = 1
+
+    def _grow(self) -> None:
+        cap = 2 * len(self.Q)
+        Q = np.full((cap, self.dof), _FAR)
+        Q[:self.n] = self.Q[:self.n]
+        self.Q = Q
+        for name, fill in (("parent", -1), ("verified", False), ("alive", False)):
+            old = getattr(self, name)
+            new = np.full(cap, fill, dtype=old.dtype)
+            new[:self.n] = old[:self.n]
+            setattr(self, name, new)
+
+    def add(self, q: NDArray[np.float64], parent: int, verified: bool = False) -> int:
+        """Append ``q`` as a child of node ``parent``; returns its index."""
+        if self.n == len(self.Q):
+            self._grow()
+        i = self.n
+        self.Q[i] = q
+        self.parent[i] = parent
+        self.verified[i] = verified
+        self.alive[i] = True
+        self.children.append([])
+        self.children[parent].append(i)
+        self.n += 1
+        self.n_alive += 1
+        return i
+
+    def nearest(self, q: NDArray[np.float64]) -> int:
+        """Index of the live node closest to ``q`` (joint-space L2)."""
+        d = self.Q[:self.n] - q
+        return int(np.einsum("ij,ij->i", d, d).argmin())
+
+    def branch(self, i: int) -> list[int]:
+        """Node indices from the root to node ``i``."""
+        out = [i]
+        while self.parent[i] >= 0:
+            i = int(self.parent[i])
+            out.append(i)
+        out.reverse()
+        return out
+
+    def remove_subtree(self, i: int) -> int:
+        """Remove node ``i`` (not the root) and its descendants; returns how many."""
+        if i == 0:
+            raise ValueError("the root cannot be removed")
+        p = int(self.parent[i])
+        self.children[p].remove(i)
+        stack, removed = [i], 0
+        while stack:
+            k = stack.pop()
+            stack.extend(self.children[k])
+            self.children[k] = []
+            self.alive[k] = False
+            self.Q[k] = _FAR
+            removed += 1
+        self.n_alive -= removed
+        return removed

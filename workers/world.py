@@ -1,0 +1,129 @@
+"""The planning world of one manifold: collisions, the optional constraint, edge checks.
+
+:class:`PlanningWorld` wraps a :class:`~folifarm.shared.collision.CollisionWorld` (arm vs
+environment, self collision, the object held at the manifold's grasp or standing at its
+placement; Coal ``security_margin`` = ``clearance``, m) and, on grasp manifolds, a
+:class:`ConstraintProjector`. :meth:`PlanningWorld.classify` gives every configuration
+exactly one :class:`SampleTag`, checking in order of cost: joint limits, constraint (one
+FK), arm (environment + self), object.
+
+Edges are straight joint-space segments, checked at ``resolution`` (rad, L2 distance
+between consecutive checked configurations) in bisection order so that a blocked edge is
+usually found after few checks.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+from numpy.typing import NDArray
+
+from folifarm.shared.collision import CollisionWorld, ObjectState
+from folifarm.shared.constraint import ManifoldConstraint
+from folifarm.shared.robot import Robot
+from folifarm.shared.scene import Scene
+from folifarm.shared.tags import SampleTag
+from folifarm.workers.constraints import ConstraintProjector, ProjectionOptions
+
+DEFAULT_RESOLUTION = 0.005
+NO_OBJECT = ObjectState()
+
+
+@lru_cache(maxsize=64)
+def bisection_order(n: int) -> NDArray[np.float64]:
+    """Interior fractions ``k/n`` (0 < k < n) ordered coarse to fine (midpoint first)."""
+    if n < 2:
+        return np.empty(0)
+    order: list[int] = []
+    seen = {0, n}
+    step = n
+    while len(order) < n - 1:
+        step = max(step // 2, 1)
+        for k in range(step, n, step):
+            if k not in seen:
+                seen.add(k)
+                order.append(k)
+    return np.asarray(order, dtype=float) / n
+
+
+class PlanningWorld:
+    """Validity checks for planning inside one manifold (not thread-safe).
+
+    ``constraint`` is ``None`` on placement manifolds (free arm). ``clearance`` (m) is the
+    collision margin; ``resolution`` (rad) the edge-check spacing.
+    """
+
+    def __init__(self, robot: Robot, scene: Scene, object_state: ObjectState = NO_OBJECT,
+                 constraint: ManifoldConstraint | None = None, clearance: float = 0.0,
+                 projection: ProjectionOptions | None = None,
+                 resolution: float = DEFAULT_RESOLUTION) -> None:
+        if not np.isfinite(clearance) or clearance < 0:
+            raise ValueError(f"clearance must be a non-negative number of metres, got {clearance}")
+        if not np.isfinite(resolution) or resolution <= 0:
+            raise ValueError(f"resolution must be positive (rad), got {resolution}")
+        self.robot = robot
+        self.collision = CollisionWorld(robot, scene, object_state, clearance)
+        self.constraint = constraint
+        self.projector = (None if constraint is None
+                          else ConstraintProjector(robot, constraint,
+                                              projection or ProjectionOptions()))
+        self.resolution = float(resolution)
+        self._lower = robot.lower - 1e-9
+        self._upper = robot.upper + 1e-9
+        self.collision_checks = 0  # configurations that reached the collision checker
+
+    @property
+    def constrained(self) -> bool:
+        return self.projector is not None
+
+    def within_limits(self, q: NDArray[np.float64]) -> bool:
+        return bool((q >= self._lower).all() and (q <= self._upper).all())
+
+    def satisfies_constraint(self, q: NDArray[np.float64]) -> bool:
+        return self.projector is None or self.projector.satisfied(q)
+
+    def project(self, q: NDArray[np.float64]) -> tuple[NDArray[np.float64], bool]:
+        """Projection onto the manifold (identity, always successful, when unconstrained)."""
+        if self.projector is None:
+            return np.clip(q, self.robot.lower, self.robot.upper), True
+        return self.projector.project(q)
+
+    def classify(self, q: NDArray[np.float64]) -> SampleTag:
+        """The one tag of ``q``: limits → constraint → arm collision → object collision."""
+        if not self.within_limits(q):
+            return SampleTag.ROBOT_ENV_COLLISION
+        if self.projector is not None and not self.projector.satisfied(q):
+            return SampleTag.CONSTRAINT_VIOLATION
+        self.collision_checks += 1
+        if self.collision.robot_in_collision(q):
+            return SampleTag.ROBOT_ENV_COLLISION
+        if self.collision.object_in_collision(q):
+            return SampleTag.OBJECT_COLLISION
+        return SampleTag.VALID
+
+    def is_valid(self, q: NDArray[np.float64]) -> bool:
+        return self.classify(q) is SampleTag.VALID
+
+    def edge_valid(self, q_a: NDArray[np.float64], q_b: NDArray[np.float64],
+                   resolution: float | None = None) -> bool:
+        """Whether the straight segment between two valid configurations stays valid.
+
+        The end points themselves are not re-checked. Interior points are spaced at most
+        ``resolution`` (rad, default the world's) apart.
+        """
+        res = self.resolution if resolution is None else resolution
+        d = q_b - q_a
+        n = int(np.ceil(float(np.sqrt(d @ d)) / res))
+        return all(self.classify(q_a + t * d) is SampleTag.VALID
+                   for t in bisection_order(n))
+
+    def path_valid(self, path: NDArray[np.float64], resolution: float | None = None) -> bool:
+        """Every waypoint and every segment of ``path`` ``[n, dof]`` valid."""
+        path = np.asarray(path, dtype=float)
+        if len(path) == 0 or not np.all(np.isfinite(path)):
+            return False
+        if any(not self.is_valid(q) for q in path):
+            return False
+        return all(self.edge_valid(a, b, resolution)
+                   for a, b in zip(path[:-1], path[1:], strict=True))
