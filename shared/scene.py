@@ -35,7 +35,7 @@ class Shape:
     scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Obstacle:
     name: str
     shape: Shape

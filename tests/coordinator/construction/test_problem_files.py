@@ -1,0 +1,111 @@
+"""Bad problem files are refused with one clear line naming the field, exit code 2."""
+
+from __future__ import annotations
+
+import copy
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from folifarm.cli import main
+from folifarm.coordinator.construction.builder import resolve_problem_file
+
+BASE = yaml.safe_load(resolve_problem_file("simple").read_text())
+
+
+def _write(tmp_path: Path, raw: dict) -> Path:
+    p = tmp_path / "problem.yaml"
+    p.write_text(yaml.safe_dump(raw))
+    return p
+
+
+def _mutate(fn):
+    raw = copy.deepcopy(BASE)
+    fn(raw)
+    return raw
+
+
+CASES = {
+    "unknown kind": (lambda r: r["foliations"][1].update(kind="teleport"), "foliations[1].kind"),
+    "missing foliation": (lambda r: r["intersect"].append(["start_placement", "nope"]),
+                          "intersect[2][1]"),
+    "start outside joint limits": (
+        lambda r: r["start"].update(q=[0.0, -0.785, 0.0, 0.5, 0.0, 1.571, 0.785]), "start.q[3]"),
+    "start in collision": (
+        lambda r: r["start"].update(q=[0.0, 1.7, 0.0, -0.5, 0.0, 1.0, 0.0]), "start.q"),
+    "NaN": (lambda r: r["scene"]["obstacles"][0].update(xyz=[0.4, float("nan"), 0.0]),
+            "scene.obstacles[0].xyz[1]"),
+    "support that does not exist": (
+        lambda r: r["foliations"][0].update(support="shelf"), "foliations[0].support"),
+    "slide on a support that does not exist": (
+        lambda r: r["foliations"][1]["constraint"].update(slide_on="floor"),
+        "foliations[1].constraint.slide_on"),
+    "unknown key": (lambda r: r.update(colour="red"), "problem.colour"),
+    "goal foliation missing": (lambda r: r["goal"].update(foliation="elsewhere"),
+                               "goal.foliation"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_bad_problem_file(case: str, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    fn, field = CASES[case]
+    path = _write(tmp_path, _mutate(fn))
+    rc = main(["problems", "show", str(path), "--json"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2
+    assert len(err) == 1, err
+    assert field in err[0], err[0]
+
+
+def test_not_yaml_and_missing_file(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    p = tmp_path / "broken.yaml"
+    p.write_text("name: [unclosed\n")
+    assert main(["problems", "show", str(p)]) == 2
+    assert "not valid YAML" in capsys.readouterr().err
+    assert main(["problems", "show", str(tmp_path / "absent.yaml")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert main(["problems", "show", "no-such-problem"]) == 2
+    assert "unknown problem" in capsys.readouterr().err
+
+
+def test_cli_error_has_no_traceback(tmp_path: Path) -> None:
+    path = _write(tmp_path, _mutate(CASES["unknown kind"][0]))
+    proc = subprocess.run([sys.executable, "-m", "folifarm.cli", "problems", "show", str(path)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert proc.stderr.strip().splitlines() == [
+        "folifarm: error: foliations[1].kind: unknown kind 'teleport' (known: placement, grasp)"]
+
+
+def test_user_problem_file_builds(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """A user's own file in the same format works wherever a problem name does."""
+    raw = copy.deepcopy(BASE)
+    raw["name"] = "my-slide"
+    raw["foliations"][1]["grasps"]["count"] = 12
+    raw["foliations"][0]["poses"] = [{"xy": [0.45, -0.2]}]
+    path = _write(tmp_path, raw)
+    assert main(["problems", "show", str(path), "--json", "--workers", "1"]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert out["name"] == "my-slide"
+    assert out["foliations"][1]["n_coparams_generated"] == 12
+    assert out["n_intersections"] > 0
+
+
+def test_problems_list_and_show_json(capsys: pytest.CaptureFixture, built_problems) -> None:
+    built_problems("simple")
+    assert main(["problems", "list"]) == 0
+    assert capsys.readouterr().out.split() == ["crossing", "sequential", "simple",
+                                               "simple-obstacles"]
+    assert main(["problems", "show", "simple", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["robot"] == "panda" and out["dof"] == 7 and out["cached"] is True
+    assert {f["name"] for f in out["foliations"]} == {"start_placement", "slide",
+                                                      "goal_placement"}
+    assert set(out["start"]) == {"manifold", "q"} and len(out["goal"]["q"]) == 7
+    assert out["n_intersections"] == sum(out["intersections_by_pair"].values())
+    assert "build_seconds" in out

@@ -1,0 +1,103 @@
+"""The four shipped problems, checked with fresh models (not by trusting the builder)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from folifarm.coordinator.construction import shipped_problems
+from folifarm.shared.collision import CollisionWorld, ObjectState
+from folifarm.shared.problem import FoliationKind, Problem
+from folifarm.shared.robot import load_panda
+from folifarm.shared.transforms import inverse
+
+NAMES = ["simple", "simple-obstacles", "sequential", "crossing"]
+
+
+def test_shipped_names() -> None:
+    assert shipped_problems() == sorted(NAMES)
+
+
+def _worlds(problem: Problem):
+    robot = load_panda()
+    scene = problem.scene
+    cache: dict = {}
+
+    def get(kind: str, ref):
+        key = (kind, ref)
+        if key not in cache:
+            X = problem.coparam(ref)
+            if kind == "standing":
+                st = ObjectState.standing(X)
+            elif kind == "contact":
+                st = ObjectState.standing(X, allow_hand_contact=True)
+            else:
+                fol = problem.foliations[ref.foliation]
+                ignore = (fol.constraint.slide_obstacle,) if fol.constraint.slide_obstacle else ()
+                st = ObjectState.held(inverse(X), ignore)
+            cache[key] = CollisionWorld(robot, scene, st, clearance=0.0)
+        return cache[key]
+
+    return get
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_problem_is_sound(name: str, built_problems) -> None:
+    problem: Problem = built_problems(name)
+    robot = load_panda()
+    worlds = _worlds(problem)
+    # at least 50 kept grasps per grasp foliation
+    for fol in problem.foliations:
+        if fol.kind is FoliationKind.GRASP:
+            assert fol.n_generated == 100
+            assert fol.n_manifolds >= 50, fol.name
+    # every foliation pair the task must cross has intersections
+    pairs = problem.intersections_by_pair()
+    names = [f.name for f in problem.foliations]
+    grasp_names = [f.name for f in problem.foliations if f.kind is FoliationKind.GRASP]
+    for g in grasp_names:
+        assert any(k.endswith(f"|{g}") and v > 0 for k, v in pairs.items())
+    assert sum(pairs.values()) == len(problem.intersections)
+    # start and goal are collision-free in their manifolds
+    for ep in (problem.start, problem.goal):
+        assert names[ep.manifold.foliation] in names
+        assert worlds("standing", ep.manifold).is_free(ep.q)
+        assert robot.within_limits(ep.q)
+    # every intersection configuration lies in both manifolds
+    rng = np.random.default_rng(0)
+    its = problem.intersections
+    sample = [its[i] for i in rng.choice(len(its), size=min(len(its), 150), replace=False)]
+    for it in sample:
+        m = it.motion
+        assert m.shape[1] == 7 and len(m) >= 2
+        assert np.abs(np.diff(m, axis=0)).max() <= 0.05 + 1e-9  # continuous approach
+        constraint = problem.constraint(it.grasp)
+        q_grasp, q_pre = it.q_grasp, it.q_placement
+        # grasp config: valid when held, and with the object standing (hand contact allowed)
+        assert worlds("held", it.grasp).is_free(q_grasp)
+        assert worlds("contact", it.placement).is_free(q_grasp)
+        X_WorldTool = robot.fk(q_grasp)
+        assert constraint.satisfied_at(X_WorldTool)
+        np.testing.assert_allclose(X_WorldTool, problem.coparam(it.placement)
+                                   @ problem.coparam(it.grasp), atol=2e-3)
+        # pre-grasp and the approach: no contact with the standing object
+        for q in m[:-1]:
+            assert worlds("standing", it.placement).is_free(q)
+        back = np.linalg.norm(robot.fk(q_pre)[:3, 3] - X_WorldTool[:3, 3])
+        assert back == pytest.approx(0.09, abs=2e-3)
+
+
+def test_construction_is_deterministic_and_cached(built_problems) -> None:
+    from folifarm.coordinator.construction import build_problem, load_problem
+    from folifarm.coordinator.construction.builder import resolve_problem_file
+    from folifarm.coordinator.construction.spec import load_spec
+
+    cached = built_problems("simple")
+    again = load_problem("simple", seed=0)  # from the session cache
+    assert again.cache_key == cached.cache_key
+    fresh = build_problem(load_spec(resolve_problem_file("simple")), seed=0, workers=1)
+    assert len(fresh.intersections) == len(cached.intersections)
+    for a, b in zip(fresh.intersections, cached.intersections, strict=True):
+        np.testing.assert_array_equal(a.motion, b.motion)
+    other = build_problem(load_spec(resolve_problem_file("simple")), seed=1, workers=2)
+    assert other.cache_key != cached.cache_key
