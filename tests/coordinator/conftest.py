@@ -1,0 +1,59 @@
+"""A small, freshly built Panda roadmap shared by the roadmap tests (seeded, ~10 s).
+
+The dataset is generated with the real robot model, collision checker and OMPL in a
+two-process pool; the mixture is fitted with scikit-learn on the waypoints.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from folifarm.coordinator.roadmap import RoadmapBuild, RoadmapOptions, build_roadmap
+from folifarm.coordinator.roadmap_gmm import GmmOptions
+from folifarm.shared.robot import Robot, load_panda
+from folifarm.workers.dataset import DatasetOptions, PathDataset, generate_dataset
+
+SMALL_PATHS = 80
+SMALL_COMPONENTS = 20
+
+
+@dataclass(frozen=True)
+class SmallRoadmap:
+    robot: Robot
+    dataset: PathDataset
+    dataset_options: DatasetOptions
+    parts: Path
+    built: RoadmapBuild
+
+
+@pytest.fixture(scope="session")
+def small(tmp_path_factory: pytest.TempPathFactory) -> SmallRoadmap:
+    robot = load_panda()
+    parts = tmp_path_factory.mktemp("parts")
+    opts = DatasetOptions(n_paths=SMALL_PATHS, seed=11, workers=2, chunk_size=20)
+    dataset = generate_dataset(opts, parts)
+    built = build_roadmap(
+        dataset.waypoints, dataset.offsets, robot=robot.name, joint_names=robot.joint_names,
+        lower=robot.lower, upper=robot.upper,
+        options=RoadmapOptions(GmmOptions(max_components=SMALL_COMPONENTS, subsample=3000,
+                                          max_iter=60), seed=5),
+        dataset_seed=opts.seed, dataset_seconds=dataset.seconds)
+    return SmallRoadmap(robot, dataset, opts, parts, built)
+
+
+@pytest.fixture(scope="session")
+def held_out(small: SmallRoadmap) -> np.ndarray:
+    """500 random self-collision-free configurations drawn independently of the dataset."""
+    from folifarm.shared.collision import CollisionWorld, ObjectState
+    from folifarm.shared.scene import scene_from_dict
+    from folifarm.workers.dataset import EMPTY_SCENE
+
+    world = CollisionWorld(small.robot, scene_from_dict(EMPTY_SCENE), ObjectState())
+    rng = np.random.default_rng(2024)
+    Q = small.robot.random_configurations(rng, 700)
+    free = np.array([world.is_free(q) for q in Q])
+    return Q[free][:500]
