@@ -1,0 +1,63 @@
+"""Node scores, edge weights and edge probabilities of the FoliatedRepMap (paper Sec. IV-D,
+SPEC §5), vectorised over a foliation's ``[n_coparams, n_components]`` count arrays.
+
+MTG: ``s(n(i,θ,j)) = v⁺·C_robot[j] + Σ_θ' S[θ,θ'] (v⁻·C_valid + v⁺·(C_obj + C_const))[θ',j]``,
+one matrix product ``S @ (…)`` per foliation; edge weight ``s_m + s_n``.
+
+MDP: ``s⁺ = S @ C_valid``, ``s⁻ = C_robot + S @ (C_obj + C_const)``; edge probability
+``(1 + s⁺_m + s⁺_n) / (1 + s⁺_m + s⁺_n + s⁻_m + s⁻_n)``, or 0.5 where all four are 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+#: SPEC §5 (authors' values)
+V_MINUS = 0.01
+V_PLUS = 1.0
+
+
+@dataclass(frozen=True)
+class MTGScoreOptions:
+    """Penalties of the MTG node score: ``v_minus`` per valid sample (small, so that
+    explored regions are not free), ``v_plus`` per invalid one."""
+
+    v_minus: float = V_MINUS
+    v_plus: float = V_PLUS
+
+
+def mtg_node_scores(similarity: NDArray[np.float64], c_valid: NDArray[np.int64],
+                    c_obj: NDArray[np.int64], c_const: NDArray[np.int64],
+                    c_robot: NDArray[np.int64],
+                    options: MTGScoreOptions = MTGScoreOptions()) -> NDArray[np.float64]:
+    """MTG scores ``[n_coparams, K]`` of every node of one foliation."""
+    local = options.v_minus * c_valid + options.v_plus * (c_obj + c_const)
+    return options.v_plus * np.asarray(c_robot, float)[None, :] + similarity @ local
+
+
+def mdp_node_scores(similarity: NDArray[np.float64], c_valid: NDArray[np.int64],
+                    c_obj: NDArray[np.int64], c_const: NDArray[np.int64],
+                    c_robot: NDArray[np.int64]
+                    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(s⁺, s⁻)``, each ``[n_coparams, K]``, of every node of one foliation."""
+    s_plus = similarity @ np.asarray(c_valid, float)
+    s_minus = np.asarray(c_robot, float)[None, :] + similarity @ (c_obj + c_const)
+    return s_plus, s_minus
+
+
+def mtg_edge_weights(scores: NDArray[np.float64], edges: NDArray[np.int64]
+                     ) -> NDArray[np.float64]:
+    """Weights ``s_m + s_n`` of ``edges`` ``[E, 2]`` (node ids into the flat ``scores``)."""
+    return scores[edges[:, 0]] + scores[edges[:, 1]]
+
+
+def mdp_edge_probabilities(s_plus: NDArray[np.float64], s_minus: NDArray[np.float64],
+                           edges: NDArray[np.int64]) -> NDArray[np.float64]:
+    """Success probabilities of ``edges`` ``[E, 2]`` from flat ``s⁺``/``s⁻`` node arrays."""
+    plus = s_plus[edges[:, 0]] + s_plus[edges[:, 1]]
+    minus = s_minus[edges[:, 0]] + s_minus[edges[:, 1]]
+    p = (1.0 + plus) / (1.0 + plus + minus)
+    return np.where(plus + minus == 0.0, 0.5, p)
