@@ -233,3 +233,24 @@ def scene_from_dict(raw: Any, field_name: str = "scene",
                             radius=_number(obj.get("radius"), f"{f}.radius", True),
                             height=_number(obj.get("height"), f"{f}.height", True))
     return Scene(tuple(obstacles), tuple(supports), cup)
+
+
+def load_scene(path: Path | str) -> Scene:
+    """Read a scene description from a YAML (``.yaml``/``.yml``) or JSON file.
+
+    The file holds the ``scene`` mapping of a problem file (obstacles, supports, object);
+    relative mesh paths are resolved against the file's folder.
+    """
+    import json
+
+    import yaml
+
+    p = Path(path)
+    try:
+        text = p.read_text()
+        raw = json.loads(text) if p.suffix == ".json" else yaml.safe_load(text)
+    except OSError as exc:
+        raise SceneError(str(p), f"cannot read scene file: {exc.strerror}") from exc
+    except (ValueError, yaml.YAMLError) as exc:
+        raise SceneError(str(p), f"not valid YAML/JSON: {exc}".splitlines()[0]) from exc
+    return scene_from_dict(raw, "scene", base_dir=p.parent)
