@@ -1,0 +1,229 @@
+"""``folifarm bench motion``: the worker's planner against OMPL on the same tasks.
+
+Planners (same tasks, same :class:`PlanningWorld` checks, same time limit):
+
+* ``folifarm``: :class:`MotionPlanner` with uniform sampling (ρ = 0);
+* ``folifarm-biased``: ρ = 0.8 with Gaussians fitted to the solutions of a few training
+  tasks of each family (a stand-in for the roadmap);
+* ``ompl-rrtconnect-projected``: :class:`OmplPlanner` (ProjectedStateSpace + RRTConnect,
+  the worker's projection as ``project()``).
+
+Statistics per planner: ``success_rate``; ``median_seconds``/``p90_seconds`` over all tasks
+(an unsolved task counts with the time it used, about the limit); ``median_path_length``
+(rad) over solved tasks; ``samples_per_second`` (configurations tagged by the planner, or
+validity checks for OMPL, per planning second); ``dense_valid_rate``: share of returned
+paths that pass an independent re-check (fresh Coal models without clearance, the
+constraint's own tolerances, joint limits) by linear interpolation every 0.005 rad.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from tqdm import tqdm
+
+from folifarm.bench.motion_tasks import FAMILIES, MotionTask, build_tasks, world_for
+from folifarm.bench.ompl_peer import OmplPlanner, seed_ompl
+from folifarm.shared.collision import CollisionWorld
+from folifarm.shared.problem import Problem
+from folifarm.shared.robot import load_panda
+from folifarm.shared.tags import SampleTag
+from folifarm.workers.planner import MotionPlanner, PlannerOptions
+from folifarm.workers.result import path_length
+from folifarm.workers.sampler import Gaussian
+
+PLANNERS = ("folifarm", "folifarm-biased", "ompl-rrtconnect-projected")
+PROBLEMS = ("simple", "simple-obstacles", "crossing")
+DENSE_RESOLUTION = 0.005
+TRAINING_PER_FAMILY = 3
+
+
+@dataclass(frozen=True)
+class BenchOptions:
+    """``tasks``: number of benchmark tasks; ``seed``: of the task draw and the planners;
+    ``time_limit``: per planning call (s); ``clearance``: collision margin (m)."""
+
+    tasks: int = 30
+    seed: int = 0
+    time_limit: float = 2.0
+    clearance: float = 0.003
+    progress: bool = True
+
+
+@dataclass(frozen=True)
+class Run:
+    """One planner on one task."""
+
+    planner: str
+    task: str
+    family: str
+    solved: bool
+    seconds: float
+    path_length: float
+    samples: int
+    dense_valid: bool | None  # None when unsolved
+
+
+def dense_valid(problem: Problem, task: MotionTask, path: NDArray[np.float64]) -> bool:
+    """Independent re-check of ``path`` by linear interpolation every 0.005 rad."""
+    robot = load_panda()
+    world = CollisionWorld(robot, problem.scene, task.object_state, clearance=0.0)
+    if len(path) == 0 or not np.all(np.isfinite(path)):
+        return False
+    for a, b in zip(path[:-1], path[1:], strict=True):
+        n = max(int(np.ceil(np.linalg.norm(b - a) / DENSE_RESOLUTION)), 1)
+        for t in np.linspace(0.0, 1.0, n + 1):
+            q = a + t * (b - a)
+            if world.classify(q) is not SampleTag.VALID:
+                return False
+            if task.constraint is not None and not task.constraint.satisfied_at(robot.fk(q)):
+                return False
+    return True
+
+
+def fit_gaussians(paths: list[NDArray[np.float64]], chunk: int = 8,
+                  regularisation: float = 0.02) -> list[Gaussian]:
+    """Gaussians over consecutive chunks of waypoints of earlier solutions (rad²
+    ``regularisation`` added to every covariance's diagonal)."""
+    out: list[Gaussian] = []
+    for p in paths:
+        for part in np.array_split(p, max(len(p) // chunk, 1)):
+            if len(part) < 2:
+                continue
+            cov = np.cov(part.T) + regularisation * np.eye(part.shape[1])
+            out.append(Gaussian(part.mean(axis=0), (cov + cov.T) / 2))
+    return out
+
+
+def _folifarm(problem: Problem, task: MotionTask, opts: PlannerOptions,
+              gaussians: list[Gaussian], name: str) -> Run:
+    planner = MotionPlanner(load_panda(), problem.scene, task.object_state, task.constraint,
+                            opts)
+    r = planner.plan(task.q_start, task.q_goal, gaussians)
+    return Run(name, task.label, task.family, r.solved, r.planning_seconds, r.path_length,
+               r.n_samples, dense_valid(problem, task, r.path) if r.solved else None)
+
+
+def _ompl(problem: Problem, task: MotionTask, options: BenchOptions) -> Run:
+    world = world_for(problem, task, options.clearance)
+    r = OmplPlanner(world).plan(task.q_start, task.q_goal, options.time_limit)
+    return Run(PLANNERS[2], task.label, task.family, r.solved, r.seconds,
+               path_length(r.path) if r.solved else 0.0, r.checks,
+               dense_valid(problem, task, r.path) if r.solved else None)
+
+
+def bare_collision_rate(problem: Problem, task: MotionTask, clearance: float,
+                        n: int = 3000, seed: int = 0) -> float:
+    """Collision checks per second of :meth:`CollisionWorld.classify` on uniform random
+    configurations (the checker the planners use, without the constraint)."""
+    world = world_for(problem, task, clearance).collision
+    Q = load_panda().random_configurations(np.random.default_rng(seed), n)
+    t0 = time.perf_counter()
+    for q in Q:
+        world.classify(q)
+    return n / (time.perf_counter() - t0)
+
+
+def _stats(runs: list[Run]) -> dict[str, Any]:
+    if not runs:
+        return {}
+    secs = np.array([r.seconds for r in runs])
+    solved = [r for r in runs if r.solved]
+    return {
+        "tasks": len(runs),
+        "solved": len(solved),
+        "success_rate": len(solved) / len(runs),
+        "median_seconds": float(np.median(secs)),
+        "p90_seconds": float(np.percentile(secs, 90)),
+        "median_path_length": float(np.median([r.path_length for r in solved]))
+        if solved else None,
+        "samples_per_second": float(sum(r.samples for r in runs) / max(secs.sum(), 1e-9)),
+        "dense_valid_rate": float(np.mean([bool(r.dense_valid) for r in solved]))
+        if solved else None,
+    }
+
+
+def run_motion_bench(options: BenchOptions) -> dict[str, Any]:
+    """Run the benchmark; returns the JSON-ready report."""
+    from folifarm.coordinator.construction import load_problem
+
+    t_start = time.perf_counter()
+    seed_ompl(options.seed)
+    problems = {name: load_problem(name) for name in PROBLEMS}
+    tasks, training = build_tasks(problems, options.tasks, options.seed, options.clearance,
+                                  TRAINING_PER_FAMILY)
+    base = PlannerOptions(rho=0.0, time_limit=options.time_limit,
+                          clearance=options.clearance, seed=options.seed)
+    # Gaussians per family from the uniform planner's solutions of the training tasks.
+    train_opts = PlannerOptions(time_limit=max(options.time_limit, 5.0),
+                                clearance=options.clearance, seed=options.seed + 1)
+    paths: dict[str, list[NDArray[np.float64]]] = {f: [] for f in FAMILIES}
+    for t in tqdm(training, desc="training", disable=not options.progress, leave=False):
+        r = MotionPlanner(load_panda(), problems[t.problem].scene, t.object_state,
+                          t.constraint, train_opts).plan(t.q_start, t.q_goal)
+        if r.solved:
+            paths[t.family].append(r.path)
+    gaussians = {f: fit_gaussians(p) for f, p in paths.items()}
+    runs: list[Run] = []
+    for k, t in enumerate(tqdm(tasks, desc="bench motion", disable=not options.progress)):
+        problem = problems[t.problem]
+        opts = PlannerOptions(**{**base.__dict__, "seed": options.seed + k})
+        runs.append(_folifarm(problem, t, opts, [], PLANNERS[0]))
+        g = gaussians[t.family]
+        biased = PlannerOptions(**{**opts.__dict__, "rho": 0.8 if g else 0.0})
+        runs.append(_folifarm(problem, t, biased, g, PLANNERS[1]))
+        runs.append(_ompl(problem, t, options))
+    slide = [t for t in tasks if t.family != "placement"]
+    probe = slide[0] if slide else tasks[0]
+    report: dict[str, Any] = {
+        "planners": {name: _stats([r for r in runs if r.planner == name]) for name in PLANNERS},
+        "by_family": {f: {name: _stats([r for r in runs if r.planner == name
+                                        and r.family == f]) for name in PLANNERS}
+                      for f in FAMILIES},
+        "collision_checks_per_second": bare_collision_rate(problems[probe.problem], probe,
+                                                           options.clearance),
+        "cores": os.cpu_count(),
+        "tasks": len(tasks),
+        "training_solutions": {f: len(p) for f, p in paths.items()},
+        "gaussians": {f: len(g) for f, g in gaussians.items()},
+        "time_limit": options.time_limit,
+        "seed": options.seed,
+        "clearance": options.clearance,
+        "wall_seconds": time.perf_counter() - t_start,
+        "runs": [r.__dict__ for r in runs],
+    }
+    return report
+
+
+def format_table(report: dict[str, Any]) -> str:
+    """A short text table of the per-planner statistics."""
+    cols = ("success_rate", "median_seconds", "p90_seconds", "median_path_length",
+            "samples_per_second", "dense_valid_rate")
+    head = ["planner", "success", "median s", "p90 s", "med. length", "samples/s",
+            "dense valid"]
+    rows = [head]
+    for name, s in report["planners"].items():
+        cells = [name]
+        for c in cols:
+            v = s.get(c)
+            cells.append("-" if v is None else (f"{v:.0f}" if c == "samples_per_second"
+                                                else f"{v:.3f}"))
+        rows.append(cells)
+    widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
+    lines = ["  ".join(c.rjust(w) if i else c.ljust(w) for i, (c, w) in
+                       enumerate(zip(r, widths, strict=True))) for r in rows]
+    lines.append(f"bare collision checks/s: {report['collision_checks_per_second']:.0f}  "
+                 f"cores: {report['cores']}  tasks: {report['tasks']}  "
+                 f"time limit: {report['time_limit']} s")
+    return "\n".join(lines)
+
+
+def write_report(report: dict[str, Any], path: str | Path) -> None:
+    Path(path).write_text(json.dumps(report, indent=2))

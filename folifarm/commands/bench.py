@@ -1,0 +1,58 @@
+"""``folifarm bench``: benchmarks. Each benchmark is a sub-command (``motion`` now; a farm
+benchmark is added the same way, with its own ``_add_*`` function)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+from folifarm.shared.errors import FolifarmError
+
+
+def _positive_int(text: str) -> int:
+    v = int(text)
+    if v < 1:
+        raise argparse.ArgumentTypeError("must be at least 1")
+    return v
+
+
+def _positive_float(text: str) -> float:
+    v = float(text)
+    if not math.isfinite(v) or v <= 0:
+        raise argparse.ArgumentTypeError("must be a positive number")
+    return v
+
+
+def _run_motion(args: argparse.Namespace) -> int:
+    from folifarm.bench.motion import BenchOptions, format_table, run_motion_bench, write_report
+
+    try:
+        report = run_motion_bench(BenchOptions(tasks=args.tasks, seed=args.seed,
+                                               time_limit=args.time_limit,
+                                               progress=not args.no_progress))
+    except ValueError as exc:
+        raise FolifarmError(str(exc)) from exc
+    print(format_table(report))
+    if args.json:
+        write_report(report, args.json)
+    return 0
+
+
+def _add_motion(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("motion", help="worker motion planner vs OMPL on shipped-problem tasks")
+    p.add_argument("--tasks", type=_positive_int, default=30,
+                   help="number of planning tasks (default 30, ~3 min on 2 cores)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the task draw and planners")
+    p.add_argument("--time-limit", type=_positive_float, default=2.0,
+                   help="seconds per planning call (default 2.0)")
+    p.add_argument("--json", metavar="OUT", help="write the full report as JSON here")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_run_motion)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``bench`` and its benchmark sub-commands to the ``folifarm`` parser."""
+    p = subparsers.add_parser("bench", help="benchmarks (motion planner, ...)")
+    sub = p.add_subparsers(dest="benchmark", metavar="BENCHMARK")
+    sub.required = True
+    _add_motion(sub)
