@@ -67,8 +67,8 @@ class PlannerOptions:
     clearance: float = 0.003
     seed: int = 0
     resolution: float = DEFAULT_RESOLUTION
-    lazy_shortcuts: int = 100
-    dense_shortcuts: int = 20
+    lazy_shortcuts: int = 40
+    dense_shortcuts: int = 10
 
     def __post_init__(self) -> None:
         if not (isinstance(self.rho, int | float) and math.isfinite(self.rho)
@@ -333,13 +333,14 @@ class MotionPlanner:
     def _shortcut(self, path: NDArray[np.float64], dense: bool, attempts: int
                   ) -> NDArray[np.float64]:
         """Random shortcuts between two waypoints, kept when shorter: ``attempts`` at most,
-        fewer when the path is nearly straight or ``n`` attempts in a row failed."""
+        fewer when the path is nearly straight or ``max(4, n / 4)`` attempts in a row
+        failed (``n`` waypoints)."""
         pts = list(path)
         failures = 0
         direct = float(np.linalg.norm(path[-1] - path[0]))
         try:
             for _ in range(attempts):
-                if (len(pts) <= 2 or failures >= len(pts)
+                if (len(pts) <= 2 or failures >= max(4, len(pts) // 4)
                         or path_length(np.array(pts)) <= 1.01 * direct):
                     break
                 i, j = sorted(self.rng.choice(len(pts), size=2, replace=False))

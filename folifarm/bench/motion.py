@@ -162,7 +162,7 @@ def run_motion_bench(options: BenchOptions) -> dict[str, Any]:
     base = PlannerOptions(rho=0.0, time_limit=options.time_limit,
                           clearance=options.clearance, seed=options.seed)
     # Gaussians per family from the uniform planner's solutions of the training tasks.
-    train_opts = PlannerOptions(time_limit=max(options.time_limit, 5.0),
+    train_opts = PlannerOptions(time_limit=options.time_limit,
                                 clearance=options.clearance, seed=options.seed + 1)
     paths: dict[str, list[NDArray[np.float64]]] = {f: [] for f in FAMILIES}
     for t in tqdm(training, desc="training", disable=not options.progress, leave=False):

@@ -1,7 +1,8 @@
 """Planning tasks of the motion benchmark, drawn from the shipped problems.
 
 * ``slide``: inside one sliding grasp manifold of ``simple``, from the grasp configuration
-  of its intersection with one placement to that with another (free table).
+  of its intersection with one placement to that with another (free table); of the IK
+  solutions at the two placements, the closest pair in joint space.
 * ``slide-obstacle``: the same in ``simple-obstacles`` (a pillar between start and goal) and
   in ``crossing`` between two cells whose straight cup path crosses a wall.
 * ``placement``: unconstrained, inside a placement manifold (the cup standing as an
@@ -96,7 +97,12 @@ def candidate_tasks(problem: Problem, family: str, rng: np.random.Generator,
                 pa, pb = problem.coparam(a.placement), problem.coparam(b.placement)
                 if problem.name == "crossing" and not _crosses_wall(problem, pa, pb):
                     continue
-                q_a, q_b = a.q_grasp, b.q_grasp
+                # Of the IK solutions at these two placements, the closest pair: ends in
+                # different IK branches (wrist flipped) are often not connected at all.
+                ends_a = [x.q_grasp for x in its if x.placement == a.placement]
+                ends_b = [x.q_grasp for x in its if x.placement == b.placement]
+                q_a, q_b = min(((x, y) for x in ends_a for y in ends_b),
+                               key=lambda xy: float(np.linalg.norm(xy[0] - xy[1])))
             out.append(MotionTask(family, problem.name, ref, state, constraint,
                                   np.array(q_a), np.array(q_b)))
     order = rng.permutation(len(out))
