@@ -80,7 +80,7 @@ class GaussianComponents:
         MP = np.einsum("ki,kij->kj", self.means, self.precision_cholesky)
         return QP - MP[None]
 
-    def log_posterior(self, Q: NDArray[np.float64], batch: int = 4096) -> NDArray[np.float64]:
+    def log_posterior(self, Q: NDArray[np.float64], batch: int = 2048) -> NDArray[np.float64]:
         """Unnormalised weighted log posterior ``[n, K]`` of each configuration."""
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
         out = np.empty((len(Q), self.n_components))
@@ -90,7 +90,7 @@ class GaussianComponents:
             out[s:s + batch] = const[None] - 0.5 * np.einsum("nkj,nkj->nk", y, y)
         return out
 
-    def lookup(self, Q: NDArray[np.float64], batch: int = 4096) -> NDArray[np.int64]:
+    def lookup(self, Q: NDArray[np.float64], batch: int = 2048) -> NDArray[np.int64]:
         """Component of each configuration (weighted maximum posterior), ``[n]``."""
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
         out = np.empty(len(Q), dtype=np.int64)

@@ -37,7 +37,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sub.required = True
 
     b = sub.add_parser("build", help="generate the path dataset, fit the DPGMM, save")
-    b.add_argument("--paths", type=int, default=5000, help="dataset paths (default 5000)")
+    b.add_argument("--paths", type=int, default=10_000,
+                   help="dataset paths (default 10000, as the authors)")
     b.add_argument("--max-components", type=int, default=400,
                    help="upper bound of the Dirichlet-process mixture (default 400)")
     b.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")

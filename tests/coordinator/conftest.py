@@ -1,4 +1,4 @@
-"""A small, freshly built Panda roadmap shared by the roadmap tests (seeded, ~10 s).
+"""A small, freshly built Panda roadmap shared by the roadmap tests (seeded, ~15 s).
 
 The dataset is generated with the real robot model, collision checker and OMPL in a
 two-process pool; the mixture is fitted with scikit-learn on the waypoints.
@@ -17,8 +17,8 @@ from folifarm.coordinator.roadmap_gmm import GmmOptions
 from folifarm.shared.robot import Robot, load_panda
 from folifarm.workers.dataset import DatasetOptions, PathDataset, generate_dataset
 
-SMALL_PATHS = 80
-SMALL_COMPONENTS = 20
+SMALL_PATHS = 300
+SMALL_COMPONENTS = 16
 
 
 @dataclass(frozen=True)
@@ -39,7 +39,7 @@ def small(tmp_path_factory: pytest.TempPathFactory) -> SmallRoadmap:
     built = build_roadmap(
         dataset.waypoints, dataset.offsets, robot=robot.name, joint_names=robot.joint_names,
         lower=robot.lower, upper=robot.upper,
-        options=RoadmapOptions(GmmOptions(max_components=SMALL_COMPONENTS, subsample=3000,
+        options=RoadmapOptions(GmmOptions(max_components=SMALL_COMPONENTS, subsample=4000,
                                           max_iter=60), seed=5),
         dataset_seed=opts.seed, dataset_seconds=dataset.seconds)
     return SmallRoadmap(robot, dataset, opts, parts, built)

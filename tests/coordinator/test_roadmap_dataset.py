@@ -31,7 +31,7 @@ def test_paths_are_self_collision_free_when_rechecked_densely(small) -> None:
     world = CollisionWorld(small.robot, scene_from_dict(EMPTY_SCENE), ObjectState())
     ds = small.dataset
     assert ds.n_paths == small.dataset_options.n_paths
-    for k in range(0, ds.n_paths, 4):
+    for k in range(0, ds.n_paths, 10):
         fine = densify(ds.path(k), 0.005)
         assert all(world.is_free(q) for q in fine), f"path {k} collides"
     gaps = np.linalg.norm(np.diff(ds.waypoints, axis=0), axis=1)

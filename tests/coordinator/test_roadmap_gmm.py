@@ -49,20 +49,20 @@ def test_components_are_valid_gaussians(small) -> None:
 
 
 def test_held_out_configurations_are_close_to_their_component(small, held_out) -> None:
-    """Mahalanobis distance of random valid configurations to their assigned component.
+    """Mahalanobis distance r of random valid configurations to their assigned component.
 
-    In 7-D even a Gaussian's own samples are within 3 units only 75 % of the time
-    (chi distribution, 7 dof), so "3 units" is read per dimension: r / sqrt(7) <= 3.
-    The waypoints the mixture models are checked against the 7-D chi quantiles directly.
+    In 7-D even a Gaussian's own samples have r <= 3 only 75 % of the time (chi
+    distribution with 7 degrees of freedom), so the issue's "within 3 Mahalanobis units" is
+    read per dimension, r / sqrt(7) <= 3. The mixture must also model its own waypoints like
+    a Gaussian would (95 % inside the 99 % radius) and the lookup must pick near components.
     """
     c = small.built.roadmap.components
     r = c.mahalanobis(held_out, c.lookup(held_out))
     assert np.mean(r / np.sqrt(c.dof) <= 3.0) >= 0.95
-    w = small.dataset.waypoints
-    rw = c.mahalanobis(w, small.built.roadmap.labels)
-    # the modelled waypoints: within the Gaussian 99 % radius at least 95 % of the time
+    # the 7-D equivalent of "3 sigma" (radius holding 99.73 % of a Gaussian): most are inside
+    assert np.mean(r <= np.sqrt(chi2.ppf(0.9973, c.dof))) >= 0.8
+    rw = c.mahalanobis(small.dataset.waypoints, small.built.roadmap.labels)
     assert np.mean(rw <= np.sqrt(chi2.ppf(0.99, c.dof))) >= 0.95
-    # and the lookup picks a closer-than-average component: uniform guessing is far worse
     rng = np.random.default_rng(0)
     r_random = c.mahalanobis(held_out, rng.integers(0, c.n_components, len(held_out)))
     assert np.median(r) < 0.5 * np.median(r_random)
