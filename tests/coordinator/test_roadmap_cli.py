@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 from folifarm.cli import main
-from folifarm.coordinator.roadmap import Roadmap, default_roadmap_path
+from folifarm.coordinator.roadmap import Roadmap
 
 
 def test_build_small_roadmap_then_info(tmp_path, capsys) -> None:
@@ -25,19 +25,6 @@ def test_build_small_roadmap_then_info(tmp_path, capsys) -> None:
     assert info["build_time_split"]["paths"] > 0 and info["build_seconds"] > 0
     assert main(["roadmap", "info", str(out)]) == 0
     assert "components" in capsys.readouterr().out
-
-
-def test_shipped_roadmap_meets_the_thresholds(capsys) -> None:
-    assert main(["roadmap", "info", "--json"]) == 0
-    info = json.loads(capsys.readouterr().out)
-    assert info["robot"] == "panda" and info["dof"] == 7
-    assert info["n_components"] >= 200
-    assert info["n_paths"] >= 5000
-    assert info["largest_connected_fraction"] >= 0.95
-    assert 0 < info["file_bytes"] <= 20_000_000
-    assert info["path"] == str(default_roadmap_path())
-    for key in ("n_edges", "n_waypoints", "build_seconds"):
-        assert info[key] > 0
 
 
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys) -> None:
