@@ -14,7 +14,7 @@ from __future__ import annotations
 import io
 import json
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -43,11 +43,19 @@ class RoadmapError(FolifarmError):
 @dataclass(frozen=True)
 class RoadmapOptions:
     """Options of the roadmap construction from a dataset. ``seed`` drives the subsample
-    and the mixture's initialisation; ``min_transitions``: paths needed for an edge."""
+    and the mixture's initialisation; ``min_transitions``: paths needed for an edge.
+
+    ``min_paths_per_component`` caps the mixture's size at ``n_paths // min_paths_per_component``
+    components (0: no cap). Dataset paths are mostly straight joint-space segments; with
+    about one component per path the mixture fits each path with its own needle-thin
+    Gaussian, waypoints never change component along a path and the graph falls apart
+    (300 paths, 400 components: 278 components, 7 edges).
+    """
 
     gmm: GmmOptions = GmmOptions()
     min_transitions: int = 1
     seed: int = 0
+    min_paths_per_component: int = 10
 
 
 @dataclass(frozen=True)
@@ -71,7 +79,8 @@ class RoadmapMetadata:
     dataset: dict[str, Any] = field(default_factory=dict)  # dataset options, as given
     gmm: dict[str, Any] = field(default_factory=dict)
     versions: dict[str, str] = field(default_factory=dict)  # sklearn, numpy, folifarm
-    peak_memory_mb: float = 0.0
+    peak_memory_mb: float = 0.0  # this process (dataset assembly, fit, edges)
+    peak_worker_memory_mb: float = 0.0  # largest finished child process (dataset workers)
     created: str = ""
     format_version: int = FORMAT_VERSION
 
@@ -121,7 +130,6 @@ class Roadmap:
     def save(self, path: Path | str) -> int:
         """Write the roadmap file (atomically); returns its size in bytes."""
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
         arrays = {k: getattr(self.components, k) for k in _ARRAYS}
         label_type = np.int16 if self.n_components < 2**15 else np.int32
         buf = io.BytesIO()
@@ -130,9 +138,13 @@ class Roadmap:
             labels=self.labels.astype(label_type), path_offsets=self.path_offsets,
             metadata_json=np.frombuffer(self.metadata.to_json().encode(), dtype=np.uint8))
         tmp = path.with_name(path.name + ".tmp")
-        tmp.write_bytes(buf.getvalue())
-        tmp.replace(path)
-        return path.stat().st_size
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp.write_bytes(buf.getvalue())
+            tmp.replace(path)
+            return path.stat().st_size
+        except OSError as exc:
+            raise RoadmapError(f"cannot write {path}: {exc.strerror or exc}") from exc
 
     @staticmethod
     def load(path: Path | str) -> Roadmap:
@@ -170,6 +182,7 @@ class Roadmap:
             "n_fit_points": m.n_fit_points, "converged": m.converged, "n_iter": m.n_iter,
             "build_seconds": m.build_seconds.get("total", 0.0),
             "build_time_split": m.build_seconds, "peak_memory_mb": m.peak_memory_mb,
+            "peak_worker_memory_mb": m.peak_worker_memory_mb,
             "dataset_seed": m.dataset_seed, "fit_seed": m.fit_seed, "versions": m.versions,
             "created": m.created, "format_version": m.format_version,
             "file_bytes": int(file_bytes),
@@ -219,8 +232,15 @@ def build_roadmap(waypoints: NDArray[np.float64], offsets: NDArray[np.int64], *,
         raise RoadmapError(f"min_transitions must be >= 1, got {options.min_transitions}")
     if options.gmm.max_components < 1 or options.gmm.subsample < 2:
         raise RoadmapError("max_components must be >= 1 and subsample >= 2")
+    if options.min_paths_per_component < 0:
+        raise RoadmapError("min_paths_per_component must be >= 0")
+    gmm = options.gmm
+    n_paths = int(len(offsets) - 1)
+    if options.min_paths_per_component > 0:
+        cap = max(1, n_paths // options.min_paths_per_component)
+        gmm = replace(gmm, max_components=min(gmm.max_components, cap))
     rng = np.random.default_rng(options.seed)
-    fit = fit_components(waypoints, options.gmm, rng)
+    fit = fit_components(waypoints, gmm, rng)
     t0 = time.perf_counter()
     graph = build_graph(fit.labels, offsets, fit.components.n_components,
                         options.min_transitions)
@@ -234,21 +254,25 @@ def build_roadmap(waypoints: NDArray[np.float64], offsets: NDArray[np.int64], *,
         n_paths=int(len(offsets) - 1), n_waypoints=int(len(waypoints)),
         dataset_seed=int(dataset_seed), fit_seed=int(options.seed),
         min_transitions=int(options.min_transitions),
-        max_components=int(options.gmm.max_components), n_fit_points=fit.n_fit_points,
+        max_components=int(gmm.max_components), n_fit_points=fit.n_fit_points,
         converged=fit.converged, n_iter=fit.n_iter, build_seconds=split,
-        dataset=dict(dataset_options or {}), gmm=asdict(options.gmm),
+        dataset=dict(dataset_options or {}),
+        gmm={**asdict(gmm), "requested_max_components": options.gmm.max_components,
+             "min_paths_per_component": options.min_paths_per_component},
         versions={"sklearn": sklearn.__version__, "numpy": np.__version__,
                   "folifarm": __version__},
-        peak_memory_mb=_peak_memory_mb(),
+        peak_memory_mb=_peak_memory_mb(), peak_worker_memory_mb=_peak_memory_mb(children=True),
         created=time.strftime("%Y-%m-%dT%H:%M:%S%z"))
     return RoadmapBuild(Roadmap(fit.components, graph, fit.labels, offsets, meta), fit)
 
 
-def _peak_memory_mb() -> float:
-    """Peak resident memory of this process (MB), 0 where unknown."""
+def _peak_memory_mb(children: bool = False) -> float:
+    """Peak resident memory (MB) of this process or of its largest finished child process,
+    0 where unknown."""
     try:
         import resource
 
-        return float(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss) / 1024.0
+        who = resource.RUSAGE_CHILDREN if children else resource.RUSAGE_SELF
+        return float(resource.getrusage(who).ru_maxrss) / 1024.0
     except (ImportError, OSError):  # pragma: no cover - non-POSIX
         return 0.0

@@ -18,6 +18,7 @@ expectation of the log weight plus the Wishart correction scikit-learn adds
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -175,6 +176,7 @@ def _ensure_positive_definite(c: GaussianComponents, floor: float) -> GaussianCo
 def fit_components(X: NDArray[np.float64], options: GmmOptions, rng: np.random.Generator
                    ) -> GmmFit:
     """Fit the Dirichlet-process GMM on a subsample of ``X`` [n, d] and label every row."""
+    from sklearn.exceptions import ConvergenceWarning
     from sklearn.mixture import BayesianGaussianMixture
 
     X = np.asarray(X, dtype=float)
@@ -188,11 +190,7 @@ def fit_components(X: NDArray[np.float64], options: GmmOptions, rng: np.random.G
         tol=options.tol, reg_covar=options.reg_covar, n_init=options.n_init,
         init_params="k-means++", random_state=int(rng.integers(2**31 - 1)))
     t0 = time.perf_counter()
-    import warnings
-
-    from sklearn.exceptions import ConvergenceWarning
-
-    with warnings.catch_warnings():
+    with warnings.catch_warnings():  # not converging within max_iter is expected and recorded
         warnings.simplefilter("ignore", ConvergenceWarning)
         est.fit(X[fit_idx])
     t1 = time.perf_counter()

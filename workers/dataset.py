@@ -268,7 +268,10 @@ def generate_dataset(options: DatasetOptions, parts_dir: Path,
     """
     options.validate()
     parts_dir = Path(parts_dir)
-    parts_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        parts_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise DatasetError(f"cannot create the parts folder {parts_dir}: {exc}") from exc
     fp = options.fingerprint()
     n_chunks = -(-options.n_paths // options.chunk_size)
     jobs, done = [], 0

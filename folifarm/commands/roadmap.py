@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import resource
 import shutil
 import sys
 import time
@@ -50,6 +49,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument("--max-iter", type=int, default=100, help="variational EM iterations")
     b.add_argument("--min-transitions", type=int, default=1,
                    help="paths needed to keep an edge (default 1)")
+    b.add_argument("--min-paths-per-component", type=int, default=10,
+                   help="cap the mixture at paths/this components (default 10; 0: no cap)")
     b.add_argument("--spacing", type=float, default=0.1,
                    help="largest gap between stored waypoints, rad (default 0.1)")
     b.add_argument("--parts-dir", type=Path, default=None,
@@ -82,11 +83,13 @@ def _build(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(f"dataset: {dataset.n_paths} paths, {dataset.n_waypoints} waypoints "
               f"({dataset.n_replanned} needed RRT-Connect) in {dataset.seconds:.1f} s; "
-              f"fitting the DPGMM (<= {args.max_components} components)...", file=sys.stderr)
+              f"fitting the DPGMM (<= {args.max_components} components, at least "
+              f"{args.min_paths_per_component} paths each)...", file=sys.stderr)
     t0 = time.perf_counter()
     opts = RoadmapOptions(GmmOptions(max_components=args.max_components,
                                      subsample=args.subsample, max_iter=args.max_iter),
-                          min_transitions=args.min_transitions, seed=args.seed)
+                          min_transitions=args.min_transitions, seed=args.seed,
+                          min_paths_per_component=args.min_paths_per_component)
     built = build_roadmap(dataset.waypoints, dataset.offsets, robot=robot.name,
                           joint_names=robot.joint_names, lower=robot.lower, upper=robot.upper,
                           options=opts, dataset_seed=dataset.seed,
@@ -95,12 +98,12 @@ def _build(args: argparse.Namespace) -> int:
     if not args.keep_parts:
         shutil.rmtree(parts, ignore_errors=True)
     info = built.roadmap.info(size)
-    child_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
     split = ", ".join(f"{k} {v:.1f} s" for k, v in info["build_time_split"].items())
     print(f"wrote {out} ({size / 1e6:.2f} MB): {info['n_components']} components, "
           f"{info['n_edges']} edges, largest connected {info['largest_connected_fraction']:.3f};"
-          f" {split}; peak memory {info['peak_memory_mb']:.0f} MB (workers {child_mb:.0f} MB);"
-          f" fit {time.perf_counter() - t0:.1f} s")
+          f" {split}; peak memory {info['peak_memory_mb']:.0f} MB"
+          f" (workers {info['peak_worker_memory_mb']:.0f} MB); fit + edges + save"
+          f" {time.perf_counter() - t0:.1f} s")
     return 0
 
 

@@ -16,7 +16,10 @@ def test_build_small_roadmap_then_info(tmp_path, capsys) -> None:
     assert rc == 0
     assert out.is_file() and not (tmp_path / "rm.npz.parts").exists()
     rm = Roadmap.load(out)
-    assert rm.metadata.n_paths == 30 and 1 <= rm.n_components <= 8
+    assert rm.metadata.n_paths == 30
+    # 30 paths allow at most 3 components (10 paths each): no needle-thin per-path Gaussians
+    assert rm.metadata.max_components == 3 and rm.metadata.gmm["requested_max_components"] == 8
+    assert 1 <= rm.n_components <= 3 and rm.graph.largest_connected_fraction() == 1.0
     capsys.readouterr()
     assert main(["roadmap", "info", str(out), "--json"]) == 0
     info = json.loads(capsys.readouterr().out)
@@ -34,3 +37,6 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys) -> None:
     assert main(["roadmap", "build", "--paths", "1", "--out", str(tmp_path / "x.npz")]) == 2
     assert main(["roadmap", "build", "--paths", "10", "--workers", "0",
                  "--out", str(tmp_path / "x.npz")]) == 2
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert main(["roadmap", "build", "--paths", "10", "--out", str(blocker / "x.npz")]) == 2
