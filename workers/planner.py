@@ -31,11 +31,11 @@ from numpy.typing import ArrayLike, NDArray
 
 from folifarm.shared.collision import ObjectState
 from folifarm.shared.constraint import ManifoldConstraint
+from folifarm.shared.motion_result import MotionResult, MotionStatus, path_length
 from folifarm.shared.robot import Robot
 from folifarm.shared.scene import Scene
 from folifarm.shared.tags import SampleTag
 from folifarm.workers.constraints import ProjectionOptions
-from folifarm.workers.result import MotionResult, MotionStatus, path_length
 from folifarm.workers.sampler import BiasedSampler, Gaussian
 from folifarm.workers.tree import Tree
 from folifarm.workers.world import DEFAULT_RESOLUTION, NO_OBJECT, PlanningWorld

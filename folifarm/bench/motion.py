@@ -32,11 +32,11 @@ from tqdm import tqdm
 from folifarm.bench.motion_tasks import FAMILIES, MotionTask, build_tasks, world_for
 from folifarm.bench.ompl_peer import OmplPlanner, seed_ompl
 from folifarm.shared.collision import CollisionWorld
+from folifarm.shared.motion_result import path_length
 from folifarm.shared.problem import Problem
 from folifarm.shared.robot import load_panda
 from folifarm.shared.tags import SampleTag
 from folifarm.workers.planner import MotionPlanner, PlannerOptions
-from folifarm.workers.result import path_length
 from folifarm.workers.sampler import Gaussian
 
 PLANNERS = ("folifarm", "folifarm-biased", "ompl-rrtconnect-projected")

@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 from folifarm.shared.collision import CollisionWorld, ObjectState
+from folifarm.shared.motion_result import MotionStatus
 from folifarm.shared.scene import scene_from_dict
 from folifarm.shared.tags import SampleTag
 from folifarm.workers.planner import MotionPlanner, PlannerOptions
-from folifarm.workers.result import MotionStatus
 
 from .conftest import CUP, TABLE, placement
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from folifarm.shared import codec
+from folifarm.shared.motion_result import MotionResult, MotionStatus, path_length
 from folifarm.shared.tags import SampleTag
-from folifarm.workers.result import MotionResult, MotionStatus, path_length
 
 
 def test_result_round_trips_through_msgpack():

@@ -1,4 +1,5 @@
-"""Typed result of one motion-planning call (SPEC §4, issue 3).
+"""Typed result of one motion-planning call (SPEC §4), shared by workers (who produce it)
+and the coordinator (who consumes it).
 
 Everything a worker sends back is in plain numpy arrays so that the result is ready for
 msgpack (:mod:`folifarm.shared.codec`): the path ``[n, dof]`` (rad), and **all** sampled

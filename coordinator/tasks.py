@@ -1,0 +1,115 @@
+"""Tasks, task sequences and the task-planner interface (paper Sec. IV-A, SPEC §5–6).
+
+A task is one motion inside one manifold, between two *ends*: the problem's start or goal
+configuration, or one side of an intersection (its placement-side configuration — the
+pre-grasp — in the placement manifold, its grasp-side configuration in the grasp manifold).
+Consecutive tasks of a sequence are joined by an intersection's approach motion, traversed
+placement → grasp or grasp → placement.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from folifarm.shared.errors import FolifarmError
+from folifarm.shared.problem import ManifoldRef, Problem
+
+
+class EndKind(StrEnum):
+    START = "start"
+    GOAL = "goal"
+    INTERSECTION = "intersection"
+
+
+@dataclass(frozen=True, order=True)
+class End:
+    """One end of a task. For ``INTERSECTION``, ``index`` is into ``Problem.intersections``
+    and the configuration is that intersection's end in the task's manifold."""
+
+    kind: EndKind
+    index: int = -1
+
+    @staticmethod
+    def start() -> End:
+        return End(EndKind.START)
+
+    @staticmethod
+    def goal() -> End:
+        return End(EndKind.GOAL)
+
+    @staticmethod
+    def intersection(index: int) -> End:
+        return End(EndKind.INTERSECTION, int(index))
+
+    def configuration(self, problem: Problem, manifold: ManifoldRef) -> NDArray[np.float64]:
+        if self.kind is EndKind.START:
+            return problem.start.q
+        if self.kind is EndKind.GOAL:
+            return problem.goal.q
+        return problem.intersections[self.index].end_in(manifold)
+
+
+@dataclass(frozen=True)
+class Task:
+    """Plan inside ``manifold`` from ``start`` to ``goal``.
+
+    ``components``: the RepMap distributions of the task's section (empty for the baseline
+    planners); ``handle``: the planner's own reference (an edge index) for :meth:`update`.
+    """
+
+    manifold: ManifoldRef
+    start: End
+    goal: End
+    components: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64),
+                                          repr=False, compare=False)
+    handle: int = -1
+
+    @property
+    def key(self) -> tuple[ManifoldRef, End, End]:
+        """Cache key: the manifold and the two ends (the intersection pair)."""
+        return (self.manifold, self.start, self.goal)
+
+
+@dataclass(frozen=True)
+class TaskSequence:
+    """Tasks in execution order; the tasks meet at intersections (or start/goal)."""
+
+    tasks: tuple[Task, ...]
+
+    def __len__(self) -> int:
+        return len(self.tasks)
+
+
+@dataclass(frozen=True)
+class TaskFeedback:
+    """What the motion planner reported for a task: success, its path if solved
+    (``[n, dof]``, rad), and every tagged sample (``[m, dof]`` and ``[m]`` uint8)."""
+
+    solved: bool
+    samples: NDArray[np.float64] = field(repr=False)
+    tags: NDArray[np.uint8] = field(repr=False)
+    path: NDArray[np.float64] | None = field(default=None, repr=False)
+
+
+class NoTaskSequenceError(FolifarmError):
+    """The task planner has no sequence from start to goal (this round)."""
+
+
+class TaskPlanner(Protocol):
+    """The interface of every task planner (``mtg``, ``mdp``, ``mtg-repmap``,
+    ``mdp-repmap``)."""
+
+    name: str
+
+    def plan(self) -> TaskSequence:
+        """The best task sequence from start to goal; raises :class:`NoTaskSequenceError`."""
+        ...
+
+    def update(self, task: Task, feedback: TaskFeedback) -> None:
+        """Take a motion planner's feedback on ``task`` into account."""
+        ...
