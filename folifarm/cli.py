@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from folifarm import __version__
 from folifarm.shared.errors import FolifarmError
 
-COMMAND_MODULES = ("problems", "bench", "roadmap")
+COMMAND_MODULES = ("problems", "solve", "bench", "roadmap")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,109 @@
+"""The FoliatedRepMap as one sparse graph for the task planners (paper Sec. IV-C).
+
+Edges: every manifold's copy of the roadmap's intra-manifold edges, and one inter-manifold
+edge per distinct node pair joined by intersections (SPEC §3.5). The CSR structure is built
+once; each replanning round only rewrites its ``data`` array (weights or probabilities), so
+a round costs one vectorised score computation and one graph search.
+
+A node path is turned into a :class:`TaskSequence` by splitting it at inter-manifold edges
+(SPEC §5 "Task sequence"): each section is one task in its manifold, between the
+intersections on its borders, with the section's components as its distribution list.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.sparse import csr_matrix
+
+from folifarm.coordinator.foliated_repmap import FoliatedRepMap
+from folifarm.coordinator.tasks import End, NoTaskSequenceError, Task, TaskSequence
+from folifarm.shared.problem import ManifoldRef
+
+
+class RepMapGraph:
+    """Directed CSR view (both directions of every undirected edge) of a FoliatedRepMap."""
+
+    def __init__(self, repmap: FoliatedRepMap) -> None:
+        self.repmap = repmap
+        K = repmap.n_components
+        base = np.asarray(repmap.roadmap.graph.edges, dtype=np.int64).reshape(-1, 2)
+        offsets = np.concatenate([repmap.node_offsets[f] + t * K
+                                  for f, n in enumerate(repmap.n_coparams)
+                                  for t in [np.arange(n)]]) if repmap.n_manifolds else \
+            np.zeros(0, np.int64)
+        intra = (offsets[:, None, None] + base[None, :, :]).reshape(-1, 2)
+        inter_all = np.sort(np.asarray(repmap.inter_edges, dtype=np.int64).reshape(-1, 2),
+                            axis=1)
+        inter, first, inverse = np.unique(inter_all, axis=0, return_index=True,
+                                          return_inverse=True)
+        #: intersections of each distinct inter-manifold node pair
+        self.pair_intersections: list[NDArray[np.int64]] = [
+            np.flatnonzero(inverse.reshape(-1) == k) for k in range(len(inter))]
+        self.n_intra = len(intra)
+        #: undirected edges: intra first, then inter, ``[E, 2]``
+        self.edges = np.concatenate([intra, inter]) if len(inter) else intra
+        self.is_inter = np.zeros(len(self.edges), dtype=bool)
+        self.is_inter[self.n_intra:] = True
+        rows = np.concatenate([self.edges[:, 0], self.edges[:, 1]])
+        cols = np.concatenate([self.edges[:, 1], self.edges[:, 0]])
+        order = np.lexsort((cols, rows))
+        #: directed entry k of the CSR is undirected edge ``entry_edge[k]``
+        self.entry_edge = np.concatenate([np.arange(len(self.edges))] * 2)[order]
+        self.indices = cols[order].astype(np.int32)
+        self.rows = rows[order]
+        self.indptr = np.searchsorted(self.rows, np.arange(repmap.n_nodes + 1)).astype(np.int32)
+        # inter edge lookup: (min node, max node) -> distinct pair index
+        self._pair_index = {(int(a), int(b)): k for k, (a, b) in enumerate(inter)}
+        self._rotation = np.zeros(len(inter), dtype=np.int64)
+        del first
+
+    @property
+    def n_nodes(self) -> int:
+        return self.repmap.n_nodes
+
+    def matrix(self, edge_values: NDArray[np.float64]) -> csr_matrix:
+        """CSR matrix whose entry for every directed edge is its undirected edge's value."""
+        return csr_matrix((edge_values[self.entry_edge], self.indices, self.indptr),
+                          shape=(self.n_nodes, self.n_nodes))
+
+    def manifold_of(self, node: int) -> ManifoldRef:
+        f, t, _ = self.repmap.node_parts(np.array([node]))
+        return ManifoldRef(int(f[0]), int(t[0]))
+
+    def pair_of(self, a: int, b: int) -> int:
+        return self._pair_index[(min(a, b), max(a, b))]
+
+    def intersection_for(self, a: int, b: int) -> int:
+        """The intersection used to cross between nodes ``a`` and ``b`` this round."""
+        k = self.pair_of(a, b)
+        its = self.pair_intersections[k]
+        return int(its[self._rotation[k] % len(its)])
+
+    def rotate(self, intersection: int) -> None:
+        """Use the next intersection of the same node pair after a failure at this one."""
+        a, b = sorted(int(x) for x in self.repmap.inter_edges[intersection])
+        self._rotation[self.pair_of(a, b)] += 1
+
+    def sequence(self, node_path: list[int]) -> TaskSequence:
+        """Split a node path (start node … goal node) into tasks at inter-manifold edges."""
+        if not node_path:
+            raise NoTaskSequenceError("empty node path")
+        parts = self.repmap.node_parts(np.asarray(node_path, dtype=np.int64))
+        manifolds = [ManifoldRef(int(f), int(t)) for f, t in zip(parts[0], parts[1],
+                                                                  strict=True)]
+        comps = parts[2]
+        tasks: list[Task] = []
+        start_end = End.start()
+        section = [0]
+        for k in range(1, len(node_path)):
+            if manifolds[k] == manifolds[k - 1]:
+                section.append(k)
+                continue
+            it = self.intersection_for(node_path[k - 1], node_path[k])
+            tasks.append(Task(manifolds[k - 1], start_end, End.intersection(it),
+                              np.unique(comps[section])))
+            start_end = End.intersection(it)
+            section = [k]
+        tasks.append(Task(manifolds[-1], start_end, End.goal(), np.unique(comps[section])))
+        return TaskSequence(tuple(tasks))

@@ -1,0 +1,92 @@
+"""``folifarm solve PROBLEM``: plan a foliated problem end to end."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from folifarm.coordinator.construction import load_problem
+from folifarm.coordinator.loop import LoopOptions, LoopProgress, solve_problem
+from folifarm.coordinator.planners import DEFAULT_PLANNER, PLANNER_NAMES, make_task_planner
+from folifarm.shared.errors import FolifarmError
+
+
+def _progress(p: LoopProgress) -> None:
+    print(f"loop {p.loop:3d}: {p.n_tasks} tasks, {p.n_new} planned, {p.n_failed} failed, "
+          f"task planner {p.task_planner_seconds * 1e3:.1f} ms, "
+          f"motion {p.motion_seconds:.2f} s total", file=sys.stderr, flush=True)
+
+
+def _solve(args: argparse.Namespace) -> int:
+    if args.max_loops < 1:
+        raise FolifarmError("--max-loops must be at least 1")
+    if not args.time_limit > 0:
+        raise FolifarmError("--time-limit must be positive")
+    problem = load_problem(args.problem, seed=args.problem_seed, progress=not args.json)
+    roadmap = None
+    if args.roadmap is not None:
+        from folifarm.coordinator.roadmap import Roadmap
+
+        roadmap = Roadmap.load(args.roadmap)
+    planner = make_task_planner(args.planner, problem, roadmap,
+                                informed_init=not args.no_informed_init, seed=args.seed)
+    options = LoopOptions(max_loops=args.max_loops, time_limit=args.time_limit, seed=args.seed)
+    if args.local:
+        from folifarm.local_backend import LocalBackend
+
+        backend = LocalBackend()
+        try:
+            result = solve_problem(problem, planner, backend, options, _progress)
+        finally:
+            backend.close()
+    else:
+        try:
+            from folifarm.farm import solve_embedded
+        except ImportError:
+            raise FolifarmError("the embedded worker farm is not available in this build; "
+                                "use --local") from None
+        result = solve_embedded(problem, planner, options, args, _progress)
+    if args.out is not None:
+        Path(args.out).write_text(json.dumps(result.to_json_dict()))
+    summary = result.summary()
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        verdict = "solved" if result.success else f"not solved ({result.status.value})"
+        print(f"{problem.name} with {args.planner}: {verdict} after {result.loops} loops in "
+              f"{result.wall_seconds:.2f} s (task planner {result.task_planner_seconds:.2f} s, "
+              f"motion {result.motion_planner_seconds:.2f} s), path length "
+              f"{result.path_length:.2f} rad, {len(result.steps)} steps"
+              + (f"; plan written to {args.out}" if args.out else ""))
+    return 0 if result.success else 1
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "solve", help="plan a problem end to end (task planner + motion planner)",
+        description="Plan a foliated problem: the task planner proposes task sequences, the "
+        "motion planner plans each task (2 s each by default) and reports tagged samples, "
+        "which update the task planner (SPEC §6). Exit code 0 when solved, 1 when not, 2 on "
+        "bad input.")
+    p.add_argument("problem", metavar="PROBLEM", help="a shipped problem name or a problem file")
+    p.add_argument("--planner", choices=PLANNER_NAMES, default=DEFAULT_PLANNER,
+                   help=f"task planner (default {DEFAULT_PLANNER})")
+    p.add_argument("--local", action="store_true",
+                   help="plan in this process instead of on an embedded worker farm")
+    p.add_argument("--seed", type=int, default=0, help="seed of the planners (default 0)")
+    p.add_argument("--problem-seed", type=int, default=0,
+                   help="seed of the problem construction (default 0)")
+    p.add_argument("--max-loops", type=int, default=100, help="task-planner rounds (default 100)")
+    p.add_argument("--time-limit", type=float, default=2.0, metavar="SECONDS",
+                   help="motion-planning budget per task (default 2.0)")
+    p.add_argument("--roadmap", type=Path, default=None,
+                   help="roadmap file for the RepMap planners (default: the shipped one)")
+    p.add_argument("--no-informed-init", action="store_true",
+                   help="start the RepMap counts at zero instead of seeding them from the scene")
+    p.add_argument("--out", metavar="PLAN.json", default=None,
+                   help="write the plan (docs/plan-format.md) here")
+    p.add_argument("--json", action="store_true",
+                   help="print the result summary as JSON on the last line")
+    p.set_defaults(func=_solve)
