@@ -1,0 +1,126 @@
+"""``folifarm solve`` end to end (--local), with the plan checked independently."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from folifarm.cli import main
+from folifarm.coordinator.construction import load_problem
+from folifarm.coordinator.planners import PLANNER_NAMES
+from folifarm.shared.collision import CollisionWorld, ObjectState
+from folifarm.shared.constraint import ManifoldConstraint
+from folifarm.shared.problem import Problem
+from folifarm.shared.robot import load_panda
+from folifarm.shared.transforms import inverse
+
+
+def check_plan(plan: dict, problem: Problem) -> None:
+    """Every waypoint collision-free and on its task's manifold; steps meet end to end."""
+    robot = load_panda()
+    assert plan["robot"] == "panda" and plan["joint_names"] == robot.joint_names
+    assert plan["tool_frame"] == "panda_hand_tcp"
+    steps = plan["tasks"]
+    assert steps and plan["n_tasks"] == len(steps)
+    np.testing.assert_allclose(steps[0]["path"][0], problem.start.q, atol=1e-9)
+    np.testing.assert_allclose(steps[-1]["path"][-1], problem.goal.q, atol=1e-9)
+    fols = {f.name: f for f in problem.foliations}
+    for a, b in zip(steps, steps[1:], strict=False):
+        np.testing.assert_allclose(a["path"][-1], b["path"][0], atol=1e-9)
+    for step in steps:
+        path = np.asarray(step["path"])
+        assert path.shape[1] == 7 and np.all(np.isfinite(path))
+        if step["kind"] == "placement":
+            world = CollisionWorld(robot, problem.scene,
+                                   ObjectState.standing(np.asarray(step["X_WorldObject"])))
+            assert all(world.is_free(q) for q in path)
+        elif step["kind"] == "grasp":
+            fol = fols[step["foliation"]]
+            X_ObjectHand = np.asarray(step["X_ObjectHand"])
+            c = fol.constraint
+            ignore = (c.slide_obstacle,) if c.slide_obstacle else ()
+            world = CollisionWorld(robot, problem.scene,
+                                   ObjectState.held(inverse(X_ObjectHand), ignore))
+            cons = ManifoldConstraint.for_grasp(X_ObjectHand, step["tilt_tolerance_rad"],
+                                                c.slide_height, c.height_tolerance)
+            assert step["tilt_tolerance_rad"] == c.tilt_tolerance
+            for q in path:
+                assert world.is_free(q)
+                assert cons.satisfied_at(robot.fk(q), slack=1e-6)
+        else:
+            X = np.asarray(step["X_WorldObject"])
+            free = CollisionWorld(robot, problem.scene, ObjectState.standing(X))
+            contact = CollisionWorld(robot, problem.scene,
+                                     ObjectState.standing(X, allow_hand_contact=True))
+            # the grasp end is the one where the tool is at X_WorldObject @ X_ObjectHand
+            X_target = X @ np.asarray(step["X_ObjectHand"])
+            d = [np.linalg.norm(robot.fk(q)[:3, 3] - X_target[:3, 3]) for q in path[[0, -1]]]
+            grasp_end = 0 if d[0] < d[1] else len(path) - 1
+            assert min(d) < 2e-3
+            for k, q in enumerate(path):
+                assert (contact if k == grasp_end else free).is_free(q)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("planner", PLANNER_NAMES)
+def test_solve_simple_local(planner: str, tmp_path: Path, capsys, built_problems) -> None:
+    problem = built_problems("simple")
+    out = tmp_path / "plan.json"
+    rc = main(["solve", "simple", "--local", "--seed", "1", "--json", "--planner", planner,
+               "--out", str(out)])
+    captured = capsys.readouterr()
+    summary = json.loads(captured.out.strip().splitlines()[-1])
+    assert rc == 0, captured.err
+    assert summary["success"] is True and summary["loops"] >= 1
+    assert set(summary) >= {"success", "loops", "wall_seconds", "task_planner_seconds",
+                            "motion_planner_seconds", "path_length", "n_tasks"}
+    assert "loop   1:" in captured.err  # a progress line per loop
+    plan = json.loads(out.read_text())
+    assert plan["planner"] == planner and plan["problem"] == "simple"
+    check_plan(plan, problem)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["sequential", "crossing"])
+def test_mtg_repmap_solves_four_of_five_seeds(name: str, tmp_path: Path, capsys,
+                                              built_problems) -> None:
+    problem = built_problems(name)
+    solved = 0
+    for seed in range(1, 6):
+        out = tmp_path / f"plan{seed}.json"
+        rc = main(["solve", name, "--local", "--seed", str(seed), "--json", "--out", str(out),
+                   "--max-loops", "30"])
+        capsys.readouterr()
+        if rc == 0:
+            solved += 1
+            check_plan(json.loads(out.read_text()), problem)
+    assert solved >= 4
+
+
+def test_bad_solve_input(capsys) -> None:
+    assert main(["solve", "simple", "--local", "--max-loops", "0"]) == 2
+    assert "--max-loops" in capsys.readouterr().err
+    assert main(["solve", "nowhere", "--local"]) == 2
+    assert "unknown problem" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["solve", "simple", "--planner", "astar"])
+    assert "invalid choice" in capsys.readouterr().err
+
+
+def test_plan_result_is_typed_on_failure(built_problems) -> None:
+    """A problem that cannot be solved in one loop returns a typed status, not an error."""
+    from folifarm.coordinator.loop import LoopOptions, solve_problem
+    from folifarm.coordinator.plan_result import PlanStatus
+    from folifarm.coordinator.planners import make_task_planner
+    from folifarm.local_backend import LocalBackend
+
+    problem = load_problem("simple")
+    planner = make_task_planner("mtg-repmap", problem, informed_init=False)
+    result = solve_problem(problem, planner, LocalBackend(),
+                           LoopOptions(max_loops=1, time_limit=0.001))
+    assert result.status in (PlanStatus.MAX_LOOPS, PlanStatus.SOLVED)
+    if result.status is PlanStatus.MAX_LOOPS:
+        assert not result.success and result.steps == () and result.loops == 1

@@ -1,0 +1,183 @@
+"""RepMap task planners on a hand-made roadmap and problem: sequences, feedback, informed
+initialisation (SPEC §5, §7)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from folifarm.coordinator.foliated_repmap import FoliatedRepMap
+from folifarm.coordinator.informed_init import InformedInitOptions, informed_init
+from folifarm.coordinator.planner_repmap import MDPRepMapPlanner, MTGRepMapPlanner
+from folifarm.coordinator.roadmap import Roadmap, RoadmapMetadata
+from folifarm.coordinator.roadmap_gmm import GaussianComponents, precision_cholesky_of
+from folifarm.coordinator.roadmap_graph import ComponentGraph
+from folifarm.coordinator.tasks import End, EndKind, TaskFeedback
+from folifarm.shared.problem import (
+    Endpoint,
+    Foliation,
+    FoliationKind,
+    GraspConstraintSpec,
+    Intersection,
+    ManifoldRef,
+    Problem,
+)
+from folifarm.shared.robot import home_configuration, load_panda
+from folifarm.shared.scene import scene_from_dict
+from folifarm.shared.similarity import similarity_matrix
+from folifarm.shared.tags import SampleTag
+from folifarm.shared.transforms import make_pose
+
+# six components on a line in joint 1 (rad), chained 0-1-2-3-4-5, plus a shortcut 0-5
+MEANS = np.stack([home_configuration() + np.eye(7)[0] * (0.4 * k - 1.0) for k in range(6)])
+EDGES = np.array([[0, 1], [1, 2], [2, 3], [3, 4], [4, 5]], dtype=np.int32)
+
+
+def tiny_roadmap(edges: np.ndarray = EDGES) -> Roadmap:
+    K, d = len(MEANS), 7
+    cov = np.stack([np.eye(d) * 0.01] * K)
+    P = precision_cholesky_of(cov)
+    comps = GaussianComponents(MEANS.copy(), cov, P, np.full(K, 1 / K),
+                               np.sum(np.log(np.diagonal(P, axis1=1, axis2=2)), axis=1),
+                               np.zeros(K))
+    graph = ComponentGraph(K, edges.astype(np.int32), np.ones(len(edges), np.int32))
+    robot = load_panda()
+    meta = RoadmapMetadata("panda", tuple(robot.joint_names), tuple(robot.lower),
+                           tuple(robot.upper), 1, K, 0, 0, 1, K, K, True, 1, {})
+    return Roadmap(comps, graph, np.arange(K), np.array([0, K]), meta)
+
+
+def grasp(yaw: float) -> np.ndarray:
+    return make_pose((0.0, 0.0, 0.05), np.array([[np.cos(yaw), -np.sin(yaw), 0],
+                                                  [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]]))
+
+
+def problem(scene_raw: dict | None = None) -> Problem:
+    """Start placement P0 → grasps G0 (similar to G1), G1, G2 (dissimilar) → goal P1.
+    Every grasp meets both placements at component 0 (start side) and 5 (goal side)."""
+    P = [np.stack([make_pose((0.5, -0.2, 0.0))]), np.stack([make_pose((0.5, 0.2, 0.0))])]
+    G = np.stack([grasp(0.0), grasp(0.1), grasp(3.0)])
+    fols = (Foliation("start", FoliationKind.PLACEMENT, P[0], similarity_matrix(P[0])),
+            Foliation("grasps", FoliationKind.GRASP, G, similarity_matrix(G),
+                      GraspConstraintSpec(0.1)),
+            Foliation("goal", FoliationKind.PLACEMENT, P[1], similarity_matrix(P[1])))
+    its = []
+    for g in range(3):
+        its.append(Intersection(ManifoldRef(0, 0), ManifoldRef(1, g), MEANS[[1, 1]]))
+        its.append(Intersection(ManifoldRef(2, 0), ManifoldRef(1, g), MEANS[[4, 4]]))
+    raw = scene_raw or {"obstacles": [], "supports": [],
+                        "object": {"radius": 0.035, "height": 0.1}}
+    return Problem("tiny", "panda", scene_from_dict(raw), fols, tuple(its),
+                   Endpoint(ManifoldRef(0, 0), MEANS[0]), Endpoint(ManifoldRef(2, 0), MEANS[5]),
+                   cache_key="tiny")
+
+
+def check_sequence(seq, prob: Problem) -> None:
+    assert seq.tasks[0].start == End.start() and seq.tasks[0].manifold == prob.start.manifold
+    assert seq.tasks[-1].goal == End.goal() and seq.tasks[-1].manifold == prob.goal.manifold
+    for a, b in zip(seq.tasks, seq.tasks[1:], strict=False):
+        assert a.goal == b.start and a.goal.kind is EndKind.INTERSECTION
+        it = prob.intersections[a.goal.index]
+        assert {a.manifold, b.manifold} == {it.placement, it.grasp}
+
+
+@pytest.mark.parametrize("cls", [MTGRepMapPlanner, MDPRepMapPlanner])
+def test_sequence_crosses_start_grasp_goal(cls) -> None:
+    prob = problem()
+    planner = cls(FoliatedRepMap(prob, tiny_roadmap()))
+    seq = planner.plan()
+    check_sequence(seq, prob)
+    assert [t.manifold.foliation for t in seq.tasks] == [0, 1, 2]
+    # the start task moves from component 0 to the intersection's component 1
+    np.testing.assert_array_equal(seq.tasks[0].components, [0, 1])
+    np.testing.assert_array_equal(seq.tasks[1].components, [1, 2, 3, 4])
+    np.testing.assert_array_equal(seq.tasks[2].components, [4, 5])
+
+
+def test_dijkstra_prefers_the_shortcut_edge() -> None:
+    prob = problem()
+    rm = tiny_roadmap(np.vstack([EDGES, [[1, 4]]]))
+    seq = MTGRepMapPlanner(FoliatedRepMap(prob, rm)).plan()
+    np.testing.assert_array_equal(seq.tasks[1].components, [1, 4])
+
+
+def _fail(planner, seq, tag: SampleTag, n: int = 50) -> None:
+    """Report a failure of the sequence's grasp task, moved to grasp 0."""
+    from dataclasses import replace
+
+    task = replace(seq.tasks[1], manifold=ManifoldRef(1, 0))
+    q = np.repeat(MEANS[[2]], n, axis=0)
+    planner.observe(task, q, np.full(n, tag, np.uint8))
+    planner.update(task, TaskFeedback(False, q, np.full(n, tag, np.uint8)))
+
+
+def test_failure_moves_mtg_to_a_dissimilar_grasp() -> None:
+    prob = problem()
+    planner = MTGRepMapPlanner(FoliatedRepMap(prob, tiny_roadmap()))
+    seq = planner.plan()
+    g0 = 0
+    w_before = planner.edge_weights().copy()
+    _fail(planner, seq, SampleTag.OBJECT_COLLISION)
+    w_after = planner.edge_weights()
+    rm = planner.repmap
+    edge_of = {tuple(sorted(e)): k for k, e in enumerate(planner.graph.edges.tolist())}
+
+    def w(weights, g: int) -> float:
+        a, b = rm.node_id(1, g, 2), rm.node_id(1, g, 3)
+        return weights[edge_of[(int(a), int(b))]]
+
+    assert w(w_after, g0) > w(w_after, 1) > w(w_before, 1)
+    assert w(w_after, 2) == pytest.approx(w(w_before, 2))
+    seq2 = planner.plan()
+    assert seq2.tasks[1].manifold.coparam == 2  # the dissimilar grasp
+
+
+def test_failure_lowers_mdp_probabilities_of_similar_manifolds_only() -> None:
+    prob = problem()
+    planner = MDPRepMapPlanner(FoliatedRepMap(prob, tiny_roadmap()))
+    seq = planner.plan()
+    g0 = 0
+    p0 = planner.edge_probabilities().copy()
+    _fail(planner, seq, SampleTag.CONSTRAINT_VIOLATION)
+    p1 = planner.edge_probabilities()
+    rm = planner.repmap
+    edge_of = {tuple(sorted(e)): k for k, e in enumerate(planner.graph.edges.tolist())}
+
+    def p(probs, g: int) -> float:
+        return probs[edge_of[(int(rm.node_id(1, g, 2)), int(rm.node_id(1, g, 3)))]]
+
+    assert p(p1, g0) < p(p0, g0) == 0.5
+    assert p(p1, 1 - g0) < 0.5
+    assert p(p1, 2) == 0.5
+    assert planner.plan().tasks[1].manifold.coparam == 2
+
+
+def test_robot_collisions_are_shared_by_every_manifold() -> None:
+    prob = problem()
+    planner = MTGRepMapPlanner(FoliatedRepMap(prob, tiny_roadmap()))
+    seq = planner.plan()
+    task = seq.tasks[1]
+    planner.observe(task, MEANS[[3]], np.array([SampleTag.ROBOT_ENV_COLLISION], np.uint8))
+    assert planner.repmap.c_robot[3] == 1
+    assert all(c.sum() == 0 for c in planner.repmap.c_obj)
+
+
+def test_informed_init_penalises_a_component_inside_an_obstacle() -> None:
+    robot = load_panda()
+    # a box around the hand at component 2's mean
+    X = robot.fk(MEANS[2])
+    raw = {"obstacles": [{"name": "box", "box": [0.08, 0.08, 0.08], "xyz": X[:3, 3].tolist()}],
+           "supports": [], "object": {"radius": 0.035, "height": 0.1}}
+    prob = problem(raw)
+    repmap = FoliatedRepMap(prob, tiny_roadmap())
+    report = informed_init(repmap, InformedInitOptions(samples_per_component=6))
+    assert report.robot_hits > 0
+    assert repmap.c_robot[2] > 0
+    assert repmap.c_robot[0] == 0 and repmap.c_robot[5] == 0
+    planner = MTGRepMapPlanner(repmap)
+    w = planner.edge_weights()
+    rm = planner.repmap
+    edge_of = {tuple(sorted(e)): k for k, e in enumerate(planner.graph.edges.tolist())}
+    inside = w[edge_of[(int(rm.node_id(1, 0, 1)), int(rm.node_id(1, 0, 2)))]]
+    outside = w[edge_of[(int(rm.node_id(1, 0, 4)), int(rm.node_id(1, 0, 5)))]]
+    assert inside > outside
