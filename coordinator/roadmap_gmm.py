@@ -77,7 +77,10 @@ class GaussianComponents:
 
     def _whitened(self, Q: NDArray[np.float64]) -> NDArray[np.float64]:
         """``(q - μ_k) P_k`` for every q and k: ``[n, K, d]``."""
-        QP = np.einsum("ni,kij->nkj", Q, self.precision_cholesky, optimize=True)
+        K, d = self.n_components, self.dof
+        # one BLAS product [n, d] @ [d, K*d] instead of a K-fold einsum
+        P_all = np.ascontiguousarray(self.precision_cholesky.transpose(1, 0, 2)).reshape(d, K * d)
+        QP = (Q @ P_all).reshape(len(Q), K, d)
         MP = np.einsum("ki,kij->kj", self.means, self.precision_cholesky)
         return QP - MP[None]
 
@@ -88,7 +91,8 @@ class GaussianComponents:
         const = self.log_det + self.log_prior - 0.5 * self.dof * LOG_2PI
         for s in range(0, len(Q), batch):
             y = self._whitened(Q[s:s + batch])
-            out[s:s + batch] = const[None] - 0.5 * np.einsum("nkj,nkj->nk", y, y)
+            y *= y
+            out[s:s + batch] = const[None] - 0.5 * y.sum(axis=2)
         return out
 
     def lookup(self, Q: NDArray[np.float64], batch: int = 2048) -> NDArray[np.int64]:
