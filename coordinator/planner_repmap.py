@@ -56,6 +56,7 @@ class MDPRepMapOptions:
     sweeps: int = 100
     goal_reward: float = 100.0
     dead_end: float = -1.0
+    extra_rounds: int = 1  # more sweep rounds when the greedy policy loops
 
 
 class _RepMapPlanner:
@@ -145,7 +146,8 @@ class MDPRepMapPlanner(_RepMapPlanner):
         p[self.graph.is_inter] = 1.0
         return p
 
-    def _value_iteration(self, p_entry: NDArray[np.float64]) -> NDArray[np.float64]:
+    def _value_iteration(self, p_entry: NDArray[np.float64], force: bool = False
+                         ) -> NDArray[np.float64]:
         g, o = self.graph, self.options
         goal = self.repmap.goal_node
         has_out = np.diff(g.indptr) > 0
@@ -153,6 +155,8 @@ class MDPRepMapPlanner(_RepMapPlanner):
         V = self.values.copy()
         V[goal] = o.goal_reward
         hops = self.hops[self.repmap.start_node]
+        # warm-started from the previous values, but always enough sweeps for the reward to
+        # travel from the goal to the start
         min_sweeps = int(hops) + 1 if np.isfinite(hops) else 0
         for sweep in range(max(o.sweeps, min_sweeps)):
             q = p_entry * (1.0 + V[g.indices])
@@ -162,7 +166,7 @@ class MDPRepMapPlanner(_RepMapPlanner):
             new[goal] = o.goal_reward
             delta = float(np.abs(new - V).max())
             V = new
-            if delta < o.tolerance and sweep >= min_sweeps:
+            if delta < o.tolerance and sweep >= min_sweeps and not force:
                 break
         self.values = V
         return V
@@ -171,6 +175,16 @@ class MDPRepMapPlanner(_RepMapPlanner):
         g = self.graph
         p_entry = self.edge_probabilities()[g.entry_edge]
         V = self._value_iteration(p_entry)
+        for _ in range(self.options.extra_rounds):
+            try:
+                return g.sequence(self._greedy(p_entry, V))
+            except NoTaskSequenceError:
+                # not converged along the policy yet: sweep on, ignoring the tolerance
+                V = self._value_iteration(p_entry, force=True)
+        return g.sequence(self._greedy(p_entry, V))
+
+    def _greedy(self, p_entry: NDArray[np.float64], V: NDArray[np.float64]) -> list[int]:
+        g = self.graph
         hops = np.where(np.isfinite(self.hops), self.hops, 1e9)
         q = p_entry * (1.0 + V[g.indices]) - 1e-9 * hops[g.indices]
         start, goal = self.repmap.start_node, self.repmap.goal_node
@@ -186,4 +200,4 @@ class MDPRepMapPlanner(_RepMapPlanner):
                                           "the start; more sweeps may help)")
             seen.add(nxt)
             path.append(nxt)
-        return g.sequence(path)
+        return path
