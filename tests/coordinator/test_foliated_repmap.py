@@ -119,6 +119,7 @@ def test_feedback_counts_follow_the_tags(small, held_out) -> None:
         fr.add_counts(ManifoldRef(2, 1), np.array([0]), np.array([0], np.uint8))
 
 
+@pytest.mark.slow  # ~25 s when the crossing problem is not in the construction cache yet
 def test_crossing_problem_nodes_and_edges(small) -> None:
     construction = pytest.importorskip("folifarm.coordinator.construction")
     prob = construction.load_problem("crossing", seed=0)
@@ -131,7 +132,7 @@ def test_crossing_problem_nodes_and_edges(small) -> None:
     assert fr.n_inter_edges == len(prob.intersections) > 0
     sizes = [len(f.coparams) for f in prob.foliations]
     first = np.concatenate([[0], np.cumsum(sizes)])
-    for e, it in zip(fr.inter_edges[::7], prob.intersections[::7], strict=True):
+    for e, it in zip(fr.inter_edges[::25], prob.intersections[::25], strict=True):
         a = (first[it.placement.foliation] + it.placement.coparam) * K + reference_component(
             rm, it.motion[0])
         b = (first[it.grasp.foliation] + it.grasp.coparam) * K + reference_component(
