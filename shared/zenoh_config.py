@@ -1,0 +1,118 @@
+"""One helper building a :class:`zenoh.Config` from the shared command-line flags
+(``--connect``, ``--listen``, ``--mode``, ``--config FILE``, ``--prefix``).
+
+Defaults: multicast scouting **off** (endpoints are explicit), and — for sessions that need
+a router (``wait_for_router``) — ``connect/timeout_ms = -1`` so that a worker or client
+started before the coordinator blocks in ``open()`` until it appears, and reconnects by
+itself after a coordinator restart. A ``--config`` file is loaded first; the flags override
+its entries; multicast scouting stays as the file says when a file is given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import dataclass
+from enum import StrEnum
+from pathlib import Path
+
+from folifarm.shared.errors import FolifarmError
+from folifarm.shared.keys import DEFAULT_PREFIX
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+
+
+class ZenohMode(StrEnum):
+    PEER = "peer"
+    CLIENT = "client"
+    ROUTER = "router"
+
+
+@dataclass(frozen=True)
+class ZenohFlags:
+    """The shared Zenoh flags, picklable (worker processes rebuild their config from it).
+
+    ``lease_ms``: transport lease (a hung peer is dropped after it); ``None`` keeps Zenoh's
+    default (10 s).
+    """
+
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = ()
+    mode: ZenohMode | None = None
+    config_file: str | None = None
+    prefix: str = DEFAULT_PREFIX
+    lease_ms: int | None = None
+
+    def with_defaults(self, *, mode: ZenohMode | None = None, connect: tuple[str, ...] = (),
+                      listen: tuple[str, ...] = ()) -> ZenohFlags:
+        """These flags, with ``mode``/``connect``/``listen`` filled in where unset."""
+        return ZenohFlags(connect=self.connect or connect, listen=self.listen or listen,
+                          mode=self.mode or mode, config_file=self.config_file,
+                          prefix=self.prefix, lease_ms=self.lease_ms)
+
+
+def build_config(flags: ZenohFlags, *, wait_for_router: bool = False):  # -> zenoh.Config
+    """A :class:`zenoh.Config` for ``flags`` (see the module docstring)."""
+    import zenoh
+
+    if flags.config_file:
+        path = Path(flags.config_file)
+        if not path.is_file():
+            raise FolifarmError(f"zenoh config file {path} not found")
+        try:
+            config = zenoh.Config.from_file(str(path))
+        except Exception as exc:  # zenoh raises its own ZError
+            raise FolifarmError(f"zenoh config file {path}: {exc}") from exc
+    else:
+        config = zenoh.Config()
+        config.insert_json5("scouting/multicast/enabled", "false")
+    try:
+        if flags.mode is not None:
+            config.insert_json5("mode", json.dumps(flags.mode.value))
+        if flags.connect:
+            config.insert_json5("connect/endpoints", json.dumps(list(flags.connect)))
+        if flags.listen:
+            config.insert_json5("listen/endpoints", json.dumps(list(flags.listen)))
+        if wait_for_router:
+            config.insert_json5("connect/timeout_ms", "-1")
+        if flags.lease_ms is not None:
+            config.insert_json5("transport/link/tx/lease", str(int(flags.lease_ms)))
+            config.insert_json5("transport/link/tx/keep_alive", "4")
+    except Exception as exc:
+        raise FolifarmError(f"invalid zenoh setting: {exc}") from exc
+    return config
+
+
+def open_session(flags: ZenohFlags, *, wait_for_router: bool = False):  # -> zenoh.Session
+    """Open a Zenoh session for ``flags``; a failure becomes a :class:`FolifarmError`."""
+    import zenoh
+
+    config = build_config(flags, wait_for_router=wait_for_router)
+    try:
+        return zenoh.open(config)
+    except Exception as exc:
+        raise FolifarmError(f"cannot open zenoh session ({flags.mode or 'default mode'}, "
+                            f"connect={list(flags.connect)}, listen={list(flags.listen)}): "
+                            f"{exc}") from exc
+
+
+def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the shared Zenoh flags to a sub-command's parser."""
+    g = parser.add_argument_group("zenoh")
+    g.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                   help=f"endpoint to connect to, e.g. {DEFAULT_ENDPOINT} (repeatable)")
+    g.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
+                   help="endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)")
+    g.add_argument("--mode", choices=[m.value for m in ZenohMode], default=None,
+                   help="zenoh session mode (default depends on the command)")
+    g.add_argument("--config", dest="zenoh_config", metavar="FILE", default=None,
+                   help="zenoh json5 config file (flags override its entries)")
+    g.add_argument("--prefix", default=DEFAULT_PREFIX,
+                   help=f"key-expression prefix of the farm (default {DEFAULT_PREFIX})")
+
+
+def flags_from_args(args: argparse.Namespace) -> ZenohFlags:
+    """The :class:`ZenohFlags` of parsed arguments (see :func:`add_zenoh_arguments`)."""
+    return ZenohFlags(connect=tuple(args.connect), listen=tuple(args.listen),
+                      mode=None if args.mode is None else ZenohMode(args.mode),
+                      config_file=args.zenoh_config, prefix=args.prefix)

@@ -1,0 +1,395 @@
+"""Farm worker processes: pull jobs from the coordinator, plan them, stream feedback.
+
+A :class:`Worker` (one per process; :func:`start_workers` spawns them) opens its own Zenoh
+session (client of the coordinator's router by default, blocking until it appears —
+started before the coordinator, a worker waits; after a coordinator restart it reconnects
+by itself), declares a liveliness token ``<p>/alive/worker/<id>``, publishes a
+:class:`WorkerHeartbeat` every ``heartbeat_period`` and loops:
+
+1. ``get <p>/jobs/next`` with a :class:`JobRequest` (the coordinator holds the query up to
+   about a second when its queue is empty; a worker asks only when idle);
+2. fetch the job's problem once (``get <p>/problem/<key>``) and keep it;
+3. plan with a :class:`MotionPlanner` cached per (problem, manifold) — its planning world
+   is built once — re-seeded per job, in this process's main thread, while a streaming
+   thread publishes :class:`FeedbackBatch` es of the samples drawn so far every
+   ``feedback_period`` s (or ``feedback_samples`` samples) on ``<p>/jobs/feedback`` with
+   ``CongestionControl.BLOCK``;
+4. publish the last batch, then send the :class:`JobResultMessage` (``get
+   <p>/jobs/result``, answered by a :class:`ResultAck`).
+
+A :class:`CancelMessage` naming the current job sets the planner's cancel event (the
+planner checks it at every extension step). Malformed messages are logged and dropped.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import os
+import secrets
+import signal
+import socket
+import threading
+import time
+from collections import OrderedDict
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from folifarm.shared.errors import FolifarmError, MessageError
+from folifarm.shared.keys import Keys
+from folifarm.shared.messages import (
+    CancelMessage,
+    ErrorReply,
+    FeedbackBatch,
+    JobOffer,
+    JobRequest,
+    JobResultMessage,
+    ResultAck,
+    WorkerHeartbeat,
+    WorkerState,
+)
+from folifarm.shared.motion_job import MotionJob
+from folifarm.shared.motion_result import MotionResult, MotionStatus
+from folifarm.shared.problem import ManifoldRef, Problem
+from folifarm.shared.zenoh_config import DEFAULT_ENDPOINT, ZenohFlags, ZenohMode, open_session
+
+log = logging.getLogger("folifarm.worker")
+
+
+def default_worker_id() -> str:
+    """``<host>-<pid>-<4 hex>``, a valid key chunk."""
+    host = "".join(c if c.isalnum() or c in "-_." else "-" for c in socket.gethostname())
+    return f"{host or 'host'}-{os.getpid()}-{secrets.token_hex(2)}"
+
+
+@dataclass(frozen=True)
+class WorkerOptions:
+    """How a worker connects and behaves (picklable: passed to spawned processes).
+
+    ``flags``: Zenoh flags (mode defaults to client, connect to :data:`DEFAULT_ENDPOINT`).
+    ``poll_timeout``: seconds a job request waits for an answer. ``planner_cache``: planning
+    worlds kept (one per manifold). ``lease_ms``: transport lease of the worker's session,
+    so that a hung worker is dropped by the router within about that time.
+    """
+
+    flags: ZenohFlags = field(default_factory=ZenohFlags)
+    worker_id: str | None = None
+    heartbeat_period: float = 0.5
+    feedback_period: float = 0.2
+    feedback_samples: int = 5000
+    poll_timeout: float = 10.0
+    planner_cache: int = 64
+    lease_ms: int = 2000
+
+
+class Worker:
+    """One farm worker (see the module docstring). :meth:`run` blocks until ``stop``."""
+
+    def __init__(self, options: WorkerOptions) -> None:
+        self.options = options
+        self.worker_id = options.worker_id or default_worker_id()
+        self.keys = Keys(options.flags.prefix)
+        self.host = socket.gethostname()
+        self.jobs_done = 0
+        self._current: MotionJob | None = None
+        self._cancel = threading.Event()
+        self._lock = threading.Lock()
+        self._problems: dict[str, Problem] = {}
+        self._planners: OrderedDict[tuple[str, ManifoldRef], Any] = OrderedDict()
+        self._robot: Any = None
+        self._session: Any = None
+        self._publisher: Any = None
+
+    # -- lifecycle ------------------------------------------------------------------------
+    def run(self, stop: threading.Event) -> None:
+        flags = self.options.flags.with_defaults(mode=ZenohMode.CLIENT,
+                                                 connect=(DEFAULT_ENDPOINT,))
+        if flags.lease_ms is None:
+            flags = replace(flags, lease_ms=self.options.lease_ms)
+        import zenoh
+
+        session = open_session(flags, wait_for_router=True)
+        self._session = session
+        try:
+            token = session.liveliness().declare_token(self.keys.worker_alive(self.worker_id))
+            self._publisher = session.declare_publisher(
+                self.keys.feedback, congestion_control=zenoh.CongestionControl.BLOCK)
+            cancel_sub = session.declare_subscriber(self.keys.cancel, self._on_cancel)
+            beat = threading.Thread(target=self._heartbeats, args=(stop,), daemon=True,
+                                    name="heartbeat")
+            beat.start()
+            log.info("worker %s up (pid %d)", self.worker_id, os.getpid())
+            while not stop.is_set():
+                job = self._next_job(stop)
+                if job is not None:
+                    self._run_job(job, stop)
+            cancel_sub.undeclare()
+            token.undeclare()
+        finally:
+            session.close()
+
+    def _heartbeats(self, stop: threading.Event) -> None:
+        key = self.keys.heartbeat(self.worker_id)
+        ncpu = os.cpu_count() or 1
+        while not stop.is_set():
+            with self._lock:
+                cur = self._current
+            hb = WorkerHeartbeat(self.worker_id, self.host, os.getpid(),
+                                 os.getloadavg()[0] / ncpu, self.jobs_done,
+                                 WorkerState.BUSY if cur else WorkerState.IDLE,
+                                 cur.job_id if cur else "")
+            try:
+                self._session.put(key, hb.encode())
+            except Exception as exc:  # session closing
+                log.debug("heartbeat not sent: %s", exc)
+            stop.wait(self.options.heartbeat_period)
+
+    def _on_cancel(self, sample: Any) -> None:
+        try:
+            msg = CancelMessage.decode(sample.payload.to_bytes())
+        except MessageError as exc:
+            log.warning("malformed cancel message dropped: %s", exc)
+            return
+        with self._lock:
+            if self._current is not None and self._current.job_id in msg.job_ids:
+                self._cancel.set()
+
+    # -- jobs -----------------------------------------------------------------------------
+    def _next_job(self, stop: threading.Event) -> MotionJob | None:
+        payload = JobRequest(self.worker_id).encode()
+        got_answer = False
+        try:
+            replies = self._session.get(self.keys.job_next, payload=payload,
+                                        timeout=self.options.poll_timeout)
+            for reply in replies:
+                got_answer = True
+                if reply.ok is None:
+                    self._log_error("job request refused", reply.err.payload.to_bytes())
+                    continue
+                try:
+                    offer = JobOffer.decode(reply.ok.payload.to_bytes())
+                except MessageError as exc:
+                    log.warning("malformed job offer dropped: %s", exc)
+                    continue
+                if offer.job is not None:
+                    return offer.job
+        except Exception as exc:
+            log.debug("job request failed: %s", exc)
+        if not got_answer:  # no coordinator yet (or restarting): ask again shortly
+            stop.wait(0.2)
+        return None
+
+    def _log_error(self, what: str, payload: bytes) -> None:
+        try:
+            err = ErrorReply.decode(payload)
+            log.warning("%s: %s: %s", what, err.code.value, err.message)
+        except MessageError:
+            log.warning("%s (undecodable error reply)", what)
+
+    def _problem(self, key: str) -> Problem:
+        if key in self._problems:
+            return self._problems[key]
+        for reply in self._session.get(self.keys.problem(key), timeout=30.0):
+            if reply.ok is not None:
+                problem = Problem.from_bytes(reply.ok.payload.to_bytes())
+                self._problems[key] = problem
+                return problem
+            self._log_error(f"problem {key}", reply.err.payload.to_bytes())
+        raise FolifarmError(f"problem {key} is not available from the coordinator")
+
+    def _planner(self, problem_key: str, problem: Problem, job: MotionJob) -> Any:
+        from folifarm.shared.robot import load_panda
+        from folifarm.workers.planner import MotionPlanner, PlannerOptions
+
+        options = PlannerOptions(rho=job.rho, time_limit=job.time_limit, seed=job.seed)
+        ck = (problem_key, job.manifold)
+        planner = self._planners.get(ck)
+        if planner is None:
+            if self._robot is None:
+                self._robot = load_panda()
+            m = job.manifold
+            planner = MotionPlanner(self._robot, problem.scene, problem.object_state(m),
+                                    problem.constraint(m), options)
+            self._planners[ck] = planner
+            while len(self._planners) > self.options.planner_cache:
+                self._planners.popitem(last=False)
+        else:
+            self._planners.move_to_end(ck)
+            # the cached planning world is kept; the job's options and seed are applied
+            planner.options = options
+            planner.rng = np.random.default_rng(job.seed)
+        return planner
+
+    def _run_job(self, job: MotionJob, stop: threading.Event) -> None:
+        self._cancel.clear()
+        with self._lock:
+            self._current = job
+        streamer = _Streamer(self, job)
+        try:
+            try:
+                problem = self._problem(job.problem_key)
+                if job.manifold.foliation >= len(problem.foliations) or job.manifold.coparam \
+                        >= problem.foliations[job.manifold.foliation].n_manifolds:
+                    raise FolifarmError(f"manifold {job.manifold} not in the problem")
+                planner = self._planner(job.problem_key, problem, job)
+                cov = job.covariances()
+                cov = (cov + np.swapaxes(cov, 1, 2)) / 2.0  # exactly symmetric, as --local
+                gaussians = list(zip(job.means, cov, strict=True))
+                streamer.start(planner)
+                result = planner.plan(job.start, job.goal, gaussians=gaussians,
+                                      cancel=self._cancel)
+            except (FolifarmError, MessageError, ValueError) as exc:
+                log.warning("job %s cannot run: %s", job.job_id, exc)
+                dof = len(job.start)
+                result = MotionResult(MotionStatus.INVALID_START, np.empty((0, dof)), 0.0, 0,
+                                      0.0, np.empty((0, dof)), np.empty(0, np.uint8),
+                                      f"job cannot run on worker {self.worker_id}: {exc}")
+            n_batches = streamer.finish(result)
+            self._send_result(JobResultMessage(job.job_id, job.attempt, self.worker_id,
+                                               result, n_batches), stop)
+            self.jobs_done += 1
+        finally:
+            with self._lock:
+                self._current = None
+
+    def _send_result(self, msg: JobResultMessage, stop: threading.Event) -> None:
+        payload = msg.encode()
+        for _ in range(3):
+            try:
+                for reply in self._session.get(self.keys.job_result, payload=payload,
+                                               timeout=10.0):
+                    if reply.ok is None:
+                        self._log_error("result refused", reply.err.payload.to_bytes())
+                        return
+                    ack = ResultAck.decode(reply.ok.payload.to_bytes())
+                    if not ack.accepted:
+                        log.info("result of %s attempt %d not accepted (stale attempt)",
+                                 msg.job_id, msg.attempt)
+                    return
+            except Exception as exc:
+                log.debug("result not delivered: %s", exc)
+            if stop.wait(0.5):
+                return
+        log.warning("result of %s attempt %d could not be delivered", msg.job_id,
+                    msg.attempt)
+
+    def publish_batch(self, batch: FeedbackBatch) -> None:
+        self._publisher.put(batch.encode())
+
+
+class _Streamer:
+    """Publishes a running plan's samples in batches while it plans.
+
+    Reads the planner's sample lists (``MotionPlanner._samples``/``_tags``, appended to as
+    it samples) from a thread; if a planner does not expose them, every sample goes out in
+    the batch(es) sent after planning. The batches of one attempt are consecutive slices
+    of its result's ``samples``/``tags``.
+    """
+
+    def __init__(self, worker: Worker, job: MotionJob) -> None:
+        self.worker = worker
+        self.job = job
+        self.sent = 0
+        self.seq = 0
+        self._done = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._send_lock = threading.Lock()
+
+    def start(self, planner: Any) -> None:
+        old = getattr(planner, "_samples", None)
+        self._thread = threading.Thread(target=self._loop, args=(planner, old), daemon=True,
+                                        name="feedback")
+        self._thread.start()
+
+    def _loop(self, planner: Any, old: Any) -> None:
+        period = self.worker.options.feedback_period
+        limit = self.worker.options.feedback_samples
+        while not self._done.wait(period / 4):
+            samples = getattr(planner, "_samples", None)
+            tags = getattr(planner, "_tags", None)
+            if samples is old or not isinstance(samples, list) or not isinstance(tags, list):
+                continue  # plan() has not started this job's lists yet
+            t_last = time.monotonic()
+            while not self._done.is_set():
+                n = min(len(samples), len(tags))
+                due = time.monotonic() - t_last >= period
+                if n > self.sent and (due or n - self.sent >= limit):
+                    with self._send_lock:
+                        if self._done.is_set():
+                            return
+                        hi = min(n, self.sent + limit)
+                        q = np.asarray(samples[self.sent:hi], dtype=np.float64)
+                        t = np.asarray(tags[self.sent:hi], dtype=np.uint8)
+                        self._send(q.reshape(len(t), -1), t)
+                    t_last = time.monotonic()
+                self._done.wait(min(period, 0.05))
+            return
+
+    def _send(self, samples: np.ndarray, tags: np.ndarray) -> None:
+        self.worker.publish_batch(FeedbackBatch(self.job.job_id, self.job.attempt, self.seq,
+                                                self.worker.worker_id, samples, tags))
+        self.seq += 1
+        self.sent += len(tags)
+
+    def finish(self, result: MotionResult) -> int:
+        """Stop streaming, send the samples not sent yet; returns the number of batches."""
+        with self._send_lock:
+            self._done.set()
+        if self._thread is not None:
+            self._thread.join()
+        limit = self.worker.options.feedback_samples
+        n = result.n_samples
+        if self.sent > n:  # planner internals changed under us: cannot happen with lists
+            log.error("streamed more samples than the result holds")
+        while self.sent < n or self.seq == 0:
+            hi = min(n, self.sent + limit)
+            self._send(result.samples[self.sent:hi], result.tags[self.sent:hi])
+            if n == 0:
+                break
+        return self.seq
+
+
+# -- processes ----------------------------------------------------------------------------
+def worker_main(options: WorkerOptions) -> None:
+    """Entry point of a worker process: run until SIGTERM/SIGINT."""
+    logging.basicConfig(level=os.environ.get("FOLIFARM_LOG", "WARNING").upper(),
+                        format="%(asctime)s %(name)s[%(process)d] %(levelname)s %(message)s")
+    stop = threading.Event()
+
+    def _stop(signum: int, frame: Any) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGTERM, _stop)
+    signal.signal(signal.SIGINT, _stop)
+    Worker(options).run(stop)
+
+
+def start_workers(options: WorkerOptions, count: int) -> list[multiprocessing.Process]:
+    """Spawn ``count`` worker processes (``multiprocessing`` spawn context)."""
+    if count < 1:
+        raise FolifarmError("the worker count must be at least 1")
+    ctx = multiprocessing.get_context("spawn")
+    procs = []
+    for i in range(count):
+        opts = options if options.worker_id is None or count == 1 else replace(
+            options, worker_id=f"{options.worker_id}-{i}")
+        p = ctx.Process(target=worker_main, args=(opts,), name=f"folifarm-worker-{i}",
+                        daemon=False)
+        p.start()
+        procs.append(p)
+    return procs
+
+
+def stop_workers(procs: list[multiprocessing.Process], timeout: float = 10.0) -> None:
+    """SIGTERM the processes and wait for them (SIGKILL after ``timeout``)."""
+    for p in procs:
+        if p.is_alive():
+            p.terminate()
+    deadline = time.monotonic() + timeout
+    for p in procs:
+        p.join(max(0.0, deadline - time.monotonic()))
+        if p.is_alive():
+            p.kill()
+            p.join()
