@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from folifarm import __version__
 from folifarm.shared.errors import FolifarmError
 
-COMMAND_MODULES = ("problems", "solve", "bench", "roadmap")
+COMMAND_MODULES = ("problems", "solve", "bench", "roadmap", "coordinator", "worker", "up", "client")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -382,9 +382,9 @@ class PlanRequest(_Message):
     problem_name: str | None = None
     problem_bytes: bytes | None = field(default=None, repr=False)
     planner: str = "mtg-repmap"
-    max_loops: int = 50
+    max_loops: int = 100
     time_limit: float = 2.0
-    rho: float = 0.5
+    rho: float = 0.8
     seed: int = 0
 
     def __post_init__(self) -> None:

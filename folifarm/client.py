@@ -1,0 +1,101 @@
+"""Python client of a running farm: submit problems to ``<p>/plan``, read ``<p>/status``.
+
+>>> from folifarm.client import FarmClient
+>>> with FarmClient.connect("tcp/127.0.0.1:7447") as client:      # doctest: +SKIP
+...     reply = client.solve("simple")
+...     print(reply.success, reply.summary["wall_seconds"])
+...     print([w.worker_id for w in client.status().alive_workers])
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Self
+
+from folifarm.shared.errors import FolifarmError, MessageError
+from folifarm.shared.keys import Keys
+from folifarm.shared.messages import ErrorReply, FarmStatus, PlanReply, PlanRequest
+from folifarm.shared.problem import Problem
+from folifarm.shared.zenoh_config import ZenohFlags, ZenohMode, open_session
+
+
+class FarmError(FolifarmError):
+    """The farm refused a request (``code``: an :class:`ErrorCode`) or did not answer."""
+
+    def __init__(self, message: str, code: Any = None) -> None:
+        self.code = code
+        super().__init__(message)
+
+
+class FarmClient:
+    """A client session to a farm (``session`` is closed by :meth:`close` if owned)."""
+
+    def __init__(self, session: Any, keys: Keys | None = None, *,
+                 owns_session: bool = False) -> None:
+        self.session = session
+        self.keys = keys or Keys()
+        self.owns_session = owns_session
+
+    @classmethod
+    def connect(cls, *endpoints: str, flags: ZenohFlags | None = None) -> FarmClient:
+        """Open a client session to ``endpoints`` (or with ``flags``)."""
+        flags = flags or ZenohFlags()
+        flags = flags.with_defaults(mode=ZenohMode.CLIENT, connect=tuple(endpoints))
+        if not flags.connect and not flags.config_file:
+            raise FolifarmError("give the farm's endpoint, e.g. --connect tcp/127.0.0.1:7447")
+        return cls(open_session(flags), Keys(flags.prefix), owns_session=True)
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self.owns_session:
+            self.session.close()
+
+    def _ask(self, key: str, payload: bytes | None, timeout: float) -> bytes:
+        replies = self.session.get(key, payload=payload, timeout=timeout)
+        for reply in replies:
+            if reply.ok is not None:
+                return reply.ok.payload.to_bytes()
+            raw = reply.err.payload.to_bytes()
+            try:
+                err = ErrorReply.decode(raw)
+            except MessageError:
+                raise FarmError(f"{key}: undecodable error reply") from None
+            raise FarmError(f"{key}: {err.code.value}: {err.message}", err.code)
+        raise FarmError(f"no coordinator answered on {key} within {timeout:g} s")
+
+    def status(self, timeout: float = 5.0) -> FarmStatus:
+        """The farm's :class:`FarmStatus`."""
+        return FarmStatus.decode(self._ask(self.keys.status, None, timeout))
+
+    def solve(self, problem: str | Problem, *, planner: str = "mtg-repmap",
+              max_loops: int = 100, time_limit: float = 2.0, rho: float = 0.8, seed: int = 0,
+              timeout: float = 3600.0) -> PlanReply:
+        """Plan ``problem`` (a shipped problem name, or a built :class:`Problem`, sent in
+        full) on the farm; blocks until the plan result arrives."""
+        if isinstance(problem, Problem):
+            request = PlanRequest(problem_bytes=problem.to_bytes(), planner=planner,
+                                  max_loops=max_loops, time_limit=time_limit, rho=rho,
+                                  seed=seed)
+        else:
+            request = PlanRequest(problem_name=problem, planner=planner, max_loops=max_loops,
+                                  time_limit=time_limit, rho=rho, seed=seed)
+        return PlanReply.decode(self._ask(self.keys.plan, request.encode(), timeout))
+
+    def wait_for_workers(self, n: int, timeout: float = 60.0) -> FarmStatus:
+        """Poll the status until at least ``n`` workers are alive."""
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                status = self.status()
+                if len(status.alive_workers) >= n:
+                    return status
+            except FarmError:
+                pass
+            if time.monotonic() > deadline:
+                raise FarmError(f"fewer than {n} workers alive after {timeout:g} s")
+            time.sleep(0.1)

@@ -1,0 +1,92 @@
+"""``folifarm client solve|status``: talk to a running farm."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from folifarm.shared.errors import FolifarmError
+from folifarm.shared.zenoh_config import add_zenoh_arguments, flags_from_args
+
+
+def _client(args: argparse.Namespace):
+    from folifarm.client import FarmClient
+
+    return FarmClient.connect(flags=flags_from_args(args))
+
+
+def _solve(args: argparse.Namespace) -> int:
+    from folifarm.coordinator.construction import shipped_problems
+
+    problem: object = args.problem
+    if args.problem not in shipped_problems():
+        path = Path(args.problem)
+        if not path.is_file():
+            raise FolifarmError(f"{args.problem!r} is neither a shipped problem "
+                                f"({', '.join(shipped_problems())}) nor a file")
+        from folifarm.coordinator.construction import load_problem
+
+        problem = load_problem(str(path), progress=not args.json)  # sent in full
+    with _client(args) as client:
+        reply = client.solve(problem, planner=args.planner, max_loops=args.max_loops,
+                             time_limit=args.time_limit, rho=args.rho, seed=args.seed,
+                             timeout=args.timeout)
+    if args.out:
+        Path(args.out).write_text(json.dumps(reply.result))
+    s = reply.summary
+    if args.json:
+        print(json.dumps(s))
+    else:
+        verdict = "solved" if reply.success else f"not solved ({s.get('status')})"
+        print(f"{s.get('problem')} with {s.get('planner')} on the farm: {verdict} after "
+              f"{s.get('loops')} loops in {s.get('wall_seconds')} s, path length "
+              f"{s.get('path_length')} rad")
+    return 0 if reply.success else 1
+
+
+def _status(args: argparse.Namespace) -> int:
+    with _client(args) as client:
+        st = client.status(timeout=args.timeout)
+    if args.json:
+        print(json.dumps(st.to_wire()))
+        return 0
+    print(f"coordinator {st.coordinator_id}: {len(st.alive_workers)} of {len(st.workers)} "
+          f"workers alive, queue {st.queue_length}, running {st.running_jobs}, "
+          f"{len(st.problems_in_flight)} problems in flight, {st.jobs_accepted} jobs done, "
+          f"{st.requeued} requeued, {st.results_ignored} late results ignored")
+    for w in st.workers:
+        state = "alive" if w.alive else "gone"
+        print(f"  {w.worker_id:<32} {w.host:<16} pid {w.pid:<7} {state:<5} "
+              f"{w.jobs_done:>5} jobs  load {w.load:.2f}  {w.current_job}")
+    for p in st.problems_in_flight:
+        print(f"  problem {p.problem} ({p.planner}) for {p.seconds:.1f} s")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("client", help="submit problems to a running farm or read its status")
+    s = p.add_subparsers(dest="client_command", metavar="ACTION")
+    s.required = True
+    sp = s.add_parser("solve", help="plan a problem on the farm",
+                      description="Send a shipped problem by name (or a problem file, built "
+                      "here and sent in full) to <prefix>/plan and print the result. Exit "
+                      "code 0 when solved, 1 when not.")
+    sp.add_argument("problem", metavar="PROBLEM", help="shipped problem name or problem file")
+    sp.add_argument("--planner", default="mtg-repmap", help="task planner (default mtg-repmap)")
+    sp.add_argument("--max-loops", type=int, default=100)
+    sp.add_argument("--time-limit", type=float, default=2.0, metavar="SECONDS",
+                    help="motion-planning budget per task")
+    sp.add_argument("--rho", type=float, default=0.8, help="Gaussian sampling probability")
+    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--timeout", type=float, default=3600.0, metavar="SECONDS",
+                    help="how long to wait for the plan")
+    sp.add_argument("--out", metavar="PLAN.json", default=None, help="write the plan here")
+    sp.add_argument("--json", action="store_true", help="print the summary as JSON")
+    add_zenoh_arguments(sp)
+    sp.set_defaults(func=_solve)
+    st = s.add_parser("status", help="workers, queue and problems in flight")
+    st.add_argument("--timeout", type=float, default=5.0, metavar="SECONDS")
+    st.add_argument("--json", action="store_true", help="print one JSON object")
+    add_zenoh_arguments(st)
+    st.set_defaults(func=_status)

@@ -1,0 +1,39 @@
+"""``folifarm coordinator``: the farm's coordinator (a Zenoh router by default)."""
+
+from __future__ import annotations
+
+import argparse
+
+from folifarm.shared.errors import FolifarmError
+from folifarm.shared.zenoh_config import DEFAULT_ENDPOINT, add_zenoh_arguments, flags_from_args
+
+
+def dispatch_options(args: argparse.Namespace):  # -> DispatchOptions
+    from folifarm.coordinator.dispatch import DispatchOptions
+
+    if not args.heartbeat_timeout > 0:
+        raise FolifarmError("--heartbeat-timeout must be positive")
+    return DispatchOptions(heartbeat_timeout=args.heartbeat_timeout)
+
+
+def add_dispatch_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--heartbeat-timeout", type=float, default=3.0, metavar="SECONDS",
+                   help="a worker silent this long counts as hung; its job is requeued "
+                   "(default 3)")
+
+
+def _run(args: argparse.Namespace) -> int:
+    from folifarm.farm import run_coordinator
+
+    return run_coordinator(flags_from_args(args), dispatch_options(args))
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "coordinator", help="run the farm coordinator (Zenoh router) without local workers",
+        description="Serve the farm's job queue and query API (<prefix>/plan, "
+        f"<prefix>/status). Default: router mode, --listen {DEFAULT_ENDPOINT}. Workers join "
+        "with 'folifarm worker --connect ENDPOINT'. Ctrl-C stops.")
+    add_dispatch_arguments(p)
+    add_zenoh_arguments(p)
+    p.set_defaults(func=_run)

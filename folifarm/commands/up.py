@@ -1,0 +1,31 @@
+"""``folifarm up [--workers N] [--listen ENDPOINT]``: coordinator + local workers."""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+from folifarm.commands.coordinator import add_dispatch_arguments, dispatch_options
+from folifarm.shared.errors import FolifarmError
+from folifarm.shared.zenoh_config import DEFAULT_ENDPOINT, add_zenoh_arguments, flags_from_args
+
+
+def _run(args: argparse.Namespace) -> int:
+    from folifarm.farm import run_up
+
+    if args.workers < 0:
+        raise FolifarmError("--workers must not be negative")
+    return run_up(flags_from_args(args), args.workers, dispatch_options(args))
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "up", help="start a farm: coordinator (Zenoh router) plus local workers",
+        description="Start the coordinator as a Zenoh router (default --listen "
+        f"{DEFAULT_ENDPOINT}) and N local worker processes; print the endpoint and stay up "
+        "until Ctrl-C. Clients: 'folifarm client solve PROBLEM --connect ENDPOINT'.")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                   help="local worker processes (default: one per core)")
+    add_dispatch_arguments(p)
+    add_zenoh_arguments(p)
+    p.set_defaults(func=_run)

@@ -1,0 +1,148 @@
+"""Composition of the farm: a coordinator (Zenoh router) plus local worker processes.
+
+* :class:`Farm` — the coordinator on a router session plus ``N`` spawned workers connected
+  to it (what ``folifarm up`` runs, and the embedded farm of ``folifarm solve``).
+* :func:`solve_embedded` — ``folifarm solve PROBLEM`` without ``--local``: a loopback-only
+  farm with one worker per core for the one problem, shut down afterwards.
+* :func:`run_coordinator`, :func:`run_workers`, :func:`run_up` — the blocking launchers of
+  ``folifarm coordinator``, ``folifarm worker`` and ``folifarm up`` (until Ctrl-C/SIGTERM).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import socket
+import sys
+import threading
+import time
+from dataclasses import replace
+from typing import Any
+
+from folifarm.coordinator.dispatch import DispatchOptions
+from folifarm.coordinator.service import Coordinator
+from folifarm.shared.errors import FolifarmError
+from folifarm.shared.keys import Keys
+from folifarm.shared.zenoh_config import (
+    DEFAULT_ENDPOINT,
+    ZenohFlags,
+    ZenohMode,
+    open_session,
+)
+from folifarm.workers.process import WorkerOptions, start_workers, stop_workers
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    """A TCP port free on ``host`` right now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return int(s.getsockname()[1])
+
+
+def connect_endpoint(listen: str) -> str:
+    """The endpoint a local process connects to for a listen endpoint (``0.0.0.0`` →
+    ``127.0.0.1``, ``[::]`` → ``[::1]``)."""
+    return listen.replace("/0.0.0.0:", "/127.0.0.1:").replace("/[::]:", "/[::1]:")
+
+
+class Farm:
+    """A coordinator listening on ``flags.listen`` (router mode by default) and ``workers``
+    local worker processes connected to its first endpoint."""
+
+    def __init__(self, flags: ZenohFlags, workers: int,
+                 dispatch: DispatchOptions | None = None,
+                 worker: WorkerOptions | None = None) -> None:
+        flags = flags.with_defaults(mode=ZenohMode.ROUTER,
+                                    listen=() if flags.connect else (DEFAULT_ENDPOINT,))
+        self.flags = flags
+        self.endpoint = flags.listen[0] if flags.listen else flags.connect[0]
+        session = open_session(flags)
+        self.coordinator = Coordinator(session, Keys(flags.prefix), dispatch, owns_session=True)
+        wopts = worker or WorkerOptions()
+        wopts = replace(wopts, flags=replace(wopts.flags, prefix=flags.prefix,
+                                             connect=(connect_endpoint(self.endpoint),)))
+        self.processes = start_workers(wopts, workers) if workers > 0 else []
+
+    @property
+    def backend(self) -> Any:
+        return self.coordinator.backend
+
+    def wait_for_workers(self, n: int, timeout: float = 60.0) -> None:
+        deadline = time.monotonic() + timeout
+        while len(self.coordinator.status().alive_workers) < n:
+            if time.monotonic() > deadline:
+                raise FolifarmError(f"fewer than {n} workers joined within {timeout:g} s")
+            if self.processes and not any(p.is_alive() for p in self.processes):
+                raise FolifarmError("every worker process exited")
+            time.sleep(0.05)
+
+    def close(self) -> None:
+        stop_workers(self.processes)
+        self.coordinator.close()
+
+    def __enter__(self) -> Farm:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def solve_embedded(problem: Any, planner: Any, options: Any, args: argparse.Namespace,
+                   progress: Any = None) -> Any:
+    """Plan ``problem`` on a loopback-only farm (one worker per core) and shut it down."""
+    from folifarm.coordinator.loop import solve_problem
+
+    n = getattr(args, "workers", None) or os.cpu_count() or 1
+    flags = ZenohFlags(listen=(f"tcp/127.0.0.1:{free_port()}",), mode=ZenohMode.ROUTER,
+                       prefix=f"folifarm-embedded-{os.getpid()}")
+    with Farm(flags, n) as farm:
+        return solve_problem(problem, planner, farm.backend, options, progress)
+
+
+def _wait_for_signal() -> None:
+    stop = threading.Event()
+
+    def _stop(signum: int, frame: Any) -> None:
+        stop.set()
+
+    previous = {sig: signal.signal(sig, _stop) for sig in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        while not stop.wait(0.5):
+            pass
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def run_up(flags: ZenohFlags, workers: int, dispatch: DispatchOptions | None = None) -> int:
+    """``folifarm up``: coordinator (router) + ``workers`` local workers until Ctrl-C."""
+    with Farm(flags, workers, dispatch) as farm:
+        print(f"folifarm farm up: endpoint {farm.endpoint} (prefix {flags.prefix}), "
+              f"{workers} local workers; Ctrl-C stops", flush=True)
+        _wait_for_signal()
+        print("folifarm farm: stopping", file=sys.stderr, flush=True)
+    return 0
+
+
+def run_coordinator(flags: ZenohFlags, dispatch: DispatchOptions | None = None) -> int:
+    """``folifarm coordinator``: the coordinator alone (workers join from anywhere)."""
+    with Farm(flags, 0, dispatch) as farm:
+        print(f"folifarm coordinator up: endpoint {farm.endpoint} (prefix {flags.prefix}); "
+              "Ctrl-C stops", flush=True)
+        _wait_for_signal()
+    return 0
+
+
+def run_workers(flags: ZenohFlags, count: int) -> int:
+    """``folifarm worker --count N``: N worker processes until Ctrl-C (they wait for the
+    coordinator and survive its restarts)."""
+    flags = flags.with_defaults(mode=ZenohMode.CLIENT, connect=(DEFAULT_ENDPOINT,))
+    procs = start_workers(WorkerOptions(flags=flags), count)
+    print(f"folifarm: {count} workers connecting to {', '.join(flags.connect)} "
+          f"(prefix {flags.prefix}); Ctrl-C stops", flush=True)
+    try:
+        _wait_for_signal()
+    finally:
+        stop_workers(procs)
+    return 0
