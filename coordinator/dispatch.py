@@ -81,6 +81,9 @@ from folifarm.shared.problem import Problem
 
 log = logging.getLogger("folifarm.dispatch")
 
+LEDGER_SIZE = 100_000
+"""Attempts kept in :meth:`ZenohBackend.feedback_ledger` (the oldest are forgotten)."""
+
 
 class JobPhase(StrEnum):
     QUEUED = "queued"
@@ -196,7 +199,7 @@ class ZenohBackend:
         self._problems: OrderedDict[str, bytes] = OrderedDict()
         self._problem_ids: OrderedDict[int, tuple[Problem, str]] = OrderedDict()
         self._pinned: dict[str, int] = {}
-        self._ledger: dict[tuple[str, int], list[int]] = {}
+        self._ledger: OrderedDict[tuple[str, int], list[int]] = OrderedDict()
         self._accepted_attempts: set[tuple[str, int]] = set()
         self.jobs_accepted = 0
         self.results_ignored = 0
@@ -438,7 +441,13 @@ class ZenohBackend:
     def _deliver(self, st: _Job, samples: np.ndarray, tags: np.ndarray) -> None:
         st.next_seq += 1
         st.delivered += len(tags)
-        self._ledger.setdefault((st.uid, st.attempt), []).append(int(len(tags)))
+        key = (st.uid, st.attempt)
+        if key not in self._ledger:
+            self._ledger[key] = []
+            while len(self._ledger) > LEDGER_SIZE:  # bounded memory: oldest attempts go
+                old, _ = self._ledger.popitem(last=False)
+                self._accepted_attempts.discard(old)
+        self._ledger[key].append(int(len(tags)))
         st.call.events.put((_Event.FEEDBACK, st, st.attempt, samples, tags))
 
     def _on_feedback(self, sample: Any) -> None:
