@@ -11,13 +11,15 @@ Its Jacobian comes from the tool's ``LOCAL_WORLD_ALIGNED`` Jacobian ``[J_v; J_w]
 
 A step is ``dq = −Jᵀ (J Jᵀ + λ² I)⁻¹ r`` (damped least squares; ``J Jᵀ`` is singular along
 the axis itself, the damping handles it), limited to ``max_step`` (rad, L2) and clipped into
-the joint limits. The projection succeeds when ``‖r‖ ≤ tolerance`` (unitless for the axis
+the joint limits; joints at a limit that the step would push further out are dropped from
+that step (active set). The projection succeeds when ``‖r‖ ≤ tolerance`` (unitless for the axis
 rows, ≈ rad of tilt; m for the height row) within ``max_iterations``, and the result also
 satisfies the constraint's own tolerances.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -51,25 +53,30 @@ class ProjectionOptions:
 class ConstraintProjector:
     """Residual, Jacobian and projection of one :class:`ManifoldConstraint` for one robot.
 
-    Holds its own Pinocchio data (not thread-safe; make one per thread).
+    Holds its own Pinocchio data, or works in ``data`` when given (a
+    :class:`~folifarm.workers.world.PlanningWorld` shares its collision world's, so that the
+    last kinematics computed stays there); not thread-safe, make one per thread.
     """
 
     def __init__(self, robot: Robot, constraint: ManifoldConstraint,
-                 options: ProjectionOptions | None = None) -> None:
+                 options: ProjectionOptions | None = None, data: pin.Data | None = None
+                 ) -> None:
         options = ProjectionOptions() if options is None else options
         self.robot = robot
         self.constraint = constraint
         self.options = options
         self._model = robot.model
-        self._data = robot.new_data()
+        self._data = robot.new_data() if data is None else data
         self._fid = robot.tool_frame_id
         self._a = np.array(constraint.axis_in_tool, dtype=float)
         self._o = np.array(constraint.X_ToolObject[:3, 3], dtype=float)
+        self._ao = np.column_stack([self._a, self._o])
         self._sliding = constraint.slide_height is not None
         self._h = 0.0 if constraint.slide_height is None else float(constraint.slide_height)
         self._lower = robot.lower
         self._upper = robot.upper
         self._lam2 = options.damping ** 2 * np.eye(constraint.n_rows)
+        self._lam2s = float(options.damping ** 2)
         self._cos_tol = float(np.cos(constraint.tilt_tolerance))
         self._height_tol = float(constraint.height_tolerance)
         self.evaluations = 0  # residual evaluations (FK + Jacobian), for profiling
@@ -89,26 +96,22 @@ class ConstraintProjector:
             pin.forwardKinematics(self._model, self._data, q)
             M = pin.updateFramePlacement(self._model, self._data, self._fid)
             J6 = None
-        R = M.rotation
-        ra = R @ self._a
-        n = 4 if self._sliding else 3
-        r = np.empty(n)
-        r[:3] = ra
-        r[2] -= 1.0
+        # One product gives the object axis R a and (sliding) the object origin R o.
+        x, y, z, wx, wy, wz = (M.rotation @ self._ao).T.ravel().tolist()
         if self._sliding:
-            w = R @ self._o
-            r[3] = M.translation[2] + w[2] - self._h
+            r = np.array((x, y, z - 1.0, M.translation[2] + wz - self._h))
+        else:
+            r = np.array((x, y, z - 1.0))
         if J6 is None:
             return r, None
-        Jw = J6[3:]
-        J = np.empty((n, J6.shape[1]))
-        # −[ra]_× Jw = ω × ra, written out row by row.
-        J[0] = ra[2] * Jw[1] - ra[1] * Jw[2]
-        J[1] = ra[0] * Jw[2] - ra[2] * Jw[0]
-        J[2] = ra[1] * Jw[0] - ra[0] * Jw[1]
+        # Rows 0-2: −[ra]_× Jw = ω × ra; row 3: J_v[z] + (ω × R o)_z.
         if self._sliding:
-            J[3] = J6[2] + w[1] * Jw[0] - w[0] * Jw[1]
-        return r, J
+            S = np.array(((0.0, 0.0, 0.0, 0.0, z, -y), (0.0, 0.0, 0.0, -z, 0.0, x),
+                          (0.0, 0.0, 0.0, y, -x, 0.0), (0.0, 0.0, 1.0, wy, -wx, 0.0)))
+        else:
+            S = np.array(((0.0, 0.0, 0.0, 0.0, z, -y), (0.0, 0.0, 0.0, -z, 0.0, x),
+                          (0.0, 0.0, 0.0, y, -x, 0.0)))
+        return r, S @ J6
 
     def residual(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         """Residual at configuration ``q`` (rad); equals ``constraint.residual(fk(q))``."""
@@ -133,23 +136,104 @@ class ConstraintProjector:
 
         ``q_projected`` is the last iterate (within joint limits) even when not converged.
         """
+        q, ok, _ = self.project_with_jacobian(q)
+        return q, ok
+
+    def project_with_jacobian(self, q: NDArray[np.float64]
+                              ) -> tuple[NDArray[np.float64], bool, NDArray[np.float64] | None]:
+        """:meth:`project`, plus the constraint Jacobian at the returned configuration when
+        it converged (``None`` otherwise), e.g. for :meth:`tangent` steps from it.
+
+        Joints at a limit that a Newton step would push further out are dropped from that
+        step (their Jacobian columns zeroed, the step recomputed): clipping alone turns
+        Newton's quadratic convergence into a slow crawl along the limit.
+        """
         opts = self.options
-        q = np.clip(np.asarray(q, dtype=float), self._lower, self._upper)
+        lower, upper = self._lower, self._upper
+        q = np.asarray(q, dtype=float)
+        if (q < lower).any() or (q > upper).any():
+            q = np.minimum(np.maximum(q, lower), upper)
         tol2 = opts.tolerance ** 2
+        max_step2 = opts.max_step ** 2
         for _ in range(opts.max_iterations):
             r, J = self._evaluate(q, True)
             if r @ r <= tol2:
-                return q, self._within_tolerance(r)
+                ok = self._within_tolerance(r)
+                return q, ok, J if ok else None
             assert J is not None
-            dq = J.T @ np.linalg.solve(J @ J.T + self._lam2, r)
-            n = float(np.sqrt(dq @ dq))
-            if n > opts.max_step:
-                dq *= opts.max_step / n
-            q = np.clip(q - dq, self._lower, self._upper)
+            dq = self._dls_step(J, r)
+            q_new = q - dq
+            out = (q_new < lower) | (q_new > upper)
+            if out.any():
+                J = J.copy()
+                J[:, out] = 0.0
+                dq = self._dls_step(J, r)
+                q_new = np.minimum(np.maximum(q - dq, lower), upper)
+                dq = q - q_new
+            n2 = dq @ dq
+            if n2 > max_step2:
+                q_new = np.minimum(np.maximum(q - dq * (opts.max_step / np.sqrt(n2)), lower),
+                                   upper)
+            q = q_new
         r, _ = self._evaluate(q, False)
-        return q, bool(r @ r <= tol2) and self._within_tolerance(r)
+        return q, bool(r @ r <= tol2) and self._within_tolerance(r), None
+
+    def _dls_step(self, J: NDArray[np.float64], r: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``Jᵀ (J Jᵀ + λ² I)⁻¹ r`` with the 3×3/4×4 solve written out (Cholesky)."""
+        A = J @ J.T
+        return J.T @ _spd_solve(A.tolist(), r.tolist(), self._lam2s)
+
+    def tangent(self, J: NDArray[np.float64], d: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``d`` (rad) minus its component that changes the residual to first order:
+        ``d − Jᵀ (J Jᵀ + λ² I)⁻¹ J d``, the move along the manifold's tangent space at the
+        configuration where ``J`` was evaluated."""
+        return d - self._dls_step(J, J @ d)
 
     def _within_tolerance(self, r: NDArray[np.float64]) -> bool:
         if r[2] + 1.0 < self._cos_tol:
             return False
         return not (self._sliding and abs(r[3]) > self._height_tol)
+
+
+def _spd_solve(A: list[list[float]], b: list[float], lam2: float) -> NDArray[np.float64]:
+    """``(A + lam2 I)⁻¹ b`` for a symmetric positive semi-definite 3×3 or 4×4 ``A`` (nested
+    lists; ``lam2 > 0``) by a written-out Cholesky factorisation: a few µs instead of
+    ``np.linalg.solve``'s ~8 µs of call overhead on such small systems."""
+    sqrt = math.sqrt
+    if len(b) == 3:
+        (a00, a01, a02), (_, a11, a12), (_, _, a22) = A
+        b0, b1, b2 = b
+        l00 = sqrt(a00 + lam2)
+        l10 = a01 / l00
+        l20 = a02 / l00
+        l11 = sqrt(a11 + lam2 - l10 * l10)
+        l21 = (a12 - l20 * l10) / l11
+        l22 = sqrt(a22 + lam2 - l20 * l20 - l21 * l21)
+        y0 = b0 / l00
+        y1 = (b1 - l10 * y0) / l11
+        y2 = (b2 - l20 * y0 - l21 * y1) / l22
+        x2 = y2 / l22
+        x1 = (y1 - l21 * x2) / l11
+        x0 = (y0 - l10 * x1 - l20 * x2) / l00
+        return np.array((x0, x1, x2))
+    (a00, a01, a02, a03), (_, a11, a12, a13), (_, _, a22, a23), (_, _, _, a33) = A
+    b0, b1, b2, b3 = b
+    l00 = sqrt(a00 + lam2)
+    l10 = a01 / l00
+    l20 = a02 / l00
+    l30 = a03 / l00
+    l11 = sqrt(a11 + lam2 - l10 * l10)
+    l21 = (a12 - l20 * l10) / l11
+    l31 = (a13 - l30 * l10) / l11
+    l22 = sqrt(a22 + lam2 - l20 * l20 - l21 * l21)
+    l32 = (a23 - l30 * l20 - l31 * l21) / l22
+    l33 = sqrt(a33 + lam2 - l30 * l30 - l31 * l31 - l32 * l32)
+    y0 = b0 / l00
+    y1 = (b1 - l10 * y0) / l11
+    y2 = (b2 - l20 * y0 - l21 * y1) / l22
+    y3 = (b3 - l30 * y0 - l31 * y1 - l32 * y2) / l33
+    x3 = y3 / l33
+    x2 = (y2 - l32 * x3) / l22
+    x1 = (y1 - l21 * x2 - l31 * x3) / l11
+    x0 = (y0 - l10 * x1 - l20 * x2 - l30 * x3) / l00
+    return np.array((x0, x1, x2, x3))

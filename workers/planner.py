@@ -8,9 +8,10 @@ iteration. The first iteration aims at the goal directly.
 Every tree node is projected and tagged valid; the edges are checked **lazily**: when the
 trees meet, the candidate path's unchecked edges are checked densely
 (:attr:`PlannerOptions.resolution`, joint limits, constraint and collisions); a failing edge
-removes its child's subtree and planning goes on. A solution is shortcut (segments that
-stay on the manifold and collision-free) while time remains (at most
-:attr:`PlannerOptions.shortcut_seconds`).
+removes its child's subtree and planning goes on. A candidate is first shortcut with node
+checks only (segments that stay on the manifold, steered in projected tangent steps), then
+densely checked once; only if the shortened path fails is the tree path checked and
+shortcut again (see :class:`PlannerOptions`).
 
 Guarantees of a solved result: consecutive waypoints at most ``step_size`` apart (L2, rad);
 every waypoint and every segment valid at ``resolution`` in the planning world.
@@ -53,9 +54,11 @@ class PlannerOptions:
     ``max_iterations``: loop iterations at most. ``time_limit``: wall-clock budget (s).
     ``clearance``: collision margin (m). ``seed``: of the planner's random generator.
     ``resolution``: dense edge-check spacing (rad, L2). ``lazy_shortcuts`` /
-    ``dense_shortcuts``: shortcut attempts on a candidate path before its dense check (node
-    checks only) and on the checked solution (dense checks); counts, not time, so that a
-    seeded run is reproducible (the time limit still applies).
+    ``dense_shortcuts``: shortcut attempts (node checks only) on a candidate path before its
+    one dense check (both counts together), and, if that shortened path fails the check,
+    ``dense_shortcuts`` attempts on the checked tree path (new segments densely checked at
+    the end; the checked path is kept if one fails); counts, not time, so that a seeded run
+    is reproducible (the time limit still applies).
     """
 
     rho: float = 0.0
@@ -148,6 +151,7 @@ class MotionPlanner:
         self._samples: list[NDArray[np.float64]] = []
         self._tags: list[int] = []
         self._iterations = 0
+        self._shortened = False  # whether the search returned an already shortcut path
         q_start, why = self._endpoint(start, "start")
         if q_start is None:
             return self._result(MotionStatus.INVALID_START, None, t0, why)
@@ -161,7 +165,8 @@ class MotionPlanner:
                                     f"no path within {self.options.max_iterations} iterations")
         except _StopError as stop:
             return self._result(stop.status, None, t0, stop.status.value)
-        path = self._shortcut(path, dense=True, attempts=self.options.dense_shortcuts)
+        if not self._shortened:
+            path = self._shortcut(path, dense=True, attempts=self.options.dense_shortcuts)
         return self._result(MotionStatus.SOLVED, path, t0, "")
 
     # -- bookkeeping ----------------------------------------------------------------------
@@ -207,16 +212,16 @@ class MotionPlanner:
                 sampler: BiasedSampler) -> NDArray[np.float64] | None:
         trees = [Tree(q_start), Tree(q_goal)]
         a = 0
-        target, target_tag = q_goal, SampleTag.VALID
+        target, target_tag, target_jac = q_goal, SampleTag.VALID, None
         for it in range(self.options.max_iterations):
             self._iterations = it + 1
             self._tick()
             if it > 0:
-                target, target_tag = self._draw(sampler)
+                target, target_tag, target_jac = self._draw(sampler)
             ta, tb = trees[a], trees[1 - a]
-            ia, reached = self._extend(ta, target, target_tag)
+            ia, reached = self._extend(ta, target, target_tag, target_jac)
             if ia > 0 or reached:
-                ib, met = self._extend(tb, ta.Q[ia], SampleTag.VALID)
+                ib, met = self._extend(tb, ta.Q[ia], SampleTag.VALID, ta.jacobians.get(ia))
                 if met:
                     path = self._candidate(trees, a, ia, ib)
                     if path is not None:
@@ -224,17 +229,51 @@ class MotionPlanner:
             a = 1 - a
         return None
 
-    def _draw(self, sampler: BiasedSampler) -> tuple[NDArray[np.float64], SampleTag]:
+    def _tag_projected(self, q: NDArray[np.float64]) -> SampleTag:
+        """:meth:`_tag` of the output of a converged projection (within limits and on the
+        manifold by construction): the collision checks alone decide."""
+        tag = self.world.collision_tag(q)
+        self._samples.append(q)
+        self._tags.append(int(tag))
+        return tag
+
+    def _draw(self, sampler: BiasedSampler
+              ) -> tuple[NDArray[np.float64], SampleTag, NDArray[np.float64] | None]:
         q = sampler.sample()
-        q_proj, ok = self.world.project(q)
+        q_proj, ok, J = self.world.project_with_jacobian(q)
         if not ok:
             self._samples.append(q)
             self._tags.append(int(SampleTag.CONSTRAINT_VIOLATION))
-            return q_proj, SampleTag.CONSTRAINT_VIOLATION
-        return q_proj, self._tag(q_proj)
+            return q_proj, SampleTag.CONSTRAINT_VIOLATION, None
+        return q_proj, self._tag_projected(q_proj), J
 
-    def _extend(self, tree: Tree, target: NDArray[np.float64], target_tag: SampleTag
-                ) -> tuple[int, bool]:
+    def _step(self, q: NDArray[np.float64], d: NDArray[np.float64], dist: float,
+              J: NDArray[np.float64] | None
+              ) -> tuple[NDArray[np.float64] | None, NDArray[np.float64] | None]:
+        """One projected step from ``q`` (on the manifold) along ``d`` (``dist`` = ‖d‖ >
+        step size): a move of 0.9 step sizes, along the manifold's tangent space when the
+        constraint Jacobian ``J`` at ``q`` is known (the projection then starts a
+        second-order distance away and needs fewer Newton iterations), then projected.
+        Returns the new configuration and its Jacobian, or ``(None, None)`` when the
+        projection fails or lands more than a step size away."""
+        step = self.options.step_size
+        s = d * (0.9 * step / dist)
+        if J is not None:
+            assert self.world.projector is not None
+            t = self.world.projector.tangent(J, s)
+            nt = math.sqrt(t @ t)
+            if nt > 1e-9:
+                s = t * (0.9 * step / nt)
+        q_new, ok, J_new = self.world.project_with_jacobian(q + s)
+        if not ok:
+            return None, None
+        dn = q_new - q
+        if dn @ dn > step * step:
+            return None, None
+        return q_new, J_new
+
+    def _extend(self, tree: Tree, target: NDArray[np.float64], target_tag: SampleTag,
+                target_jacobian: NDArray[np.float64] | None = None) -> tuple[int, bool]:
         """Grow ``tree`` from its node nearest to ``target`` toward it in projected steps.
 
         Returns the last node added (or the start node) and whether ``target`` was reached.
@@ -242,6 +281,7 @@ class MotionPlanner:
         step = self.options.step_size
         i = tree.nearest(target)
         q = tree.Q[i]
+        J = tree.jacobians.get(i)
         d = target - q
         dist = math.sqrt(d @ d)
         while True:
@@ -249,21 +289,18 @@ class MotionPlanner:
             if dist <= step:
                 if target_tag is not SampleTag.VALID:
                     return i, False
-                return tree.add(target.copy(), i), True
-            q_new, ok = self.world.project(q + d * (0.9 * step / dist))
-            if not ok:
-                return i, False
-            dn = q_new - q
-            if dn @ dn > step * step:
+                return tree.add(target.copy(), i, jacobian=target_jacobian), True
+            q_new, J_new = self._step(q, d, dist, J)
+            if q_new is None:
                 return i, False
             d_new = target - q_new
             dist_new = math.sqrt(d_new @ d_new)
             if dist_new >= dist - 1e-9:
                 return i, False
-            if self._tag(q_new) is not SampleTag.VALID:
+            if self._tag_projected(q_new) is not SampleTag.VALID:
                 return i, False
-            i = tree.add(q_new, i)
-            q, d, dist = q_new, d_new, dist_new
+            i = tree.add(q_new, i, jacobian=J_new)
+            q, d, dist, J = q_new, d_new, dist_new, J_new
 
     def _candidate(self, trees: list[Tree], a: int, ia: int, ib: int
                    ) -> NDArray[np.float64] | None:
@@ -271,15 +308,18 @@ class MotionPlanner:
         other tree (same configuration), with every edge densely checked, or ``None``.
 
         The tree path is first shortcut with node checks only; if the shorter path passes
-        the dense check it is returned, otherwise the tree edges themselves are checked
-        (the first failing edge's subtree is pruned)."""
+        the dense check it is returned (and not shortcut again), otherwise the tree edges
+        themselves are checked (the first failing edge's subtree is pruned)."""
         branch_a = trees[a].branch(ia)
         branch_b = trees[1 - a].branch(ib)
         raw = np.vstack([trees[a].Q[branch_a], trees[1 - a].Q[branch_b[::-1]][1:]])
         if a == 1:
             raw = raw[::-1].copy()
-        short = self._shortcut(raw, dense=False, attempts=self.options.lazy_shortcuts)
+        opts = self.options
+        short = self._shortcut(raw, dense=False,
+                               attempts=opts.lazy_shortcuts + opts.dense_shortcuts)
         if len(short) < len(raw) and self._edges_valid(short):
+            self._shortened = True
             return short
         for tree, leaf in ((trees[a], ia), (trees[1 - a], ib)):
             for k in reversed(tree.branch(leaf)[1:]):
@@ -301,32 +341,31 @@ class MotionPlanner:
         return True
 
     # -- shortcutting ---------------------------------------------------------------------
-    def _steer(self, q_a: NDArray[np.float64], q_b: NDArray[np.float64], dense: bool
+    def _steer(self, q_a: NDArray[np.float64], q_b: NDArray[np.float64]
                ) -> list[NDArray[np.float64]] | None:
-        """Configurations after ``q_a`` up to and including ``q_b`` (both valid) along a
-        projected straight line in steps of at most ``step_size``, each new one tagged
-        valid (and, if ``dense``, each segment densely checked); ``None`` if blocked."""
+        """Configurations after ``q_a`` up to and including ``q_b`` (both valid) along the
+        manifold (projected steps of at most ``step_size`` toward ``q_b``, as in
+        :meth:`_extend`), each new one tagged valid; ``None`` if blocked. Segments are not
+        densely checked here."""
         step = self.options.step_size
         out: list[NDArray[np.float64]] = []
         q = q_a
+        J = None
         d = q_b - q
         dist = math.sqrt(d @ d)
         while dist > step:
             self._tick()
-            q_new, ok = self.world.project(q + d * (0.9 * step / dist))
-            dn = q_new - q
+            q_new, J = self._step(q, d, dist, J)
+            if q_new is None:
+                return None
             d = q_b - q_new
             dist_new = math.sqrt(d @ d)
-            if not ok or dn @ dn > step * step or dist_new >= dist - 1e-9:
+            if dist_new >= dist - 1e-9:
                 return None
-            if self._tag(q_new) is not SampleTag.VALID:
-                return None
-            if dense and not self.world.edge_valid(q, q_new):
+            if self._tag_projected(q_new) is not SampleTag.VALID:
                 return None
             out.append(q_new)
             q, dist = q_new, dist_new
-        if dense and not self.world.edge_valid(q, q_b):
-            return None
         out.append(q_b)
         return out
 
@@ -334,8 +373,13 @@ class MotionPlanner:
                   ) -> NDArray[np.float64]:
         """Random shortcuts between two waypoints, kept when shorter: ``attempts`` at most,
         fewer when the path is nearly straight or ``max(4, n / 4)`` attempts in a row
-        failed (``n`` waypoints)."""
+        failed (``n`` waypoints). Each shortcut's new waypoints are tagged valid.
+
+        ``dense``: ``path`` is densely checked; the new segments of the shortened path are
+        checked densely once, at the end (segments replaced by a later shortcut never are),
+        and ``path`` itself is returned if one of them fails or time runs out first."""
         pts = list(path)
+        checked = [True] * (len(pts) - 1)  # whether segment k → k+1 is densely checked
         failures = 0
         direct = float(np.linalg.norm(path[-1] - path[0]))
         try:
@@ -347,13 +391,27 @@ class MotionPlanner:
                 if j - i < 2:
                     failures += 1
                     continue
-                seg = self._steer(pts[i], pts[j], dense)
+                seg = self._steer(pts[i], pts[j])
                 old = path_length(np.array(pts[i:j + 1]))
-                if seg is None or path_length(np.array([pts[i], *seg])) >= old - 1e-6:
+                if seg is None:
+                    failures += 1
+                    continue
+                new = path_length(np.array([pts[i], *seg]))
+                if new >= old - 1e-6:
                     failures += 1
                     continue
                 failures = 0
                 pts = pts[:i + 1] + seg + pts[j + 1:]
+                checked = checked[:i] + [False] * len(seg) + checked[j:]
         except _StopError:
-            pass  # out of time or cancelled: the path found so far is valid
+            pass  # out of time or cancelled: the path found so far is valid at its nodes
+        if dense:
+            try:
+                for k, ok in enumerate(checked):
+                    if not ok:
+                        self._tick()
+                        if not self.world.edge_valid(pts[k], pts[k + 1]):
+                            return path
+            except _StopError:
+                return path
         return np.array(pts)

@@ -25,6 +25,9 @@ class Tree:
         self.verified = np.zeros(capacity, dtype=bool)
         self.alive = np.zeros(capacity, dtype=bool)
         self.children: list[list[int]] = [[]]
+        # Constraint Jacobian at a node, when the projection that made it gave one (the
+        # planner's tangent steps start from it).
+        self.jacobians: dict[int, NDArray[np.float64]] = {}
         self.Q[0] = root
         self.verified[0] = True
         self.alive[0] = True
@@ -42,8 +45,10 @@ class Tree:
             new[:self.n] = old[:self.n]
             setattr(self, name, new)
 
-    def add(self, q: NDArray[np.float64], parent: int, verified: bool = False) -> int:
-        """Append ``q`` as a child of node ``parent``; returns its index."""
+    def add(self, q: NDArray[np.float64], parent: int, verified: bool = False,
+            jacobian: NDArray[np.float64] | None = None) -> int:
+        """Append ``q`` as a child of node ``parent`` (``jacobian``: the constraint's at
+        ``q``, if known); returns its index."""
         if self.n == len(self.Q):
             self._grow()
         i = self.n
@@ -53,6 +58,8 @@ class Tree:
         self.alive[i] = True
         self.children.append([])
         self.children[parent].append(i)
+        if jacobian is not None:
+            self.jacobians[i] = jacobian
         self.n += 1
         self.n_alive += 1
         return i
@@ -83,6 +90,7 @@ class Tree:
             stack.extend(self.children[k])
             self.children[k] = []
             self.alive[k] = False
+            self.jacobians.pop(k, None)
             self.Q[k] = _FAR
             removed += 1
         self.n_alive -= removed

@@ -17,6 +17,7 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
+import pinocchio as pin
 from numpy.typing import NDArray
 
 from folifarm.shared.collision import CollisionWorld, ObjectState
@@ -67,11 +68,20 @@ class PlanningWorld:
         self.constraint = constraint
         self.projector = (None if constraint is None
                           else ConstraintProjector(robot, constraint,
-                                              projection or ProjectionOptions()))
+                                                   projection or ProjectionOptions(),
+                                                   data=self.collision.data))
         self.resolution = float(resolution)
         self._lower = robot.lower - 1e-9
         self._upper = robot.upper + 1e-9
         self.collision_checks = 0  # configurations that reached the collision checker
+        c = self.collision
+        self._model = robot.model
+        self._pin_data = c.data
+        # The three collision groups in the order of the tags: arm (environment, then self
+        # collision, both ROBOT_ENV_COLLISION), then the object.
+        self._robot_groups = ((c.env_model, c.env_data), (c.self_model, c.self_data))
+        self._object_group = (None if c.object_model is None
+                              else (c.object_model, c.object_data))
 
     @property
     def constrained(self) -> bool:
@@ -89,17 +99,39 @@ class PlanningWorld:
             return np.clip(q, self.robot.lower, self.robot.upper), True
         return self.projector.project(q)
 
+    def project_with_jacobian(self, q: NDArray[np.float64]
+                              ) -> tuple[NDArray[np.float64], bool, NDArray[np.float64] | None]:
+        """:meth:`project` plus the constraint Jacobian at the result (``None`` when
+        unconstrained or not converged)."""
+        if self.projector is None:
+            return np.clip(q, self.robot.lower, self.robot.upper), True, None
+        return self.projector.project_with_jacobian(q)
+
     def classify(self, q: NDArray[np.float64]) -> SampleTag:
         """The one tag of ``q``: limits → constraint → arm collision → object collision."""
         if not self.within_limits(q):
             return SampleTag.ROBOT_ENV_COLLISION
         if self.projector is not None and not self.projector.satisfied(q):
             return SampleTag.CONSTRAINT_VIOLATION
+        return self.collision_tag(q)
+
+    def collision_tag(self, q: NDArray[np.float64]) -> SampleTag:
+        """The tag of ``q`` (within limits, on the manifold: the caller knows) from the
+        collision checks alone: one forward kinematics, then arm (environment, self) and
+        object, each group stopping at its first hit. Equal to :meth:`classify` for such
+        a ``q`` (e.g. the output of a converged :meth:`project`)."""
         self.collision_checks += 1
-        if self.collision.robot_in_collision(q):
-            return SampleTag.ROBOT_ENV_COLLISION
-        if self.collision.object_in_collision(q):
-            return SampleTag.OBJECT_COLLISION
+        model, data = self._model, self._pin_data
+        pin.forwardKinematics(model, data, q)
+        for gm, gd in self._robot_groups:
+            pin.updateGeometryPlacements(model, data, gm, gd)
+            if pin.computeCollisions(gm, gd, True):
+                return SampleTag.ROBOT_ENV_COLLISION
+        if self._object_group is not None:
+            gm, gd = self._object_group
+            pin.updateGeometryPlacements(model, data, gm, gd)
+            if pin.computeCollisions(gm, gd, True):
+                return SampleTag.OBJECT_COLLISION
         return SampleTag.VALID
 
     def is_valid(self, q: NDArray[np.float64]) -> bool:
@@ -115,8 +147,20 @@ class PlanningWorld:
         res = self.resolution if resolution is None else resolution
         d = q_b - q_a
         n = int(np.ceil(float(np.sqrt(d @ d)) / res))
-        return all(self.classify(q_a + t * d) is SampleTag.VALID
-                   for t in bisection_order(n))
+        if n < 2:
+            return True
+        if not (self.within_limits(q_a) and self.within_limits(q_b)):
+            return False
+        # The joint box is convex: interior points of a segment between two configurations
+        # within limits are within limits, so only the constraint and collisions are left.
+        projector = self.projector
+        valid = SampleTag.VALID
+        for q in q_a + np.outer(bisection_order(n), d):
+            if projector is not None and not projector.satisfied(q):
+                return False
+            if self.collision_tag(q) is not valid:
+                return False
+        return True
 
     def path_valid(self, path: NDArray[np.float64], resolution: float | None = None) -> bool:
         """Every waypoint and every segment of ``path`` ``[n, dof]`` valid."""

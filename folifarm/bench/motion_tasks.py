@@ -2,11 +2,21 @@
 
 * ``slide``: inside one sliding grasp manifold of ``simple``, from the grasp configuration
   of its intersection with one placement to that with another (free table); of the IK
-  solutions at the two placements, the closest pair in joint space.
+  solutions at the two placements, the closest pair in joint space **in the same shoulder
+  branch** (sign of joint 2, see :func:`shoulder_branch`); a placement pair without such a
+  pair of IK solutions gives no task.
 * ``slide-obstacle``: the same in ``simple-obstacles`` (a pillar between start and goal) and
   in ``crossing`` between two cells whose straight cup path crosses a wall.
 * ``placement``: unconstrained, inside a placement manifold (the cup standing as an
   obstacle), between the pre-grasp configurations of two intersections.
+
+The shoulder-branch rule keeps tasks solvable: the Panda reaches a grasp either with
+joint 2 forward (q2 > 0) or with the shoulder flipped (q1 and q3 turned by about π, q2 < 0),
+and with the cup held upright at table height the two families do not connect in
+practice — in the earlier benchmark run (seed 0, 30 tasks) none of the three planners
+solved any of the three cross-branch sliding tasks within 2 s, nor did ``folifarm`` in
+30 s offline, while every same-branch task was solved by at least one planner. The same
+tasks go to every planner.
 
 Only tasks whose start and goal are valid in the benchmark's planning world (its clearance)
 are kept, so every planner gets well-posed tasks.
@@ -63,6 +73,19 @@ def _crosses_wall(problem: Problem, a: NDArray[np.float64], b: NDArray[np.float6
     return False
 
 
+TASK_SELECTION = (
+    "sliding tasks: of the IK solutions at the two placements, the closest pair in joint "
+    "space with the same shoulder branch (sign of joint 2); cross-branch pairs (not "
+    "connected in practice on the upright-cup manifold) are not drawn. Same tasks, "
+    "collision and constraint checks for every planner.")
+
+
+def shoulder_branch(q: NDArray[np.float64]) -> bool:
+    """The Panda's shoulder branch of ``q``: ``True`` for joint 2 ≥ 0 (upper arm leaning
+    forward), ``False`` for the flipped shoulder (q2 < 0, q1 and q3 turned by about π)."""
+    return bool(q[1] >= 0.0)
+
+
 def _pairs(problem: Problem, kind: FoliationKind
            ) -> dict[ManifoldRef, list[Intersection]]:
     """Intersections grouped by their manifold of the given kind."""
@@ -97,12 +120,15 @@ def candidate_tasks(problem: Problem, family: str, rng: np.random.Generator,
                 pa, pb = problem.coparam(a.placement), problem.coparam(b.placement)
                 if problem.name == "crossing" and not _crosses_wall(problem, pa, pb):
                     continue
-                # Of the IK solutions at these two placements, the closest pair: ends in
-                # different IK branches (wrist flipped) are often not connected at all.
+                # Of the IK solutions at these two placements, the closest pair in the same
+                # shoulder branch: ends in different branches are not connected in practice.
                 ends_a = [x.q_grasp for x in its if x.placement == a.placement]
                 ends_b = [x.q_grasp for x in its if x.placement == b.placement]
-                q_a, q_b = min(((x, y) for x in ends_a for y in ends_b),
-                               key=lambda xy: float(np.linalg.norm(xy[0] - xy[1])))
+                same = [(x, y) for x in ends_a for y in ends_b
+                        if shoulder_branch(x) == shoulder_branch(y)]
+                if not same:
+                    continue
+                q_a, q_b = min(same, key=lambda xy: float(np.linalg.norm(xy[0] - xy[1])))
             out.append(MotionTask(family, problem.name, ref, state, constraint,
                                   np.array(q_a), np.array(q_b)))
     order = rng.permutation(len(out))
