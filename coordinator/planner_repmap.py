@@ -57,6 +57,7 @@ class MDPRepMapOptions:
     goal_reward: float = 100.0
     dead_end: float = -1.0
     extra_rounds: int = 1  # more sweep rounds when the greedy policy loops
+    failure_weight: float = 2.0
 
 
 class _RepMapPlanner:
@@ -69,7 +70,10 @@ class _RepMapPlanner:
     def observe(self, task: Task, samples: NDArray[np.float64], tags: NDArray[np.uint8]) -> None:
         """Count a batch of tagged samples planned in ``task``'s manifold (SPEC §5)."""
         if len(tags):
-            self.repmap.add_feedback(task.manifold, samples, tags)
+            self._observed(task, self.repmap.add_feedback(task.manifold, samples, tags))
+
+    def _observed(self, task: Task, components: NDArray[np.int64]) -> None:
+        pass
 
     def update(self, task: Task, feedback: TaskFeedback) -> None:
         """Counts come through :meth:`observe`; after a failure the next round crosses the
@@ -128,11 +132,30 @@ class MDPRepMapPlanner(_RepMapPlanner):
         super().__init__(repmap)
         self.options = options
         self.values = np.zeros(repmap.n_nodes)
+        #: failed-task evidence per foliation, ``[n_coparams, K]`` (added to ``s⁻``)
+        self.c_fail = tuple(np.zeros_like(c, dtype=float) for c in repmap.c_valid)
+        self._pending: dict[tuple, NDArray[np.float64]] = {}
         ones = np.ones(len(self.graph.edges))
         #: hops from every node to the goal: ties of the greedy policy go toward the goal,
         #: and value iteration runs at least as many sweeps as the start is hops away
         self.hops = shortest_path(self.graph.matrix(ones), unweighted=True,
                                   indices=repmap.goal_node)
+
+    def _observed(self, task: Task, components: NDArray[np.int64]) -> None:
+        K = self.repmap.n_components
+        acc = self._pending.setdefault(task.key, np.zeros(K))
+        acc += np.bincount(components, minlength=K)
+
+    def update(self, task: Task, feedback: TaskFeedback) -> None:
+        """Besides the counts, a failed task's samples become failure evidence at their
+        nodes (``failure_weight`` each, into ``s⁻``). Without it a task that times out with
+        thousands of valid samples would look *more* promising after every failure and be
+        chosen forever (a departure from the paper's formulas, which only count tags)."""
+        seen = self._pending.pop(task.key, None)
+        if not feedback.solved and seen is not None:
+            m = task.manifold
+            self.c_fail[m.foliation][m.coparam] += self.options.failure_weight * seen
+        super().update(task, feedback)
 
     def edge_probabilities(self) -> NDArray[np.float64]:
         r = self.repmap
@@ -141,7 +164,7 @@ class MDPRepMapPlanner(_RepMapPlanner):
             a, b = mdp_node_scores(r.similarity[i], r.c_valid[i], r.c_obj[i], r.c_const[i],
                                    r.c_robot)
             sp.append(a)
-            sm.append(b)
+            sm.append(b + r.similarity[i] @ self.c_fail[i])
         p = mdp_edge_probabilities(self._flat(sp), self._flat(sm), self.graph.edges)
         p[self.graph.is_inter] = 1.0
         return p

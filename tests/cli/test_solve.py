@@ -70,7 +70,7 @@ def test_solve_simple_local(planner: str, tmp_path: Path, capsys, built_problems
     problem = built_problems("simple")
     out = tmp_path / "plan.json"
     rc = main(["solve", "simple", "--local", "--seed", "1", "--json", "--planner", planner,
-               "--out", str(out)])
+               "--out", str(out), "--max-loops", "30"])
     captured = capsys.readouterr()
     summary = json.loads(captured.out.strip().splitlines()[-1])
     assert rc == 0, captured.err

@@ -181,3 +181,21 @@ def test_informed_init_penalises_a_component_inside_an_obstacle() -> None:
     inside = w[edge_of[(int(rm.node_id(1, 0, 1)), int(rm.node_id(1, 0, 2)))]]
     outside = w[edge_of[(int(rm.node_id(1, 0, 4)), int(rm.node_id(1, 0, 5)))]]
     assert inside > outside
+
+
+def test_mdp_failure_with_valid_samples_still_lowers_the_probability() -> None:
+    """A timed-out task reports mostly valid samples; it must not look better afterwards."""
+    prob = problem()
+    planner = MDPRepMapPlanner(FoliatedRepMap(prob, tiny_roadmap()))
+    seq = planner.plan()
+    task = seq.tasks[1]
+    g = task.manifold.coparam
+    q = np.repeat(MEANS[[2, 3]], 100, axis=0)
+    tags = np.zeros(len(q), np.uint8)
+    planner.observe(task, q, tags)
+    planner.update(task, TaskFeedback(False, q, tags))
+    p = planner.edge_probabilities()
+    rm = planner.repmap
+    edge_of = {tuple(sorted(e)): k for k, e in enumerate(planner.graph.edges.tolist())}
+    assert p[edge_of[(int(rm.node_id(1, g, 2)), int(rm.node_id(1, g, 3)))]] < 0.5
+    assert planner.plan().tasks[1].manifold.coparam != g
