@@ -130,6 +130,12 @@ class Worker:
         finally:
             session.close()
 
+    def request_stop(self, stop: threading.Event) -> None:
+        """Stop (signal-handler safe): cancel the plan in progress, leave the loop. The job
+        in progress is not reported; the coordinator requeues it when the token vanishes."""
+        stop.set()
+        self._cancel.set()
+
     def _heartbeats(self, stop: threading.Event) -> None:
         key = self.keys.heartbeat(self.worker_id)
         ncpu = os.cpu_count() or 1
@@ -223,6 +229,8 @@ class Worker:
         return planner
 
     def _run_job(self, job: MotionJob, stop: threading.Event) -> None:
+        if stop.is_set():
+            return
         self._cancel.clear()
         with self._lock:
             self._current = job
@@ -247,6 +255,8 @@ class Worker:
                                       0.0, np.empty((0, dof)), np.empty(0, np.uint8),
                                       f"job cannot run on worker {self.worker_id}: {exc}")
             n_batches = streamer.finish(result)
+            if stop.is_set():  # stopping: no result; the coordinator requeues the job
+                return
             self._send_result(JobResultMessage(job.job_id, job.attempt, self.worker_id,
                                                result, n_batches), stop)
             self.jobs_done += 1
@@ -358,12 +368,14 @@ def worker_main(options: WorkerOptions) -> None:
                         format="%(asctime)s %(name)s[%(process)d] %(levelname)s %(message)s")
     stop = threading.Event()
 
+    worker = Worker(options)
+
     def _stop(signum: int, frame: Any) -> None:
-        stop.set()
+        worker.request_stop(stop)
 
     signal.signal(signal.SIGTERM, _stop)
     signal.signal(signal.SIGINT, _stop)
-    Worker(options).run(stop)
+    worker.run(stop)
 
 
 def start_workers(options: WorkerOptions, count: int) -> list[multiprocessing.Process]:

@@ -50,9 +50,35 @@ def _add_motion(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_run_motion)
 
 
+def _run_farm(args: argparse.Namespace) -> int:
+    from folifarm.bench.farm import FarmBenchOptions, format_report, run_farm_bench, write_report
+
+    report = run_farm_bench(FarmBenchOptions(problem=args.problem, seeds=tuple(args.seeds),
+                                             round_trips=args.round_trips, batch=args.batch))
+    print(format_report(report))
+    if args.json:
+        write_report(report, args.json)
+    return 0
+
+
+def _add_farm(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("farm", help="Zenoh farm: dispatch round trip, overhead vs --local, "
+                       "throughput with 1 and 2 workers")
+    p.add_argument("--problem", default="simple", help="shipped problem (default simple)")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2],
+                   help="planner seeds of the overhead runs (default 0 1 2)")
+    p.add_argument("--round-trips", type=_positive_int, default=50,
+                   help="empty jobs timed one by one (default 50)")
+    p.add_argument("--batch", type=_positive_int, default=32,
+                   help="jobs of the throughput batch (default 32)")
+    p.add_argument("--json", metavar="OUT", help="write the full report as JSON here")
+    p.set_defaults(func=_run_farm)
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``bench`` and its benchmark sub-commands to the ``folifarm`` parser."""
     p = subparsers.add_parser("bench", help="benchmarks (motion planner, ...)")
     sub = p.add_subparsers(dest="benchmark", metavar="BENCHMARK")
     sub.required = True
     _add_motion(sub)
+    _add_farm(sub)
