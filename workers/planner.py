@@ -318,7 +318,7 @@ class MotionPlanner:
         opts = self.options
         short = self._shortcut(raw, dense=False,
                                attempts=opts.lazy_shortcuts + opts.dense_shortcuts)
-        if len(short) < len(raw) and self._edges_valid(short):
+        if path_length(short) < path_length(raw) - 1e-9 and self._edges_valid(short):
             self._shortened = True
             return short
         for tree, leaf in ((trees[a], ia), (trees[1 - a], ib)):

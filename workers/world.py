@@ -82,6 +82,17 @@ class PlanningWorld:
         self._robot_groups = ((c.env_model, c.env_data), (c.self_model, c.self_data))
         self._object_group = (None if c.object_model is None
                               else (c.object_model, c.object_data))
+        # Batched checks of edge interiors (one C++ call per group and edge, no Python per
+        # configuration): Pinocchio geometry pools of one data each, same pairs and margin.
+        self._pools = []
+        for gm in (c.env_model, c.self_model, c.object_model):
+            if gm is None:
+                continue
+            pool = pin.GeometryPool(robot.model, gm, 1)
+            for gd in pool.getGeometryDatas():
+                for req in gd.collisionRequests:
+                    req.security_margin = c.clearance
+            self._pools.append(pool)
 
     @property
     def constrained(self) -> bool:
@@ -153,14 +164,23 @@ class PlanningWorld:
             return False
         # The joint box is convex: interior points of a segment between two configurations
         # within limits are within limits, so only the constraint and collisions are left.
+        return self.configurations_valid(q_a + np.outer(bisection_order(n), d))
+
+    def configurations_valid(self, Q: NDArray[np.float64]) -> bool:
+        """Whether every row of ``Q`` ``[m, dof]`` (within joint limits: the caller knows)
+        is on the manifold and collision-free, i.e. would be tagged ``VALID``. Constraint
+        first (one forward kinematics each), then each collision group over the whole
+        batch in one call that stops at the first colliding row (rows in the given order,
+        e.g. bisection order)."""
         projector = self.projector
-        valid = SampleTag.VALID
-        for q in q_a + np.outer(bisection_order(n), d):
-            if projector is not None and not projector.satisfied(q):
-                return False
-            if self.collision_tag(q) is not valid:
-                return False
-        return True
+        if projector is not None:
+            for q in Q:
+                if not projector.satisfied(q):
+                    return False
+        self.collision_checks += len(Q)
+        QT = np.asfortranarray(Q.T)
+        return not any(pin.computeCollisionsInParallel(1, pool, QT, True, True).any()
+                       for pool in self._pools)
 
     def path_valid(self, path: NDArray[np.float64], resolution: float | None = None) -> bool:
         """Every waypoint and every segment of ``path`` ``[n, dof]`` valid."""

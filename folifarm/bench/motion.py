@@ -29,7 +29,13 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
-from folifarm.bench.motion_tasks import FAMILIES, MotionTask, build_tasks, world_for
+from folifarm.bench.motion_tasks import (
+    FAMILIES,
+    TASK_SELECTION,
+    MotionTask,
+    build_tasks,
+    world_for,
+)
 from folifarm.bench.ompl_peer import OmplPlanner, seed_ompl
 from folifarm.shared.collision import CollisionWorld
 from folifarm.shared.motion_result import path_length
@@ -69,6 +75,7 @@ class Run:
     path_length: float
     samples: int
     dense_valid: bool | None  # None when unsolved
+    checks: int = 0  # configurations through the planning world's collision checks
 
 
 def dense_valid(problem: Problem, task: MotionTask, path: NDArray[np.float64]) -> bool:
@@ -108,7 +115,8 @@ def _folifarm(problem: Problem, task: MotionTask, opts: PlannerOptions,
                             opts)
     r = planner.plan(task.q_start, task.q_goal, gaussians)
     return Run(name, task.label, task.family, r.solved, r.planning_seconds, r.path_length,
-               r.n_samples, dense_valid(problem, task, r.path) if r.solved else None)
+               r.n_samples, dense_valid(problem, task, r.path) if r.solved else None,
+               planner.world.collision_checks)
 
 
 def _ompl(problem: Problem, task: MotionTask, options: BenchOptions) -> Run:
@@ -116,18 +124,23 @@ def _ompl(problem: Problem, task: MotionTask, options: BenchOptions) -> Run:
     r = OmplPlanner(world).plan(task.q_start, task.q_goal, options.time_limit)
     return Run(PLANNERS[2], task.label, task.family, r.solved, r.seconds,
                path_length(r.path) if r.solved else 0.0, r.checks,
-               dense_valid(problem, task, r.path) if r.solved else None)
+               dense_valid(problem, task, r.path) if r.solved else None,
+               world.collision_checks)
 
 
 def bare_collision_rate(problem: Problem, task: MotionTask, clearance: float,
-                        n: int = 3000, seed: int = 0) -> float:
-    """Collision checks per second of :meth:`CollisionWorld.classify` on uniform random
-    configurations (the checker the planners use, without the constraint)."""
-    world = world_for(problem, task, clearance).collision
+                        n: int = 3000, seed: int = 0, shared: bool = False) -> float:
+    """Collision checks per second on uniform random configurations of the checker the
+    planners use, :meth:`PlanningWorld.collision_tag` (one forward kinematics, then arm and
+    object groups, each stopping at its first hit), without the constraint; with
+    ``shared``, of :meth:`CollisionWorld.classify` instead (limits, a forward kinematics per
+    group)."""
+    world = world_for(problem, task, clearance)
+    check = world.collision.classify if shared else world.collision_tag
     Q = load_panda().random_configurations(np.random.default_rng(seed), n)
     t0 = time.perf_counter()
     for q in Q:
-        world.classify(q)
+        check(q)
     return n / (time.perf_counter() - t0)
 
 
@@ -145,8 +158,41 @@ def _stats(runs: list[Run]) -> dict[str, Any]:
         "median_path_length": float(np.median([r.path_length for r in solved]))
         if solved else None,
         "samples_per_second": float(sum(r.samples for r in runs) / max(secs.sum(), 1e-9)),
+        "checks_per_second": float(sum(r.checks for r in runs) / max(secs.sum(), 1e-9)),
         "dense_valid_rate": float(np.mean([bool(r.dense_valid) for r in solved]))
         if solved else None,
+    }
+
+
+def report_planners(runs: list[Run]) -> dict[str, dict[str, Any]]:
+    return {name: _stats([r for r in runs if r.planner == name]) for name in PLANNERS}
+
+
+def _ratio(a: float | None, b: float | None) -> float | None:
+    return None if not a or b is None else float(b / a)
+
+
+def _targets(sliding: dict[str, dict[str, Any]], by_family: dict[str, dict[str, Any]],
+             overall: dict[str, dict[str, Any]], bare: float) -> dict[str, Any]:
+    """The issue's targets for ``folifarm``: success on the sliding tasks (≥ 0.95), the
+    ratio of OMPL's median time to ours on the same (sliding) tasks (≥ 3; also per sliding
+    family), and ``samples_per_second`` over the bare collision rate (≥ 1/3; also with every
+    configuration through the checker, dense edge checks included, which is how OMPL's
+    figure counts)."""
+    ours, peer = sliding.get(PLANNERS[0], {}), sliding.get(PLANNERS[2], {})
+    fam = {f: _ratio(by_family[f].get(PLANNERS[0], {}).get("median_seconds"),
+                     by_family[f].get(PLANNERS[2], {}).get("median_seconds"))
+           for f in ("slide", "slide-obstacle")}
+    o = overall.get(PLANNERS[0], {})
+    return {
+        "sliding_success_rate": ours.get("success_rate"),
+        "sliding_median_speedup_vs_ompl": _ratio(ours.get("median_seconds"),
+                                                 peer.get("median_seconds")),
+        "median_speedup_vs_ompl_by_family": fam,
+        "samples_per_second_over_bare": (o.get("samples_per_second", 0.0) / bare
+                                         if bare else None),
+        "checks_per_second_over_bare": (o.get("checks_per_second", 0.0) / bare
+                                        if bare else None),
     }
 
 
@@ -182,13 +228,20 @@ def run_motion_bench(options: BenchOptions) -> dict[str, Any]:
         runs.append(_ompl(problem, t, options))
     slide = [t for t in tasks if t.family != "placement"]
     probe = slide[0] if slide else tasks[0]
+    sliding = {name: _stats([r for r in runs if r.planner == name and r.family != "placement"])
+               for name in PLANNERS}
+    by_family = {f: {name: _stats([r for r in runs if r.planner == name and r.family == f])
+                     for name in PLANNERS} for f in FAMILIES}
+    bare = bare_collision_rate(problems[probe.problem], probe, options.clearance)
     report: dict[str, Any] = {
         "planners": {name: _stats([r for r in runs if r.planner == name]) for name in PLANNERS},
-        "by_family": {f: {name: _stats([r for r in runs if r.planner == name
-                                        and r.family == f]) for name in PLANNERS}
-                      for f in FAMILIES},
-        "collision_checks_per_second": bare_collision_rate(problems[probe.problem], probe,
-                                                           options.clearance),
+        "by_family": by_family,
+        "sliding": sliding,
+        "targets": _targets(sliding, by_family, report_planners(runs), bare),
+        "collision_checks_per_second": bare,
+        "shared_collision_world_checks_per_second": bare_collision_rate(
+            problems[probe.problem], probe, options.clearance, shared=True),
+        "task_selection": TASK_SELECTION,
         "cores": os.cpu_count(),
         "tasks": len(tasks),
         "training_solutions": {f: len(p) for f, p in paths.items()},
@@ -205,15 +258,15 @@ def run_motion_bench(options: BenchOptions) -> dict[str, Any]:
 def format_table(report: dict[str, Any]) -> str:
     """A short text table of the per-planner statistics."""
     cols = ("success_rate", "median_seconds", "p90_seconds", "median_path_length",
-            "samples_per_second", "dense_valid_rate")
+            "samples_per_second", "checks_per_second", "dense_valid_rate")
     head = ["planner", "success", "median s", "p90 s", "med. length", "samples/s",
-            "dense valid"]
+            "checks/s", "dense valid"]
     rows = [head]
     for name, s in report["planners"].items():
         cells = [name]
         for c in cols:
             v = s.get(c)
-            cells.append("-" if v is None else (f"{v:.0f}" if c == "samples_per_second"
+            cells.append("-" if v is None else (f"{v:.0f}" if c.endswith("_per_second")
                                                 else f"{v:.3f}"))
         rows.append(cells)
     widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
@@ -222,6 +275,18 @@ def format_table(report: dict[str, Any]) -> str:
     lines.append(f"bare collision checks/s: {report['collision_checks_per_second']:.0f}  "
                  f"cores: {report['cores']}  tasks: {report['tasks']}  "
                  f"time limit: {report['time_limit']} s")
+    t = report.get("targets")
+    if t:
+        def f(v: float | None, fmt: str) -> str:
+            return "-" if v is None else format(v, fmt)
+        fam = t["median_speedup_vs_ompl_by_family"]
+        lines.append(
+            f"folifarm on sliding tasks: success {f(t['sliding_success_rate'], '.3f')} "
+            f"(target >= 0.95), median {f(t['sliding_median_speedup_vs_ompl'], '.2f')}x "
+            f"lower than OMPL (target >= 3; free {f(fam['slide'], '.2f')}x, obstacle "
+            f"{f(fam['slide-obstacle'], '.2f')}x); samples/s over bare "
+            f"{f(t['samples_per_second_over_bare'], '.2f')} (target >= 0.33; all checks "
+            f"{f(t['checks_per_second_over_bare'], '.2f')})")
     return "\n".join(lines)
 
 

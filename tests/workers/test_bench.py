@@ -19,6 +19,7 @@ def test_bench_motion_writes_the_report(tmp_path, capsys):
     report = json.loads(out.read_text())
     assert set(report["planners"]) == {"folifarm", "folifarm-biased",
                                        "ompl-rrtconnect-projected"}
+    assert report["task_selection"] and "targets" in report and "sliding" in report
     for stats in report["planners"].values():
         assert stats["tasks"] == 2
         for key in ("success_rate", "median_seconds", "p90_seconds", "median_path_length",
@@ -36,3 +37,24 @@ def test_bench_motion_rejects_bad_arguments(capsys):
         main(["bench", "motion", "--tasks", "0"])
     with pytest.raises(SystemExit):
         main(["bench", "motion", "--time-limit", "nan"])
+
+
+@pytest.mark.slow
+def test_sliding_tasks_keep_both_ends_in_one_shoulder_branch():
+    from folifarm.bench.motion import PROBLEMS
+    from folifarm.bench.motion_tasks import build_tasks, shoulder_branch
+    from folifarm.coordinator.construction import load_problem
+
+    problems = {name: load_problem(name) for name in PROBLEMS}
+    tasks, training = build_tasks(problems, 30, 0, 0.003, 3)
+    sliding = [t for t in tasks + training if t.family != "placement"]
+    assert len(tasks) == 30 and len(sliding) == 24 + 6
+    for t in sliding:
+        assert shoulder_branch(t.q_start) == shoulder_branch(t.q_goal), t.label
+
+
+def test_shoulder_branch_is_the_sign_of_joint_2():
+    from folifarm.bench.motion_tasks import shoulder_branch
+
+    assert shoulder_branch([0.0, 0.3, 0, -2, 0, 2, 0.8])
+    assert not shoulder_branch([2.6, -0.7, -2.9, -2.3, -2.1, 1.5, -2.6])

@@ -206,3 +206,35 @@ def test_bad_gaussians_raise(slide_task):
         p.plan(t.q_start, t.q_goal, [(t.q_start, -np.eye(7))])
     with pytest.raises(ValueError, match="NaN"):
         p.plan(t.q_start, t.q_goal, [(np.full(7, np.nan), np.eye(7))])
+
+
+def test_dense_shortcutting_of_a_checked_path_stays_dense_valid(pillar_task):
+    """Without shortcut attempts the tree path itself comes back; shortcutting it with the
+    end-of-loop dense check of the new segments keeps it valid, continuous and no longer."""
+    t = pillar_task
+    p = planner_for(t, seed=5, time_limit=20.0, lazy_shortcuts=0, dense_shortcuts=0)
+    r = p.plan(t.q_start, t.q_goal)
+    assert r.solved
+    assert_dense_valid(t, r.path, 0.1)
+    p._deadline = time.perf_counter() + 20.0
+    p._should_cancel = lambda: False
+    short = p._shortcut(r.path, dense=True, attempts=30)
+    np.testing.assert_array_equal(short[0], t.q_start)
+    np.testing.assert_array_equal(short[-1], t.q_goal)
+    assert np.linalg.norm(np.diff(short, axis=0), axis=1).sum() <= r.path_length + 1e-9
+    assert_dense_valid(t, short, 0.1)
+
+
+def test_tree_nodes_carry_the_constraint_jacobian(slide_task):
+    t = slide_task
+    p = planner_for(t, seed=0, time_limit=20.0)
+    r = p.plan(t.q_start, t.q_goal)
+    assert r.solved
+    from folifarm.workers.tree import Tree
+    tree = Tree(t.q_start)
+    p._samples, p._tags = [], []
+    p._deadline, p._should_cancel = time.perf_counter() + 5.0, lambda: False
+    i, _ = p._extend(tree, t.q_goal, SampleTag.VALID)
+    assert i > 0 and len(tree.jacobians) >= 1
+    for k, J in tree.jacobians.items():
+        np.testing.assert_allclose(J, p.world.projector.jacobian(tree.Q[k]), atol=1e-12)

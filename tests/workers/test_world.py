@@ -81,3 +81,28 @@ def test_bisection_order_covers_every_interior_point_once():
         t = bisection_order(n)
         assert sorted(np.round(t * n).astype(int).tolist()) == list(range(1, n))
     assert bisection_order(8)[0] == 0.5
+
+
+def test_collision_tag_and_batched_edge_checks_agree_with_classify(pillar_task):
+    """The planner's fast paths give the same answers as :meth:`classify`, point by point:
+    ``collision_tag`` on projected configurations and the batched interior checks of
+    ``edge_valid`` on segments (free and blocked ones)."""
+    w = world_for(pillar_task)
+    rng = np.random.default_rng(7)
+    projected = []
+    for _ in range(200):
+        q, ok = w.project(pillar_task.q_start + rng.normal(0.0, 0.4, 7))
+        if ok:
+            projected.append(q)
+            assert w.collision_tag(q) is w.classify(q)
+    tags = {w.classify(q) for q in projected}
+    assert SampleTag.VALID in tags and len(tags) >= 2
+    valid = [q for q in projected if w.classify(q) is SampleTag.VALID]
+    outcomes = set()
+    for a, b in zip(valid[:-1], valid[1:], strict=True):
+        d = b - a
+        n = int(np.ceil(np.linalg.norm(d) / w.resolution))
+        expected = all(w.classify(a + t * d) is SampleTag.VALID for t in bisection_order(n))
+        assert w.edge_valid(a, b) is expected
+        outcomes.add(expected)
+    assert outcomes == {True, False}
