@@ -29,6 +29,10 @@ def _show(args: argparse.Namespace) -> int:
     problem = load_problem(args.problem, args.seed, use_cache=not args.no_cache,
                            workers=args.workers, progress=not args.json)
     summary = problem_summary(problem, time.perf_counter() - t0, cached)
+    if args.plot is not None:
+        from folifarm.plots import plot_problem
+
+        plot_problem(problem, args.plot)
     if args.json:
         print(json.dumps(summary))
         return 0
@@ -72,4 +76,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     sp.add_argument("--workers", type=int, default=None,
                     help="processes for the intersection search (default: all cores)")
     sp.add_argument("--no-cache", action="store_true", help="rebuild, ignore the cache")
+    sp.add_argument("--plot", metavar="FILE.png", default=None,
+                    help="also draw the scene, placements and grasp approaches (top view)")
     sp.set_defaults(func=_show)

@@ -50,6 +50,10 @@ def _solve(args: argparse.Namespace) -> int:
         result = solve_embedded(problem, planner, options, args, _progress)
     if args.out is not None:
         Path(args.out).write_text(json.dumps(result.to_json_dict()))
+    if args.plot is not None and result.success:
+        from folifarm.plots import plot_plan
+
+        plot_plan(problem, result.to_json_dict(), args.plot)
     summary = result.summary()
     if args.json:
         print(json.dumps(summary))
@@ -89,4 +93,6 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="write the plan (docs/plan-format.md) here")
     p.add_argument("--json", action="store_true",
                    help="print the result summary as JSON on the last line")
+    p.add_argument("--plot", metavar="FILE.png", default=None,
+                   help="draw the plan's tool and object paths over the scene (when solved)")
     p.set_defaults(func=_solve)

@@ -69,8 +69,9 @@ def check_plan(plan: dict, problem: Problem) -> None:
 def test_solve_simple_local(planner: str, tmp_path: Path, capsys, built_problems) -> None:
     problem = built_problems("simple")
     out = tmp_path / "plan.json"
+    png = tmp_path / "plan.png"
     rc = main(["solve", "simple", "--local", "--seed", "1", "--json", "--planner", planner,
-               "--out", str(out), "--max-loops", "30"])
+               "--out", str(out), "--max-loops", "30", "--plot", str(png)])
     captured = capsys.readouterr()
     summary = json.loads(captured.out.strip().splitlines()[-1])
     assert rc == 0, captured.err
@@ -78,6 +79,7 @@ def test_solve_simple_local(planner: str, tmp_path: Path, capsys, built_problems
     assert set(summary) >= {"success", "loops", "wall_seconds", "task_planner_seconds",
                             "motion_planner_seconds", "path_length", "n_tasks"}
     assert "loop   1:" in captured.err  # a progress line per loop
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
     plan = json.loads(out.read_text())
     assert plan["planner"] == planner and plan["problem"] == "simple"
     check_plan(plan, problem)

@@ -96,12 +96,15 @@ def test_user_problem_file_builds(tmp_path: Path, capsys: pytest.CaptureFixture)
     assert out["n_intersections"] > 0
 
 
-def test_problems_list_and_show_json(capsys: pytest.CaptureFixture, built_problems) -> None:
+def test_problems_list_and_show_json(capsys: pytest.CaptureFixture, built_problems,
+                                    tmp_path: Path) -> None:
     built_problems("simple")
     assert main(["problems", "list"]) == 0
     assert capsys.readouterr().out.split() == ["crossing", "sequential", "simple",
                                                "simple-obstacles"]
-    assert main(["problems", "show", "simple", "--json"]) == 0
+    png = tmp_path / "scene.png"
+    assert main(["problems", "show", "simple", "--json", "--plot", str(png)]) == 0
+    assert png.read_bytes()[:4] == b"\x89PNG" and png.stat().st_size > 10_000
     out = json.loads(capsys.readouterr().out)
     assert out["robot"] == "panda" and out["dof"] == 7 and out["cached"] is True
     assert {f["name"] for f in out["foliations"]} == {"start_placement", "slide",
