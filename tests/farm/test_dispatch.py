@@ -77,7 +77,8 @@ def test_sigkill_while_holding_a_job(simple) -> None:
         out = outcomes[0]
         assert out.result is not None and out.job.attempt == 1  # requeued once
         assert out.result.status is MotionStatus.TIMEOUT
-        assert all(o.result.solved for o in outcomes[1:])
+        # siblings: solved, or withdrawn when the long job's timeout failed the sequence
+        assert all(o.result is None or o.result.solved for o in outcomes[1:])
         st = farm.coordinator.status()
         gone = [w for w in st.workers if w.worker_id == victim["owner"]]
         assert gone and not gone[0].alive
