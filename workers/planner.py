@@ -8,10 +8,17 @@ iteration. The first iteration aims at the goal directly.
 Every tree node is projected and tagged valid; the edges are checked **lazily**: when the
 trees meet, the candidate path's unchecked edges are checked densely
 (:attr:`PlannerOptions.resolution`, joint limits, constraint and collisions); a failing edge
-removes its child's subtree and planning goes on. A candidate is first shortcut with node
-checks only (segments that stay on the manifold, steered in projected tangent steps), then
-densely checked once; only if the shortened path fails is the tree path checked and
-shortcut again (see :class:`PlannerOptions`).
+removes its child's subtree and planning goes on. A path found in the first iteration (the
+projected line from start to goal) is only checked; any other candidate is first shortcut
+with node checks only (segments that stay on the manifold), then densely checked once; only
+if the shortened path fails is the tree path checked and shortcut again (see
+:class:`PlannerOptions`).
+
+Steps (extension, connection, shortcuts) move 0.9 step sizes along the manifold's tangent
+space at the node they start from (its constraint Jacobian is kept from the projection
+that made it) and are then projected: a second-order distance off the manifold, so the
+Newton projection needs one or two iterations. A projected configuration is tagged by the
+collision checks alone (it is within limits and on the manifold by construction).
 
 Guarantees of a solved result: consecutive waypoints at most ``step_size`` apart (L2, rad);
 every waypoint and every segment valid at ``resolution`` in the planning world.
@@ -223,7 +230,7 @@ class MotionPlanner:
             if ia > 0 or reached:
                 ib, met = self._extend(tb, ta.Q[ia], SampleTag.VALID, ta.jacobians.get(ia))
                 if met:
-                    path = self._candidate(trees, a, ia, ib)
+                    path = self._candidate(trees, a, ia, ib, direct=it == 0)
                     if path is not None:
                         return path
             a = 1 - a
@@ -302,22 +309,33 @@ class MotionPlanner:
             i = tree.add(q_new, i, jacobian=J_new)
             q, d, dist, J = q_new, d_new, dist_new, J_new
 
-    def _candidate(self, trees: list[Tree], a: int, ia: int, ib: int
+    def _candidate(self, trees: list[Tree], a: int, ia: int, ib: int, direct: bool = False
                    ) -> NDArray[np.float64] | None:
         """The start-to-goal path through node ``ia`` of tree ``a`` and node ``ib`` of the
         other tree (same configuration), with every edge densely checked, or ``None``.
 
         The tree path is first shortcut with node checks only; if the shorter path passes
         the dense check it is returned (and not shortcut again), otherwise the tree edges
-        themselves are checked (the first failing edge's subtree is pruned)."""
+        themselves are checked (the first failing edge's subtree is pruned).
+
+        ``direct``: the trees met in the first iteration, i.e. the path is the projected
+        straight line from start to goal (what :meth:`_steer` would give between them):
+        shortcuts between its own waypoints cannot gain, so it is only checked."""
         branch_a = trees[a].branch(ia)
         branch_b = trees[1 - a].branch(ib)
         raw = np.vstack([trees[a].Q[branch_a], trees[1 - a].Q[branch_b[::-1]][1:]])
         if a == 1:
             raw = raw[::-1].copy()
-        opts = self.options
-        short = self._shortcut(raw, dense=False,
-                               attempts=opts.lazy_shortcuts + opts.dense_shortcuts)
+        # The trees meet at a copy of one node: drop repeated waypoints.
+        keep = np.ones(len(raw), dtype=bool)
+        keep[1:] = np.any(raw[1:] != raw[:-1], axis=1)
+        raw = raw[keep]
+        if direct:
+            short = raw
+        else:
+            opts = self.options
+            short = self._shortcut(raw, dense=False,
+                                   attempts=opts.lazy_shortcuts + opts.dense_shortcuts)
         if path_length(short) < path_length(raw) - 1e-9 and self._edges_valid(short):
             self._shortened = True
             return short
@@ -330,6 +348,7 @@ class MotionPlanner:
                     tree.remove_subtree(k)
                     return None
                 tree.verified[k] = True
+        self._shortened = direct
         return raw
 
     def _edges_valid(self, path: NDArray[np.float64]) -> bool:

@@ -238,3 +238,15 @@ def test_tree_nodes_carry_the_constraint_jacobian(slide_task):
     assert i > 0 and len(tree.jacobians) >= 1
     for k, J in tree.jacobians.items():
         np.testing.assert_allclose(J, p.world.projector.jacobian(tree.Q[k]), atol=1e-12)
+
+
+def test_a_direct_connection_is_returned_without_repeated_waypoints(slide_task):
+    """Free table: the first iteration's projected line from start to goal connects; it is
+    checked densely and returned as is (no shortcut can gain on it), without the repeated
+    waypoint where the two trees meet."""
+    t = slide_task
+    r = planner_for(t, seed=0, time_limit=20.0).plan(t.q_start, t.q_goal)
+    assert r.solved and r.iterations == 1
+    steps = np.linalg.norm(np.diff(r.path, axis=0), axis=1)
+    assert steps.min() > 0.0
+    assert_dense_valid(t, r.path, 0.1)
