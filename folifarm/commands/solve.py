@@ -24,6 +24,8 @@ def _solve(args: argparse.Namespace) -> int:
         raise FolifarmError("--max-loops must be at least 1")
     if not args.time_limit > 0:
         raise FolifarmError("--time-limit must be positive")
+    if args.workers is not None and args.workers < 1:
+        raise FolifarmError("--workers must be at least 1")
     problem = load_problem(args.problem, seed=args.problem_seed, progress=not args.json)
     roadmap = None
     if args.roadmap is not None:
@@ -79,6 +81,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"task planner (default {DEFAULT_PLANNER})")
     p.add_argument("--local", action="store_true",
                    help="plan in this process instead of on an embedded worker farm")
+    p.add_argument("--workers", type=int, default=None,
+                   help="worker processes of the embedded farm (default: one per core)")
     p.add_argument("--seed", type=int, default=0, help="seed of the planners (default 0)")
     p.add_argument("--problem-seed", type=int, default=0,
                    help="seed of the problem construction (default 0)")
