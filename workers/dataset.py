@@ -34,6 +34,7 @@ from folifarm.shared.collision import CollisionWorld, ObjectState
 from folifarm.shared.errors import FolifarmError
 from folifarm.shared.robot import Robot, load_panda
 from folifarm.shared.scene import scene_from_dict
+from folifarm.workers.ompl_space import joint_space
 
 EMPTY_SCENE = {"obstacles": [], "supports": [], "object": {"radius": 0.035, "height": 0.1}}
 PART_FORMAT = 1
@@ -133,12 +134,7 @@ class PathGenerator:
         self.world = CollisionWorld(self.robot, scene_from_dict(EMPTY_SCENE), ObjectState(),
                                     options.clearance)
         dof = self.robot.dof
-        space = ob.RealVectorStateSpace(dof)
-        bounds = ob.RealVectorBounds(dof)
-        for i in range(dof):
-            bounds.setLow(i, float(self.robot.lower[i]))
-            bounds.setHigh(i, float(self.robot.upper[i]))
-        space.setBounds(bounds)
+        space = joint_space(self.robot)
         self.space = space
         self.setup = og.SimpleSetup(space)
         world, n = self.world, dof

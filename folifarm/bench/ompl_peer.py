@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from folifarm.workers.ompl_space import joint_space
 from folifarm.workers.world import PlanningWorld
 
 
@@ -76,12 +77,7 @@ class OmplPlanner:
 
         self.world = world
         dof = world.robot.dof
-        box = ob.RealVectorStateSpace(dof)
-        bounds = ob.RealVectorBounds(dof)
-        for i in range(dof):
-            bounds.setLow(i, float(world.robot.lower[i]))
-            bounds.setHigh(i, float(world.robot.upper[i]))
-        box.setBounds(bounds)
+        box = joint_space(world.robot)
         self._keep = [box]  # OMPL holds raw pointers: keep the Python objects alive
         if world.constrained:
             constraint = _constraint_class()(world)
