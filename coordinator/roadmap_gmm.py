@@ -20,6 +20,7 @@ from __future__ import annotations
 import time
 import warnings
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -84,15 +85,34 @@ class GaussianComponents:
         MP = np.einsum("ki,kij->kj", self.means, self.precision_cholesky)
         return QP - MP[None]
 
-    def log_posterior(self, Q: NDArray[np.float64], batch: int = 2048) -> NDArray[np.float64]:
-        """Unnormalised weighted log posterior ``[n, K]`` of each configuration."""
+    @cached_property
+    def _quadratic_form(self) -> tuple[NDArray[np.float64], ...]:
+        """``(A, b, c)`` with ``‖(q − μ_k) P_k‖² = qᵀA_k q − 2 b_kᵀ q + c_k``, ``A`` flattened
+        over the upper triangle (off-diagonal entries doubled) so that every component's
+        quadratic form is one matrix product with the monomials of ``q``."""
+        P = self.precision_cholesky
+        A = np.einsum("kij,klj->kil", P, P)  # precision matrices Σ⁻¹
+        iu = np.triu_indices(self.dof)
+        scale = np.where(iu[0] == iu[1], 1.0, 2.0)
+        A_flat = (A[:, iu[0], iu[1]] * scale).T  # [d(d+1)/2, K]
+        b = np.einsum("kij,kj->ki", A, self.means)  # [K, d]
+        c = np.einsum("ki,ki->k", b, self.means)
+        return A_flat, b.T.copy(), c, iu[0], iu[1]
+
+    def log_posterior(self, Q: NDArray[np.float64], batch: int = 4096) -> NDArray[np.float64]:
+        """Unnormalised weighted log posterior ``[n, K]`` of each configuration.
+
+        The Mahalanobis terms of all components come from two matrix products (quadratic
+        monomials of ``q`` times the precisions, ``q`` times ``Σ⁻¹μ``) instead of whitening
+        ``q`` for every component."""
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
         out = np.empty((len(Q), self.n_components))
         const = self.log_det + self.log_prior - 0.5 * self.dof * LOG_2PI
+        A_flat, bT, c, i, j = self._quadratic_form
         for s in range(0, len(Q), batch):
-            y = self._whitened(Q[s:s + batch])
-            y *= y
-            out[s:s + batch] = const[None] - 0.5 * y.sum(axis=2)
+            q = Q[s:s + batch]
+            maha = (q[:, i] * q[:, j]) @ A_flat - 2.0 * (q @ bT) + c[None]
+            out[s:s + batch] = const[None] - 0.5 * maha
         return out
 
     def lookup(self, Q: NDArray[np.float64], batch: int = 2048) -> NDArray[np.int64]:
