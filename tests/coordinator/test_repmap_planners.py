@@ -81,6 +81,16 @@ def check_sequence(seq, prob: Problem) -> None:
         assert {a.manifold, b.manifold} == {it.placement, it.grasp}
 
 
+def intra_value(planner, values: np.ndarray, grasp_index: int, j1: int, j2: int) -> float:
+    """``values`` (per undirected edge) of the edge between components ``j1`` and ``j2``
+    in the grasp manifold ``grasps[grasp_index]``."""
+    rm = planner.repmap
+    a, b = sorted((int(rm.node_id(1, grasp_index, j1)), int(rm.node_id(1, grasp_index, j2))))
+    hit = np.flatnonzero((planner.graph.edges[:, 0] == a) & (planner.graph.edges[:, 1] == b))
+    assert len(hit) == 1
+    return float(values[hit[0]])
+
+
 @pytest.mark.parametrize("cls", [MTGRepMapPlanner, MDPRepMapPlanner])
 def test_sequence_crosses_start_grasp_goal(cls) -> None:
     prob = problem()
@@ -119,12 +129,9 @@ def test_failure_moves_mtg_to_a_dissimilar_grasp() -> None:
     w_before = planner.edge_weights().copy()
     _fail(planner, seq, SampleTag.OBJECT_COLLISION)
     w_after = planner.edge_weights()
-    rm = planner.repmap
-    edge_of = {tuple(sorted(e)): k for k, e in enumerate(planner.graph.edges.tolist())}
 
     def w(weights, g: int) -> float:
-        a, b = rm.node_id(1, g, 2), rm.node_id(1, g, 3)
-        return weights[edge_of[(int(a), int(b))]]
+        return intra_value(planner, weights, g, 2, 3)
 
     assert w(w_after, g0) > w(w_after, 1) > w(w_before, 1)
     assert w(w_after, 2) == pytest.approx(w(w_before, 2))
@@ -140,11 +147,9 @@ def test_failure_lowers_mdp_probabilities_of_similar_manifolds_only() -> None:
     p0 = planner.edge_probabilities().copy()
     _fail(planner, seq, SampleTag.CONSTRAINT_VIOLATION)
     p1 = planner.edge_probabilities()
-    rm = planner.repmap
-    edge_of = {tuple(sorted(e)): k for k, e in enumerate(planner.graph.edges.tolist())}
 
     def p(probs, g: int) -> float:
-        return probs[edge_of[(int(rm.node_id(1, g, 2)), int(rm.node_id(1, g, 3)))]]
+        return intra_value(planner, probs, g, 2, 3)
 
     assert p(p1, g0) < p(p0, g0) == 0.5
     assert p(p1, 1 - g0) < 0.5
@@ -176,10 +181,8 @@ def test_informed_init_penalises_a_component_inside_an_obstacle() -> None:
     assert repmap.c_robot[0] == 0 and repmap.c_robot[5] == 0
     planner = MTGRepMapPlanner(repmap)
     w = planner.edge_weights()
-    rm = planner.repmap
-    edge_of = {tuple(sorted(e)): k for k, e in enumerate(planner.graph.edges.tolist())}
-    inside = w[edge_of[(int(rm.node_id(1, 0, 1)), int(rm.node_id(1, 0, 2)))]]
-    outside = w[edge_of[(int(rm.node_id(1, 0, 4)), int(rm.node_id(1, 0, 5)))]]
+    inside = intra_value(planner, w, 0, 1, 2)
+    outside = intra_value(planner, w, 0, 4, 5)
     assert inside > outside
 
 
@@ -195,7 +198,5 @@ def test_mdp_failure_with_valid_samples_still_lowers_the_probability() -> None:
     planner.observe(task, q, tags)
     planner.update(task, TaskFeedback(False, q, tags))
     p = planner.edge_probabilities()
-    rm = planner.repmap
-    edge_of = {tuple(sorted(e)): k for k, e in enumerate(planner.graph.edges.tolist())}
-    assert p[edge_of[(int(rm.node_id(1, g, 2)), int(rm.node_id(1, g, 3)))]] < 0.5
+    assert intra_value(planner, p, g, 2, 3) < 0.5
     assert planner.plan().tasks[1].manifold.coparam != g
