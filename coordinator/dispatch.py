@@ -396,7 +396,7 @@ class ZenohBackend:
             return
         with self._lock:
             w = self._worker(req.worker_id)
-            w.alive = True
+            self._mark_alive(w, "job request")
             if w.owned is not None:  # it is idle, so the job it holds was lost
                 self._requeue_owned(w, "asked for a job while holding one")
             self._waiting.append((query, req.worker_id, time.monotonic()))
@@ -481,7 +481,7 @@ class ZenohBackend:
             w = self._worker(hb.worker_id)
             w.host, w.pid, w.load, w.jobs_done = hb.host, hb.pid, hb.load, hb.jobs_done
             w.last_heartbeat = time.monotonic()
-            w.alive = True
+            self._mark_alive(w, "heartbeat")
 
     def _on_liveliness(self, sample: Any) -> None:
         wid = self.keys.worker_id_of(str(sample.key_expr))
@@ -492,8 +492,11 @@ class ZenohBackend:
             if sample.kind == self._zenoh.SampleKind.DELETE:
                 w.alive = False
                 self._requeue_owned(w, "liveliness token gone")
-            else:
-                w.alive = True
+            elif not self._heartbeats_missed(w, time.monotonic()):
+                # a token alone does not revive a worker counted as hung (a resumed
+                # worker's session re-declares it on reconnection, before its first
+                # heartbeat): its heartbeats decide
+                self._mark_alive(w, "liveliness token")
             offers = self._match_waiting()
         self._send_offers(offers)
 
@@ -503,6 +506,17 @@ class ZenohBackend:
         if w is None:
             w = self._workers[wid] = _WorkerInfo(wid)
         return w
+
+    def _heartbeats_missed(self, w: _WorkerInfo, now: float) -> bool:
+        """Whether the worker has sent heartbeats and none for ``heartbeat_timeout`` s."""
+        return (w.last_heartbeat is not None
+                and now - w.last_heartbeat > self.options.heartbeat_timeout)
+
+    def _mark_alive(self, w: _WorkerInfo, why: str) -> None:
+        """Count ``w`` as alive on evidence ``why`` (logged when it was counted gone)."""
+        if not w.alive:
+            log.info("worker %s is back (%s)", w.worker_id, why)
+        w.alive = True
 
     def _release(self, st: _Job) -> None:
         if st.owner is not None:
@@ -611,8 +625,7 @@ class ZenohBackend:
                     q, _, _ = self._waiting.popleft()
                     idle.append((q, JobOffer(None).encode()))
                 for w in self._workers.values():
-                    if (w.alive and w.last_heartbeat is not None
-                            and now - w.last_heartbeat > self.options.heartbeat_timeout):
+                    if w.alive and self._heartbeats_missed(w, now):
                         log.warning("worker %s missed its heartbeats: counted as gone",
                                     w.worker_id)
                         w.alive = False

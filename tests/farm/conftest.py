@@ -29,11 +29,13 @@ def wait_until(cond: Callable[[], bool], timeout: float = 30.0, what: str = "con
         time.sleep(0.02)
 
 
-def make_farm(workers: int = 2, **dispatch) -> Farm:
+def make_farm(workers: int = 2, worker: WorkerOptions | None = None, **dispatch) -> Farm:
+    """A farm on a free loopback port; ``worker`` overrides the workers' options,
+    ``dispatch`` are :class:`DispatchOptions` fields."""
     flags = ZenohFlags(listen=(f"tcp/127.0.0.1:{free_port()}",), mode=ZenohMode.ROUTER,
                        prefix=f"test-{secrets.token_hex(3)}")
     farm = Farm(flags, workers, DispatchOptions(**dispatch),
-                WorkerOptions(feedback_period=0.05, heartbeat_period=0.2))
+                worker or WorkerOptions(feedback_period=0.05, heartbeat_period=0.2))
     farm.wait_for_workers(workers, timeout=60)
     return farm
 
