@@ -10,6 +10,7 @@ the problem file's content, the seed and :data:`CONSTRUCTION_VERSION`.
 
 from __future__ import annotations
 
+import hashlib
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -83,7 +84,31 @@ class _Chunk:
     seed: tuple[int, ...]
 
 
-_HELD_CACHE: dict[tuple[int, int, bytes], tuple[CollisionWorld, object]] = {}
+class _HeldWorlds:
+    """Held-object worlds and constraints per grasp, reused across the placements a process
+    handles. Keyed by everything they depend on; forgotten when another scene or
+    construction spec comes along, so a long-running process keeps one problem's worth."""
+
+    def __init__(self) -> None:
+        self.context = ""
+        self.items: dict[tuple, tuple[CollisionWorld, object]] = {}
+
+    def get(self, robot, scene: Scene, chunk: _Chunk, side: GraspSide,
+            X_ObjectHand: NDArray[np.float64]) -> tuple[CollisionWorld, object]:
+        context = hashlib.sha256(repr((chunk.scene, chunk.spec_construction)).encode()
+                                 ).hexdigest()
+        if context != self.context:
+            self.context, self.items = context, {}
+        key = (X_ObjectHand.tobytes(), side.tilt_tolerance, side.slide_height,
+               side.height_tolerance, side.slide_obstacle)
+        if key not in self.items:
+            clearance = chunk.spec_construction.clearance  # type: ignore[attr-defined]
+            self.items[key] = (held_world(robot, scene, X_ObjectHand, side, clearance),
+                               grasp_constraint(X_ObjectHand, side))
+        return self.items[key]
+
+
+_HELD_WORLDS = _HeldWorlds()
 
 
 def _run_chunk(chunk: _Chunk) -> list[tuple[int, int, NDArray[np.float64]]]:
@@ -96,12 +121,7 @@ def _run_chunk(chunk: _Chunk) -> list[tuple[int, int, NDArray[np.float64]]]:
     out = []
     for fol_index, side in chunk.sides:
         for g, X_ObjectHand in enumerate(side.grasps):
-            key = (fol_index, g, X_ObjectHand.tobytes())
-            if key not in _HELD_CACHE:
-                _HELD_CACHE[key] = (held_world(robot, scene, X_ObjectHand, side,
-                                               chunk.spec_construction.clearance),  # type: ignore[attr-defined]
-                                    grasp_constraint(X_ObjectHand, side))
-            world, constraint = _HELD_CACHE[key]
+            world, constraint = _HELD_WORLDS.get(robot, scene, chunk, side, X_ObjectHand)
             for motion in inter.intersect(X_ObjectHand, world, constraint):  # type: ignore[arg-type]
                 out.append((fol_index, g, motion))
     return out

@@ -101,3 +101,31 @@ def test_construction_is_deterministic_and_cached(built_problems) -> None:
         np.testing.assert_array_equal(a.motion, b.motion)
     other = build_problem(load_spec(resolve_problem_file("simple")), seed=1, workers=2)
     assert other.cache_key != cached.cache_key
+
+
+def test_serial_builds_of_different_scenes_do_not_share_worlds(tmp_path) -> None:
+    """Two problems with the same grasps built one after the other in one process must not
+    share collision worlds: a post where the hand goes blocks the start intersections of
+    the first problem only; the second, built serially after it, matches its construction
+    in a fresh process pool."""
+    import yaml
+
+    from folifarm.coordinator.construction import build_problem
+    from folifarm.coordinator.construction.builder import resolve_problem_file
+    from folifarm.coordinator.construction.spec import load_spec
+
+    raw = yaml.safe_load(resolve_problem_file("simple").read_text())
+    raw["foliations"][1]["grasps"].update(count=8, yaw_range_deg=[160.0, 200.0])
+    base = tmp_path / "base.yaml"
+    base.write_text(yaml.safe_dump(raw))
+    raw["name"] = "posted"
+    raw["scene"]["obstacles"].append({"name": "post", "box": [0.02, 0.02, 0.3],
+                                      "xyz": [0.38, -0.23, 0.15]})
+    posted = tmp_path / "posted.yaml"
+    posted.write_text(yaml.safe_dump(raw))
+    blocked = build_problem(load_spec(posted), seed=0, workers=1)
+    serial = build_problem(load_spec(base), seed=0, workers=1)
+    pooled = build_problem(load_spec(base), seed=0, workers=2)
+    assert serial.intersections_by_pair() == pooled.intersections_by_pair()
+    assert pooled.intersections_by_pair()["start_placement|slide"] > \
+        blocked.intersections_by_pair().get("start_placement|slide", 0)
