@@ -13,6 +13,7 @@ the first motion-planning call.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,8 +46,6 @@ class InformedInitReport:
 def informed_init(repmap: FoliatedRepMap, options: InformedInitOptions = InformedInitOptions()
                   ) -> InformedInitReport:
     """Seed ``repmap``'s counts from collision checks of component samples (in place)."""
-    import time
-
     t0 = time.perf_counter()
     problem = repmap.problem
     robot = load_panda()

@@ -35,8 +35,7 @@ class RepMapGraph:
         intra = (offsets[:, None, None] + base[None, :, :]).reshape(-1, 2)
         inter_all = np.sort(np.asarray(repmap.inter_edges, dtype=np.int64).reshape(-1, 2),
                             axis=1)
-        inter, first, inverse = np.unique(inter_all, axis=0, return_index=True,
-                                          return_inverse=True)
+        inter, inverse = np.unique(inter_all, axis=0, return_inverse=True)
         #: intersections of each distinct inter-manifold node pair
         self.pair_intersections: list[NDArray[np.int64]] = [
             np.flatnonzero(inverse.reshape(-1) == k) for k in range(len(inter))]
@@ -56,7 +55,6 @@ class RepMapGraph:
         # inter edge lookup: (min node, max node) -> distinct pair index
         self._pair_index = {(int(a), int(b)): k for k, (a, b) in enumerate(inter)}
         self._rotation = np.zeros(len(inter), dtype=np.int64)
-        del first
 
     @property
     def n_nodes(self) -> int:
@@ -66,10 +64,6 @@ class RepMapGraph:
         """CSR matrix whose entry for every directed edge is its undirected edge's value."""
         return csr_matrix((edge_values[self.entry_edge], self.indices, self.indptr),
                           shape=(self.n_nodes, self.n_nodes))
-
-    def manifold_of(self, node: int) -> ManifoldRef:
-        f, t, _ = self.repmap.node_parts(np.array([node]))
-        return ManifoldRef(int(f[0]), int(t[0]))
 
     def pair_of(self, a: int, b: int) -> int:
         return self._pair_index[(min(a, b), max(a, b))]

@@ -5,6 +5,7 @@ remaining jobs are not run, as a farm would cancel them)."""
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 
@@ -20,8 +21,6 @@ class LocalBackend:
         self.base = PlannerOptions() if base_options is None else base_options
 
     def plan_job(self, problem: Problem, job: MotionJob):
-        from dataclasses import replace
-
         options = replace(self.base, rho=job.rho, time_limit=job.time_limit, seed=job.seed)
         planner = MotionPlanner(load_panda(), problem.scene, problem.object_state(job.manifold),
                                 problem.constraint(job.manifold), options)

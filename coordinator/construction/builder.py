@@ -30,7 +30,7 @@ from folifarm.coordinator.construction.intersections import (
     held_world,
 )
 from folifarm.coordinator.construction.placements import placements
-from folifarm.coordinator.construction.spec import ProblemSpec, load_spec
+from folifarm.coordinator.construction.spec import ConstructionSpec, ProblemSpec, load_spec
 from folifarm.shared.collision import CollisionWorld, ObjectState
 from folifarm.shared.errors import MessageError, ProblemError, UnknownNameError
 from folifarm.shared.problem import (
@@ -80,7 +80,7 @@ class _Chunk:
     scene: dict
     X_WorldObject: NDArray[np.float64]
     sides: tuple[tuple[int, GraspSide], ...]
-    spec_construction: object
+    spec_construction: ConstructionSpec
     seed: tuple[int, ...]
 
 
@@ -93,16 +93,18 @@ class _HeldWorlds:
         self.context = ""
         self.items: dict[tuple, tuple[CollisionWorld, object]] = {}
 
-    def get(self, robot, scene: Scene, chunk: _Chunk, side: GraspSide,
-            X_ObjectHand: NDArray[np.float64]) -> tuple[CollisionWorld, object]:
+    def use(self, chunk: _Chunk) -> None:
+        """Start a chunk: forget the worlds if its scene or construction spec differ."""
         context = hashlib.sha256(repr((chunk.scene, chunk.spec_construction)).encode()
                                  ).hexdigest()
         if context != self.context:
             self.context, self.items = context, {}
+
+    def get(self, robot, scene: Scene, clearance: float, side: GraspSide,
+            X_ObjectHand: NDArray[np.float64]) -> tuple[CollisionWorld, object]:
         key = (X_ObjectHand.tobytes(), side.tilt_tolerance, side.slide_height,
                side.height_tolerance, side.slide_obstacle)
         if key not in self.items:
-            clearance = chunk.spec_construction.clearance  # type: ignore[attr-defined]
             self.items[key] = (held_world(robot, scene, X_ObjectHand, side, clearance),
                                grasp_constraint(X_ObjectHand, side))
         return self.items[key]
@@ -117,11 +119,13 @@ def _run_chunk(chunk: _Chunk) -> list[tuple[int, int, NDArray[np.float64]]]:
     scene: Scene = scene_from_dict(chunk.scene)
     rng = np.random.default_rng(list(chunk.seed))
     inter = PlacementIntersector(robot, scene, chunk.X_WorldObject, chunk.spec_construction,
-                                 rng)  # type: ignore[arg-type]
+                                 rng)
+    _HELD_WORLDS.use(chunk)
+    clearance = chunk.spec_construction.clearance
     out = []
     for fol_index, side in chunk.sides:
         for g, X_ObjectHand in enumerate(side.grasps):
-            world, constraint = _HELD_WORLDS.get(robot, scene, chunk, side, X_ObjectHand)
+            world, constraint = _HELD_WORLDS.get(robot, scene, clearance, side, X_ObjectHand)
             for motion in inter.intersect(X_ObjectHand, world, constraint):  # type: ignore[arg-type]
                 out.append((fol_index, g, motion))
     return out
@@ -262,12 +266,16 @@ def _slide_lift(spec: ProblemSpec, grasp_name: str, support: str) -> float:
     return 0.005
 
 
+def problem_cache_path(spec: ProblemSpec, seed: int) -> Path:
+    """Where the built problem of ``spec`` and ``seed`` is cached."""
+    return cache_dir() / f"{spec.name}-{spec.cache_key(seed, CONSTRUCTION_VERSION)}.msgpack"
+
+
 def load_problem(name_or_path: str, seed: int = 0, *, use_cache: bool = True,
                  workers: int | None = None, progress: bool = False) -> Problem:
     """Shipped problem name or problem-file path → built :class:`Problem` (cached on disk)."""
     spec = load_spec(resolve_problem_file(name_or_path))
-    key = spec.cache_key(seed, CONSTRUCTION_VERSION)
-    path = cache_dir() / f"{spec.name}-{key}.msgpack"
+    path = problem_cache_path(spec, seed)
     if use_cache and path.is_file():
         try:
             return Problem.from_bytes(path.read_bytes())

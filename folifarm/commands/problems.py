@@ -7,7 +7,10 @@ import json
 import time
 
 from folifarm.coordinator.construction import load_problem, shipped_problems
-from folifarm.coordinator.construction.builder import cache_dir, resolve_problem_file
+from folifarm.coordinator.construction.builder import (
+    problem_cache_path,
+    resolve_problem_file,
+)
 from folifarm.coordinator.construction.spec import load_spec
 from folifarm.coordinator.construction.summary import problem_summary
 
@@ -21,10 +24,7 @@ def _list(args: argparse.Namespace) -> int:
 def _show(args: argparse.Namespace) -> int:
     path = resolve_problem_file(args.problem)
     spec = load_spec(path)
-    from folifarm.coordinator.construction.builder import CONSTRUCTION_VERSION
-
-    key = spec.cache_key(args.seed, CONSTRUCTION_VERSION)
-    cached = (not args.no_cache) and (cache_dir() / f"{spec.name}-{key}.msgpack").is_file()
+    cached = (not args.no_cache) and problem_cache_path(spec, args.seed).is_file()
     t0 = time.perf_counter()
     problem = load_problem(args.problem, args.seed, use_cache=not args.no_cache,
                            workers=args.workers, progress=not args.json)
