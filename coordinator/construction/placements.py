@@ -43,7 +43,8 @@ def object_clear(scene: Scene, X_WorldObject: NDArray[np.float64], ignore: str,
 
 def placements(scene: Scene, spec: PlacementSpec, field: str) -> NDArray[np.float64]:
     """Every placement of ``spec`` as ``[n, 4, 4]`` ``X_WorldObject``; explicit poses are
-    checked (an unusable one is an error), grid cells are filtered."""
+    checked (an unusable one is an error: off the support, overhanging its edge, or in
+    collision), grid cells are filtered (the same edge margin: the object's radius)."""
     support = scene.support(spec.support, f"{field}.support")
     z = support.height + spec.lift
     out = []
@@ -53,6 +54,13 @@ def placements(scene: Scene, spec: PlacementSpec, field: str) -> NDArray[np.floa
         if not support.contains_xy(x, y):
             raise ProblemError(f"{field}.poses[{i}].xy",
                                f"({x}, {y}) is not on support {support.name!r}")
+        if not support.contains_xy(x, y, margin=r):
+            inside = min(x - support.x_range[0], support.x_range[1] - x,
+                         y - support.y_range[0], support.y_range[1] - y)
+            raise ProblemError(f"{field}.poses[{i}].xy",
+                               f"the object (radius {r:g} m) at ({x}, {y}) overhangs support "
+                               f"{support.name!r} by {(r - inside) * 1e3:.1f} mm; keep its "
+                               f"centre at least {r:g} m inside the support's edge")
         if not object_clear(scene, X, support.obstacle):
             raise ProblemError(f"{field}.poses[{i}]", "the object collides with an obstacle there")
         out.append(X)

@@ -301,6 +301,22 @@ def spec_from_dict(raw: Any, base_dir: Path | None = None) -> ProblemSpec:
                        start, goal, cons, raw)
 
 
+def _yaml_error(path: Path, exc: yaml.YAMLError) -> tuple[str, str]:
+    """``(field, message)`` of a YAML syntax error: ``path:line:column`` (1-based, where
+    the parser noticed the problem) and the parser's reason with its context."""
+    mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
+    what = ": ".join(str(x) for x in (getattr(exc, "context", None),
+                                       getattr(exc, "problem", None)) if x)
+    what = what or str(exc).splitlines()[0]
+    start = getattr(exc, "context_mark", None)
+    if start is not None and mark is not None and start is not mark:
+        what += f" (the construct began at line {start.line + 1}, column {start.column + 1})"
+    if mark is None:
+        return str(path), f"not valid YAML: {what}"
+    line, col = mark.line + 1, mark.column + 1
+    return f"{path}:{line}:{col}", f"not valid YAML at line {line}, column {col}: {what}"
+
+
 def load_spec(path: Path) -> ProblemSpec:
     """Read a problem file (``.yaml``/``.yml``/``.json``)."""
     try:
@@ -309,6 +325,10 @@ def load_spec(path: Path) -> ProblemSpec:
         raise ProblemError(str(path), f"cannot read problem file: {exc.strerror}") from exc
     try:
         raw = json.loads(text) if path.suffix == ".json" else yaml.safe_load(text)
-    except (yaml.YAMLError, json.JSONDecodeError) as exc:
-        raise ProblemError(str(path), f"not valid YAML/JSON: {exc}".splitlines()[0]) from exc
+    except json.JSONDecodeError as exc:
+        raise ProblemError(f"{path}:{exc.lineno}:{exc.colno}",
+                           f"not valid JSON at line {exc.lineno}, column {exc.colno}: "
+                           f"{exc.msg}") from exc
+    except yaml.YAMLError as exc:
+        raise ProblemError(*_yaml_error(path, exc)) from exc
     return spec_from_dict(raw, base_dir=path.parent)

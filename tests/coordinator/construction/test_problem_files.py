@@ -47,6 +47,10 @@ CASES = {
     "unknown key": (lambda r: r.update(colour="red"), "problem.colour"),
     "goal foliation missing": (lambda r: r["goal"].update(foliation="elsewhere"),
                                "goal.foliation"),
+    # the cup's centre 1 mm inside the table's edge (y = 0.8): it would overhang by 34 mm
+    "explicit placement overhanging its support": (
+        lambda r: r["foliations"][0].update(poses=[{"xy": [0.5, 0.799]}]),
+        "foliations[0].poses[0].xy"),
 }
 
 
@@ -70,6 +74,36 @@ def test_not_yaml_and_missing_file(tmp_path: Path, capsys: pytest.CaptureFixture
     assert "does not exist" in capsys.readouterr().err
     assert main(["problems", "show", "no-such-problem"]) == 2
     assert "unknown problem" in capsys.readouterr().err
+
+
+def test_overhang_is_measured(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    raw = _mutate(lambda r: r["foliations"][0].update(poses=[{"xy": [0.5, 0.799]}]))
+    assert main(["problems", "show", str(_write(tmp_path, raw))]) == 2
+    err = capsys.readouterr().err
+    assert "overhangs support 'table_top' by 34.0 mm" in err, err
+    # exactly one radius inside the edge is accepted (the grid's margin)
+    raw = _mutate(lambda r: r["foliations"][0].update(poses=[{"xy": [0.5, -0.765]}]))
+    from folifarm.coordinator.construction.placements import placements
+    from folifarm.coordinator.construction.spec import spec_from_dict
+
+    spec = spec_from_dict(raw)
+    X = placements(spec.scene, spec.foliations[0].placements, "foliations[0]")
+    assert X.shape == (1, 4, 4) and abs(X[0, 1, 3] + 0.765) < 1e-12
+
+
+@pytest.mark.parametrize("suffix, text, where", [
+    (".yaml", "name: simple\nscene:\n  obstacles: [{name: t, box: [1, 1, 1]\n"
+     "robot: panda\n", "line 4, column 1: while parsing a flow mapping"),
+    (".yaml", "name: simple\n  robot: panda\n", "line 2, column 8"),
+    (".json", '{"name": "simple",\n "robot": }\n', "line 2, column 11"),
+])
+def test_syntax_error_has_line_and_column(suffix: str, text: str, where: str, tmp_path: Path,
+                                          capsys: pytest.CaptureFixture) -> None:
+    p = tmp_path / f"broken{suffix}"
+    p.write_text(text)
+    assert main(["problems", "show", str(p)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and where in err[0], err
 
 
 def test_cli_error_has_no_traceback(tmp_path: Path) -> None:
