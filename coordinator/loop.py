@@ -114,7 +114,13 @@ def assemble(problem: Problem, sequence: TaskSequence,
 def solve_problem(problem: Problem, planner: TaskPlanner, backend: MotionBackend,
                   options: LoopOptions = LoopOptions(),
                   progress: ProgressCallback | None = None) -> PlanResult:
-    """Run the planning loop; never raises for an unsolvable problem (see the status)."""
+    """Run the planning loop; never raises for an unsolvable problem (see the status).
+
+    ``loops`` of the result counts the rounds whose task sequence went to the motion
+    planner (one ``progress`` call each); a round in which the task planner finds no
+    sequence (``no_sequence``) or that the wall limit stops before it starts is not
+    counted. ``options.wall_limit`` is checked before each round: a round that has begun
+    is finished."""
     robot = load_panda()
     t0 = time.perf_counter()
     gaussians = _gaussians(planner)
@@ -125,15 +131,18 @@ def solve_problem(problem: Problem, planner: TaskPlanner, backend: MotionBackend
     status, message, steps, loops = PlanStatus.MAX_LOOPS, "", (), 0
     pending_update = 0.0
     for loop in range(1, options.max_loops + 1):
-        loops = loop
         if options.wall_limit is not None and time.perf_counter() - t0 > options.wall_limit:
-            status, message = PlanStatus.TIME_LIMIT, f"wall limit {options.wall_limit} s"
+            status = PlanStatus.TIME_LIMIT
+            message = (f"the whole-solve time limit ({options.wall_limit:g} s) ran out after "
+                       f"{loops} loops")
             break
         t_plan = time.perf_counter()
         try:
             sequence = planner.plan()
         except NoTaskSequenceError as exc:
-            tp_per_loop.append(pending_update + time.perf_counter() - t_plan)
+            # not a round: nothing was planned and no progress line is shown; its time
+            # (the last update and the failed search) goes to the previous round
+            pending_update += time.perf_counter() - t_plan
             status, message = PlanStatus.NO_SEQUENCE, str(exc)
             break
         tp = pending_update + time.perf_counter() - t_plan
@@ -167,17 +176,22 @@ def solve_problem(problem: Problem, planner: TaskPlanner, backend: MotionBackend
                                               res.path if res.solved else None))
         pending_update = t_update + time.perf_counter() - t1
         tp_per_loop.append(tp)
+        loops = loop
         if progress is not None:
             progress(LoopProgress(loop, len(sequence), len(jobs), failed, tp, motion_seconds))
         if all(t.key in paths for t in sequence.tasks):
             status, steps = PlanStatus.SOLVED, assemble(problem, sequence, paths)
             break
-    if tp_per_loop and pending_update:
+    if status is PlanStatus.MAX_LOOPS:
+        message = f"no task sequence was fully planned in {options.max_loops} loops"
+    if pending_update and tp_per_loop:
         tp_per_loop[-1] += pending_update
+    elif pending_update:
+        tp_per_loop.append(pending_update)
     return PlanResult(
         status=status, problem=problem.name, planner=getattr(planner, "name", "?"),
         loops=loops, wall_seconds=time.perf_counter() - t0,
         task_planner_seconds=float(sum(tp_per_loop)), motion_planner_seconds=motion_seconds,
         task_planner_seconds_per_loop=tuple(tp_per_loop), steps=steps, robot=problem.robot,
         joint_names=tuple(robot.joint_names), tool_frame=robot.tool_frame, seed=options.seed,
-        message=message)
+        message=message, fixed_joints=robot.fixed_joints)

@@ -80,6 +80,8 @@ class PlanResult:
     tool_frame: str = ""
     seed: int = 0
     message: str = ""
+    fixed_joints: tuple[tuple[str, float], ...] = ()
+    total_seconds: float | None = None
 
     @property
     def success(self) -> bool:
@@ -91,18 +93,25 @@ class PlanResult:
                          for s in self.steps if len(s.path) > 1))
 
     def summary(self) -> dict[str, Any]:
+        """The plan's one-line JSON summary (no paths). ``wall_seconds``: the planning loop
+        alone; ``total_seconds``: what the caller measured around it (``folifarm solve``:
+        from the process start, so imports, problem and roadmap loading are included; a
+        farm: from receiving the request), ``wall_seconds`` when the caller set none."""
         per = self.task_planner_seconds_per_loop
+        total = self.wall_seconds if self.total_seconds is None else self.total_seconds
         return {"success": self.success, "status": self.status.value, "problem": self.problem,
                 "planner": self.planner, "loops": self.loops,
                 "wall_seconds": round(self.wall_seconds, 4),
+                "total_seconds": round(total, 4),
                 "task_planner_seconds": round(self.task_planner_seconds, 4),
                 "task_planner_median_seconds_per_loop":
                     round(float(np.median(per)), 5) if per else 0.0,
                 "motion_planner_seconds": round(self.motion_planner_seconds, 4),
                 "path_length": round(self.path_length, 4), "n_tasks": len(self.steps),
-                "seed": self.seed}
+                "seed": self.seed, "message": self.message}
 
     def to_json_dict(self) -> dict[str, Any]:
         return {"format_version": PLAN_FORMAT_VERSION, **self.summary(), "robot": self.robot,
                 "joint_names": list(self.joint_names), "tool_frame": self.tool_frame,
-                "message": self.message, "tasks": [s.to_json() for s in self.steps]}
+                "fixed_joints": dict(self.fixed_joints),
+                "tasks": [s.to_json() for s in self.steps]}

@@ -1,14 +1,15 @@
 """The ``folifarm`` command line: a thin composition of the command modules.
 
 Each module in :mod:`folifarm.commands` exposes ``register(subparsers)``; no algorithm lives
-here. Errors a user can cause (:class:`FolifarmError`) become one line on stderr and exit
-code 2.
+here. Errors a user can cause (:class:`FolifarmError`, bad arguments) become one line on
+stderr and exit code 2; with ``--json`` also a JSON object on stdout (see :func:`_json_error`).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import json
 import sys
 from collections.abc import Sequence
 
@@ -19,7 +20,7 @@ COMMAND_MODULES = ("problems", "solve", "bench", "roadmap", "coordinator", "work
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="folifarm",
         description=("Distributed task-and-motion planning for foliated manipulation problems "
                      "with the Foliated Repetition Roadmap (Hu, Iyer, Christensen)."),
@@ -38,16 +39,54 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _UsageError(Exception):
+    def __init__(self, parser: argparse.ArgumentParser, message: str) -> None:
+        self.parser = parser
+        super().__init__(message)
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors reach :func:`main` (to be printed as JSON
+    under ``--json``) instead of exiting from inside ``parse_args``."""
+
+    def error(self, message: str):  # type: ignore[override]
+        raise _UsageError(self, message)
+
+
+def _json_error(code: str, message: str) -> None:
+    """The error object a ``--json`` caller reads on stdout (the text line stays on stderr):
+    ``{"success": false, "status": "error", "error": CODE, "message": ...}``."""
+    print(json.dumps({"success": False, "status": "error", "error": code,
+                      "message": message}), flush=True)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run one command; returns the exit code (0 ok, 1 not solved, 2 bad input, 130
+    interrupted). With ``--json``, errors are also one JSON object on stdout."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    as_json = "--json" in argv
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except _UsageError as exc:
+        exc.parser.print_usage(sys.stderr)
+        print(f"{exc.parser.prog}: error: {exc}", file=sys.stderr)
+        if as_json:
+            _json_error("usage", f"{exc.parser.prog}: {exc}")
+        raise SystemExit(2) from None  # as argparse itself exits on a usage error
+    as_json = getattr(args, "json", None) is True  # the flag, not `bench --json OUT`
     try:
         return int(args.func(args) or 0)
     except FolifarmError as exc:
         print(f"folifarm: error: {exc}", file=sys.stderr)
+        if as_json:
+            code = getattr(exc, "code", None)
+            _json_error(str(getattr(code, "value", code or "bad_input")), str(exc))
         return 2
     except KeyboardInterrupt:
         print("folifarm: interrupted", file=sys.stderr)
+        if as_json:
+            _json_error("interrupted", "interrupted")
         return 130
 
 

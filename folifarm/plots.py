@@ -57,10 +57,33 @@ def _finish(ax, title: str) -> None:
 def plot_problem(problem: Problem, path: Path | str) -> Path:
     """Top view of the scene, every placement (start and goal marked) and the approach
     direction of each kept grasp at the start placement."""
+    return _plot_problem(problem, path,
+                         f"{problem.name}: scene, placements, grasp approaches (top view)")
+
+
+def plot_unsolved(problem: Problem, summary: dict[str, Any], path: Path | str) -> Path:
+    """What a failed solve can show (it has no plan): the problem's top view as
+    :func:`plot_problem` draws it, plus the tool positions of the start and goal
+    configurations, titled with the status and the reason."""
+    why = summary.get("message") or summary.get("status", "")
+    title = (f"{problem.name} with {summary.get('planner', '?')}: NOT SOLVED "
+             f"({summary.get('status')}, {summary.get('loops')} loops)\n{why}")
+    return _plot_problem(problem, path, title, tool_ends=True)
+
+
+def _plot_problem(problem: Problem, path: Path | str, title: str,
+                  tool_ends: bool = False) -> Path:
     from matplotlib.patches import Circle
 
     plt, fig, (ax,) = _axes(1)
     _draw_scene_top(ax, problem.scene)
+    if tool_ends:
+        robot = load_panda()
+        for ep, colour, label in ((problem.start, "tab:green", "start tool position"),
+                                  (problem.goal, "tab:red", "goal tool position")):
+            xy = robot.fk(ep.q)[:2, 3]
+            ax.plot([xy[0]], [xy[1]], marker="x", ms=10, mew=2, color=colour, zorder=7,
+                    ls="none", label=label)
     r = problem.scene.object.radius
     for fol in problem.foliations:
         if fol.kind is FoliationKind.PLACEMENT:
@@ -81,7 +104,7 @@ def plot_problem(problem: Problem, path: Path | str) -> Path:
                       color="tab:orange", alpha=0.6, zorder=4)
     ax.legend(loc="upper right", fontsize=8)
     ax.autoscale_view()
-    _finish(ax, f"{problem.name}: scene, placements, grasp approaches (top view)")
+    _finish(ax, title)
     out = Path(path)
     fig.savefig(out, dpi=120, bbox_inches="tight")
     plt.close(fig)

@@ -58,7 +58,8 @@ class Robot:
     """A loaded robot model. One instance per process is enough (see :func:`load_panda`).
 
     ``model``/``data`` are Pinocchio's; ``geometry`` is the robot's own collision model
-    (self pairs already filtered by the SRDF). Use :meth:`new_data` for a private data
+    (self pairs already filtered by the SRDF). ``fixed_joints``: the joints locked out of the
+    model with their values (Panda: both finger joints at 0.04 m). Use :meth:`new_data` for a private data
     object in each thread or world.
     """
 
@@ -67,6 +68,7 @@ class Robot:
     geometry: pin.GeometryModel
     tool_frame: str
     files: RobotFiles
+    fixed_joints: tuple[tuple[str, float], ...] = ()  # (joint name, locked value: m or rad)
     data: pin.Data = field(init=False)
     tool_frame_id: int = field(init=False)
 
@@ -153,7 +155,9 @@ def load_panda() -> Robot:
     model, geometry = pin.buildReducedModel(full, collision, finger_ids, q_ref)
     geometry.addAllCollisionPairs()
     pin.removeCollisionPairs(model, geometry, str(files.srdf))
-    return Robot(name="panda", model=model, geometry=geometry, tool_frame=TOOL_FRAME, files=files)
+    fixed = tuple((str(full.names[jid]), FINGER_OPENING_M) for jid in finger_ids)
+    return Robot(name="panda", model=model, geometry=geometry, tool_frame=TOOL_FRAME, files=files,
+                 fixed_joints=fixed)
 
 
 def home_configuration() -> NDArray[np.float64]:

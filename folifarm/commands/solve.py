@@ -5,12 +5,14 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 from folifarm.coordinator.construction import load_problem
 from folifarm.coordinator.loop import LoopOptions, LoopProgress, solve_problem
 from folifarm.coordinator.planners import DEFAULT_PLANNER, PLANNER_NAMES, make_task_planner
 from folifarm.shared.errors import FolifarmError
+from folifarm.timing import process_seconds
 
 
 def _progress(p: LoopProgress) -> None:
@@ -24,6 +26,8 @@ def _solve(args: argparse.Namespace) -> int:
         raise FolifarmError("--max-loops must be at least 1")
     if not args.time_limit > 0:
         raise FolifarmError("--time-limit must be positive")
+    if args.solve_time_limit is not None and not args.solve_time_limit > 0:
+        raise FolifarmError("--solve-time-limit must be positive")
     if args.workers is not None and args.workers < 1:
         raise FolifarmError("--workers must be at least 1")
     problem = load_problem(args.problem, seed=args.problem_seed, progress=not args.json)
@@ -34,7 +38,8 @@ def _solve(args: argparse.Namespace) -> int:
         roadmap = Roadmap.load(args.roadmap)
     planner = make_task_planner(args.planner, problem, roadmap,
                                 informed_init=not args.no_informed_init, seed=args.seed)
-    options = LoopOptions(max_loops=args.max_loops, time_limit=args.time_limit, seed=args.seed)
+    options = LoopOptions(max_loops=args.max_loops, time_limit=args.time_limit, seed=args.seed,
+                          wall_limit=args.solve_time_limit)
     if args.local:
         from folifarm.local_backend import LocalBackend
 
@@ -50,21 +55,29 @@ def _solve(args: argparse.Namespace) -> int:
             raise FolifarmError("the embedded worker farm is not available in this build; "
                                 "use --local") from None
         result = solve_embedded(problem, planner, options, args, _progress)
+    result = replace(result, total_seconds=process_seconds())
     if args.out is not None:
         Path(args.out).write_text(json.dumps(result.to_json_dict()))
-    if args.plot is not None and result.success:
-        from folifarm.plots import plot_plan
+    if args.plot is not None:
+        from folifarm.plots import plot_plan, plot_unsolved
 
-        plot_plan(problem, result.to_json_dict(), args.plot)
+        if result.success:
+            plot_plan(problem, result.to_json_dict(), args.plot)
+        else:
+            plot_unsolved(problem, result.summary(), args.plot)
+            print(f"folifarm: not solved, so {args.plot} shows the scene, the placements and "
+                  "the start and goal tool positions (no plan to draw)", file=sys.stderr)
     summary = result.summary()
     if args.json:
         print(json.dumps(summary))
     else:
         verdict = "solved" if result.success else f"not solved ({result.status.value})"
         print(f"{problem.name} with {args.planner}: {verdict} after {result.loops} loops in "
-              f"{result.wall_seconds:.2f} s (task planner {result.task_planner_seconds:.2f} s, "
-              f"motion {result.motion_planner_seconds:.2f} s), path length "
+              f"{result.wall_seconds:.2f} s of planning (task planner "
+              f"{result.task_planner_seconds:.2f} s, motion {result.motion_planner_seconds:.2f} "
+              f"s; {summary['total_seconds']:.2f} s with start-up and loading), path length "
               f"{result.path_length:.2f} rad, {len(result.steps)} steps"
+              + (f"; {result.message}" if result.message else "")
               + (f"; plan written to {args.out}" if args.out else ""))
     return 0 if result.success else 1
 
@@ -83,12 +96,23 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="plan in this process instead of on an embedded worker farm")
     p.add_argument("--workers", type=int, default=None,
                    help="worker processes of the embedded farm (default: one per core)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the planners (default 0)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the planners (default 0): the task planner's tie-breaks and "
+                   "the motion planners' random draws (each job's seed derives from it). A "
+                   "run whose motion tasks all succeed on the first straight-line try makes "
+                   "no random draw, so several seeds may give byte-identical plans")
     p.add_argument("--problem-seed", type=int, default=0,
                    help="seed of the problem construction (default 0)")
     p.add_argument("--max-loops", type=int, default=100, help="task-planner rounds (default 100)")
-    p.add_argument("--time-limit", type=float, default=2.0, metavar="SECONDS",
-                   help="motion-planning budget per task (default 2.0)")
+    p.add_argument("--time-limit", "--task-time-limit", dest="time_limit", type=float,
+                   default=2.0, metavar="SECONDS",
+                   help="motion-planning budget of EACH motion task, i.e. one path within one "
+                   "manifold (default 2.0); not a limit on the whole solve (see "
+                   "--solve-time-limit)")
+    p.add_argument("--solve-time-limit", type=float, default=None, metavar="SECONDS",
+                   help="wall-clock limit of the whole planning loop (default: none); checked "
+                   "before each round, a round that has begun is finished; ends with status "
+                   "time_limit")
     p.add_argument("--roadmap", type=Path, default=None,
                    help="roadmap file for the RepMap planners (default: the shipped one)")
     p.add_argument("--no-informed-init", action="store_true",
@@ -96,7 +120,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="PLAN.json", default=None,
                    help="write the plan (docs/plan-format.md) here")
     p.add_argument("--json", action="store_true",
-                   help="print the result summary as JSON on the last line")
+                   help="print the result summary (with status and message) as JSON on the "
+                   "last line of stdout; an error is a JSON object there too")
     p.add_argument("--plot", metavar="FILE.png", default=None,
-                   help="draw the plan's tool and object paths over the scene (when solved)")
+                   help="draw the plan's tool and object paths over the scene (when not "
+                   "solved: the scene, placements and start/goal tool positions)")
     p.set_defaults(func=_solve)
