@@ -18,6 +18,7 @@ import logging
 import secrets
 import threading
 import time
+from dataclasses import replace
 from typing import Any
 
 from folifarm.coordinator.dispatch import DispatchOptions, ZenohBackend
@@ -72,6 +73,7 @@ class Coordinator:
         from folifarm.coordinator.loop import LoopOptions, solve_problem
         from folifarm.coordinator.planners import make_task_planner
 
+        t0 = time.perf_counter()  # total_seconds: from here (problem decode/load included)
         problem = self._problem(request)
         rid = secrets.token_hex(4)
         with self._lock:
@@ -82,6 +84,7 @@ class Coordinator:
             options = LoopOptions(max_loops=request.max_loops, time_limit=request.time_limit,
                                   rho=request.rho, seed=request.seed)
             result = solve_problem(problem, planner, self.backend, options)
+            result = replace(result, total_seconds=time.perf_counter() - t0)
         finally:
             with self._lock:
                 self._inflight.pop(rid, None)
@@ -106,8 +109,9 @@ class Coordinator:
 
     # -- internals ------------------------------------------------------------------------
     def _problem(self, request: PlanRequest) -> Problem:
-        if request.problem_bytes is not None:
-            return Problem.from_bytes(request.problem_bytes)
+        if request.problem_bytes is not None:  # a client's own problem, built client-side
+            return Problem.from_bytes(request.problem_bytes, allow_files=False)
+        # a name is only ever one of the shipped problems: never a path on this machine
         from folifarm.coordinator.construction import load_problem, shipped_problems
 
         name = request.problem_name or ""

@@ -186,7 +186,13 @@ class Problem:
         }
 
     @staticmethod
-    def from_wire(body: Any) -> Problem:
+    def from_wire(body: Any, *, allow_files: bool = True) -> Problem:
+        """The problem a ``problem`` message body describes (docs/protocol.md), checked for
+        consistency (:class:`MessageError` naming the field). ``allow_files=False`` (a
+        coordinator decoding a client's problem) refuses mesh obstacles, whose ``file``
+        would be a path read on the receiving machine."""
+        if not allow_files:
+            _refuse_files(body)
         try:
             fols = []
             for f in body["foliations"]:
@@ -204,7 +210,7 @@ class Problem:
                         for (a, b, c, d), m in zip(refs, body["intersection_motions"],
                                                    strict=True))
             s, g = body["start"], body["goal"]
-            return Problem(
+            problem = Problem(
                 name=body["name"], robot=body["robot"], scene=scene_from_dict(body["scene"]),
                 foliations=tuple(fols), intersections=its,
                 start=Endpoint(ManifoldRef(int(s[0]), int(s[1])), np.asarray(s[2], float)),
@@ -213,12 +219,77 @@ class Problem:
                 cache_key=str(body["cache_key"]))
         except MessageError:
             raise
+        except KeyError as exc:
+            raise MessageError(f"malformed problem: missing field {exc}") from exc
         except Exception as exc:
             raise MessageError(f"malformed problem: {type(exc).__name__}: {exc}") from exc
+        _check(problem)
+        return problem
 
     def to_bytes(self) -> bytes:
         return codec.pack("problem", self.to_wire())
 
     @staticmethod
-    def from_bytes(payload: bytes) -> Problem:
-        return Problem.from_wire(codec.unpack(payload, "problem"))
+    def from_bytes(payload: bytes, *, allow_files: bool = True) -> Problem:
+        """Decode a ``problem`` message: the envelope ``{"schema": 1, "type": "problem",
+        "body": …}`` is required (see :meth:`from_wire` for ``allow_files``)."""
+        return Problem.from_wire(codec.unpack(payload, "problem"), allow_files=allow_files)
+
+
+ROBOT_DOF = {"panda": 7}
+
+
+def _refuse_files(body: Any) -> None:
+    scene = body.get("scene") if isinstance(body, dict) else None
+    obstacles = scene.get("obstacles") if isinstance(scene, dict) else None
+    for i, o in enumerate(obstacles if isinstance(obstacles, list) else []):
+        if isinstance(o, dict) and "mesh" in o:
+            raise MessageError(
+                f"problem.scene.obstacles[{i}].mesh: a problem sent to a farm cannot use mesh "
+                "obstacles (their file would be read on the farm's machines, which never "
+                "read paths a client names); use box, cylinder or sphere obstacles")
+
+
+def _check(p: Problem) -> None:
+    """Index ranges, array shapes and kinds of a decoded problem (``MessageError`` naming
+    the field), so a hand-written problem is refused clearly rather than failing mid-plan."""
+    def bad(field_: str, why: str) -> MessageError:
+        return MessageError(f"problem.{field_}: {why}")
+
+    dof = ROBOT_DOF.get(p.robot)
+    if dof is None:
+        raise bad("robot", f"unknown robot {p.robot!r} (known: {', '.join(ROBOT_DOF)})")
+    if not p.foliations:
+        raise bad("foliations", "empty")
+    for i, f in enumerate(p.foliations):
+        n = len(f.coparams)
+        if n == 0 or not np.all(np.isfinite(f.coparams)):
+            raise bad(f"foliations[{i}].coparams", "expected a finite [n, 4, 4] array, n >= 1")
+        if f.similarity.shape != (n, n) or not np.all(np.isfinite(f.similarity)):
+            raise bad(f"foliations[{i}].similarity",
+                      f"expected a finite [{n}, {n}] array, got shape {list(f.similarity.shape)}")
+
+    def ref(field_: str, r: ManifoldRef, kind: FoliationKind | None = None) -> None:
+        if not 0 <= r.foliation < len(p.foliations):
+            raise bad(field_, f"foliation index {r.foliation} out of range "
+                              f"(0..{len(p.foliations) - 1})")
+        fol = p.foliations[r.foliation]
+        if not 0 <= r.coparam < fol.n_manifolds:
+            raise bad(field_, f"co-parameter index {r.coparam} out of range for "
+                              f"{fol.name!r} ({fol.n_manifolds} manifolds)")
+        if kind is not None and fol.kind is not kind:
+            raise bad(field_, f"{fol.name!r} is a {fol.kind.value} foliation, expected "
+                              f"{kind.value}")
+
+    for k, it in enumerate(p.intersections):
+        ref(f"intersection_refs[{k}][0:2]", it.placement, FoliationKind.PLACEMENT)
+        ref(f"intersection_refs[{k}][2:4]", it.grasp, FoliationKind.GRASP)
+        m = it.motion
+        if m.ndim != 2 or len(m) < 1 or m.shape[1] != dof or not np.all(np.isfinite(m)):
+            raise bad(f"intersection_motions[{k}]",
+                      f"expected a finite [k, {dof}] array, k >= 1, got shape {list(m.shape)}")
+    for which, ep in (("start", p.start), ("goal", p.goal)):
+        ref(f"{which}[0:2]", ep.manifold)
+        if ep.q.shape != (dof,) or not np.all(np.isfinite(ep.q)):
+            raise bad(f"{which}[2]", f"expected {dof} finite joint values (rad), got shape "
+                                     f"{list(ep.q.shape)}")

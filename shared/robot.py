@@ -59,8 +59,8 @@ class Robot:
 
     ``model``/``data`` are Pinocchio's; ``geometry`` is the robot's own collision model
     (self pairs already filtered by the SRDF). ``fixed_joints``: the joints locked out of the
-    model with their values (Panda: both finger joints at 0.04 m). Use :meth:`new_data` for a private data
-    object in each thread or world.
+    model with their values (Panda: both finger joints at 0.04 m). Use :meth:`new_data` for a
+    private data object in each thread or world.
     """
 
     name: str
