@@ -80,8 +80,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except FolifarmError as exc:
         print(f"folifarm: error: {exc}", file=sys.stderr)
         if as_json:
-            code = getattr(exc, "code", None)
-            _json_error(str(getattr(code, "value", code or "bad_input")), str(exc))
+            code = getattr(exc, "code", "bad_input")  # a farm's refusal: its ErrorCode
+            _json_error(str(getattr(code, "value", code or "no_answer")), str(exc))
         return 2
     except KeyboardInterrupt:
         print("folifarm: interrupted", file=sys.stderr)

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from folifarm.bench.distinct import distinct_plans
 from folifarm.shared.motion_job import MotionJob
 from folifarm.shared.problem import Problem
 
@@ -97,9 +98,12 @@ def run_farm_bench(options: FarmBenchOptions = FarmBenchOptions()) -> dict[str, 
         _solve(problem, local, options, options.seeds[0])  # warm both
         _solve(problem, farm.backend, options, options.seeds[0])
         rows = []
+        results: dict[str, list[Any]] = {"local": [], "farm": []}
         for seed in options.seeds:
             rl = _solve(problem, local, options, seed)
             rf = _solve(problem, farm.backend, options, seed)
+            results["local"].append(rl)
+            results["farm"].append(rf)
             rows.append({"seed": seed, "local_wall_s": rl.wall_seconds,
                          "farm_wall_s": rf.wall_seconds, "local_loops": rl.loops,
                          "farm_loops": rf.loops, "local_success": rl.success,
@@ -109,7 +113,10 @@ def run_farm_bench(options: FarmBenchOptions = FarmBenchOptions()) -> dict[str, 
         tl = sum(r["local_wall_s"] for r in rows)
         tf = sum(r["farm_wall_s"] for r in rows)
         report["overhead"] = {"runs": rows, "local_wall_s": tl, "farm_wall_s": tf,
-                              "overhead": tf / tl - 1.0}
+                              "overhead": tf / tl - 1.0,
+                              # seeds that draw nothing give identical plans: not samples
+                              "distinct_plans": {k: distinct_plans(v)
+                                                 for k, v in results.items()}}
     finally:
         farm.close()
 
@@ -143,7 +150,9 @@ def format_report(report: dict[str, Any]) -> str:
         f"{d['worker_planning_median_ms']:.2f} ms)",
         f"  farm (1 worker) vs --local, same seeds: {o['farm_wall_s']:.2f} s vs "
         f"{o['local_wall_s']:.2f} s -> overhead {100 * o['overhead']:+.1f} % "
-        f"(same plans: {all(r['same_plan'] for r in o['runs'])})",
+        f"(same plans: {all(r['same_plan'] for r in o['runs'])}; distinct plans of "
+        f"{len(o['runs'])} seeds: local {o['distinct_plans']['local']}, farm "
+        f"{o['distinct_plans']['farm']})",
         f"  throughput, batch of {s['1']['jobs']} jobs: 1 worker {s['1']['jobs_per_second']:.1f}"
         f" jobs/s, 2 workers {s['2']['jobs_per_second']:.1f} jobs/s -> "
         f"{s['speedup_2_vs_1']:.2f}x",

@@ -40,8 +40,9 @@ def _solve(args: argparse.Namespace) -> int:
     else:
         verdict = "solved" if reply.success else f"not solved ({s.get('status')})"
         print(f"{s.get('problem')} with {s.get('planner')} on the farm: {verdict} after "
-              f"{s.get('loops')} loops in {s.get('wall_seconds')} s, path length "
-              f"{s.get('path_length')} rad")
+              f"{s.get('loops')} loops in {s.get('wall_seconds')} s of planning "
+              f"({s.get('total_seconds')} s on the farm), path length "
+              f"{s.get('path_length')} rad" + (f"; {s['message']}" if s.get("message") else ""))
     return 0 if reply.success else 1
 
 
@@ -70,15 +71,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.required = True
     sp = s.add_parser("solve", help="plan a problem on the farm",
                       description="Send a shipped problem by name (or a problem file, built "
-                      "here and sent in full) to <prefix>/plan and print the result. Exit "
-                      "code 0 when solved, 1 when not.")
+                      "here and sent in full: the farm never reads a path you name) to "
+                      "<prefix>/plan and print the result. Exit code 0 when solved, 1 when "
+                      "not, 2 on bad input or a refusal (with --json: a JSON error object on "
+                      "stdout).")
     sp.add_argument("problem", metavar="PROBLEM", help="shipped problem name or problem file")
     sp.add_argument("--planner", default="mtg-repmap", help="task planner (default mtg-repmap)")
     sp.add_argument("--max-loops", type=int, default=100)
-    sp.add_argument("--time-limit", type=float, default=2.0, metavar="SECONDS",
-                    help="motion-planning budget per task")
+    sp.add_argument("--time-limit", "--task-time-limit", dest="time_limit", type=float,
+                    default=2.0, metavar="SECONDS",
+                    help="motion-planning budget of EACH motion task (default 2.0); not a "
+                    "limit on the whole solve")
     sp.add_argument("--rho", type=float, default=0.8, help="Gaussian sampling probability")
-    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--seed", type=int, default=0,
+                    help="seed of the planners (default 0; see `folifarm solve --help`)")
     sp.add_argument("--timeout", type=float, default=3600.0, metavar="SECONDS",
                     help="how long to wait for the plan")
     sp.add_argument("--out", metavar="PLAN.json", default=None, help="write the plan here")
