@@ -68,15 +68,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-    except _UsageError as exc:
+        as_json = getattr(args, "json", None) is True  # the flag, not `bench --json OUT`
+        return int(args.func(args) or 0)
+    except _UsageError as exc:  # also a command's own parser.error(...)
         exc.parser.print_usage(sys.stderr)
         print(f"{exc.parser.prog}: error: {exc}", file=sys.stderr)
         if as_json:
             _json_error("usage", f"{exc.parser.prog}: {exc}")
         raise SystemExit(2) from None  # as argparse itself exits on a usage error
-    as_json = getattr(args, "json", None) is True  # the flag, not `bench --json OUT`
-    try:
-        return int(args.func(args) or 0)
     except FolifarmError as exc:
         print(f"folifarm: error: {exc}", file=sys.stderr)
         if as_json:

@@ -155,3 +155,21 @@ def test_doc_request_solves_on_a_farm() -> None:
     assert step["kind"] == "placement" and step["manifold"] == "on_table[0]"
     np.testing.assert_allclose(step["path"][0], ns["HOME"], atol=1e-9)
     np.testing.assert_allclose(step["path"][-1], ns["GOAL"], atol=1e-9)
+
+
+def test_client_json_error_carries_the_farm_code(coordinator, capsys, built_problems) -> None:
+    """``folifarm client solve --json``: a farm's refusal is a JSON object on stdout with the
+    farm's error code (issue 15 item 3)."""
+    import json
+
+    from folifarm.cli import main
+
+    built_problems("simple")
+    farm, _ = coordinator
+    rc = main(["client", "solve", "simple", "--planner", "astar", "--json", "--connect",
+               farm.endpoint, "--prefix", farm.coordinator.keys.prefix, "--timeout", "60"])
+    captured = capsys.readouterr()
+    assert rc == 2
+    err = json.loads(captured.out.strip().splitlines()[-1])
+    assert err["success"] is False and err["error"] == "unknown_planner", err
+    assert "astar" in err["message"] and "astar" in captured.err
