@@ -26,6 +26,7 @@ from folifarm.coordinator.tasks import (
     TaskFeedback,
     TaskPlanner,
     TaskSequence,
+    capabilities,
 )
 from folifarm.shared.motion_job import MotionJob
 from folifarm.shared.problem import FoliationKind, Problem
@@ -57,14 +58,6 @@ class LoopProgress:
 
 
 ProgressCallback = Callable[[LoopProgress], None]
-
-
-def _gaussians(planner: TaskPlanner) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
-    repmap = getattr(planner, "repmap", None)
-    if repmap is None:
-        return None
-    comps = repmap.roadmap.components
-    return comps.means, comps.covariance_cholesky()
 
 
 def _job(problem: Problem, task: Task, loop: int, k: int, options: LoopOptions,
@@ -117,8 +110,9 @@ def solve_problem(problem: Problem, planner: TaskPlanner, backend: MotionBackend
     """Run the planning loop; never raises for an unsolvable problem (see the status)."""
     robot = load_panda()
     t0 = time.perf_counter()
-    gaussians = _gaussians(planner)
-    observe = getattr(planner, "observe", None)
+    caps = capabilities(planner)
+    gaussians = caps.gaussians()
+    observe = caps.observe if caps.observes else None
     paths: dict[tuple, NDArray[np.float64]] = {}
     tp_per_loop: list[float] = []
     motion_seconds = 0.0
@@ -156,8 +150,8 @@ def solve_problem(problem: Problem, planner: TaskPlanner, backend: MotionBackend
         t1 = time.perf_counter()
         for outcome in outcomes:
             res = outcome.result
-            if res is None:
-                continue
+            if res is None or not res.status.is_planning_outcome:
+                continue  # not run, or could not run: nothing learnt about the task
             task = task_of[outcome.job.job_id]
             if res.solved:
                 paths[task.key] = res.path
@@ -175,7 +169,7 @@ def solve_problem(problem: Problem, planner: TaskPlanner, backend: MotionBackend
     if tp_per_loop and pending_update:
         tp_per_loop[-1] += pending_update
     return PlanResult(
-        status=status, problem=problem.name, planner=getattr(planner, "name", "?"),
+        status=status, problem=problem.name, planner=caps.name,
         loops=loops, wall_seconds=time.perf_counter() - t0,
         task_planner_seconds=float(sum(tp_per_loop)), motion_planner_seconds=motion_seconds,
         task_planner_seconds_per_loop=tuple(tp_per_loop), steps=steps, robot=problem.robot,

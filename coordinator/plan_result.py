@@ -12,6 +12,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from folifarm.shared.errors import FolifarmError
+
 PLAN_FORMAT_VERSION = 1
 
 
@@ -63,6 +65,22 @@ class PlanStep:
         out["path"] = np.round(self.path, 9).tolist()
         return out
 
+    @staticmethod
+    def from_json(d: dict[str, Any]) -> PlanStep:
+        """The step of one ``tasks`` entry of the plan document (:meth:`to_json`)."""
+        kind = StepKind(d["kind"])
+        path = np.asarray(d["path"], dtype=np.float64)
+        hand = None if d.get("X_ObjectHand") is None else np.asarray(d["X_ObjectHand"], float)
+        if kind is StepKind.GRASP:
+            assert hand is not None
+            return PlanStep(d["foliation"], kind, d["manifold"], hand, path,
+                            tilt_tolerance_rad=d.get("tilt_tolerance_rad"))
+        world = np.asarray(d["X_WorldObject"], dtype=np.float64)
+        if kind is StepKind.PLACEMENT:
+            return PlanStep(d["foliation"], kind, d["manifold"], world, path)
+        return PlanStep(d["foliation"], kind, d["manifold"], world, path, coparam_grasp=hand,
+                        grasp_foliation=d.get("grasp_foliation"))
+
 
 @dataclass(frozen=True)
 class PlanResult:
@@ -101,6 +119,32 @@ class PlanResult:
                 "motion_planner_seconds": round(self.motion_planner_seconds, 4),
                 "path_length": round(self.path_length, 4), "n_tasks": len(self.steps),
                 "seed": self.seed}
+
+    @staticmethod
+    def from_json_dict(d: dict[str, Any]) -> PlanResult:
+        """The plan of a plan document (:meth:`to_json_dict`, e.g. a farm's ``plan_reply``
+        ``result``); raises :class:`FolifarmError` naming what is missing or malformed.
+        The document keeps only the median task-planner time per loop: it becomes the
+        single entry of ``task_planner_seconds_per_loop``."""
+        try:
+            if d.get("format_version") != PLAN_FORMAT_VERSION:
+                raise ValueError(f"format_version {d.get('format_version')!r}, expected "
+                                 f"{PLAN_FORMAT_VERSION}")
+            median = float(d["task_planner_median_seconds_per_loop"])
+            return PlanResult(
+                status=PlanStatus(d["status"]), problem=str(d["problem"]),
+                planner=str(d["planner"]), loops=int(d["loops"]),
+                wall_seconds=float(d["wall_seconds"]),
+                task_planner_seconds=float(d["task_planner_seconds"]),
+                motion_planner_seconds=float(d["motion_planner_seconds"]),
+                task_planner_seconds_per_loop=(median,) if int(d["loops"]) else (),
+                steps=tuple(PlanStep.from_json(t) for t in d["tasks"]),
+                robot=str(d["robot"]), joint_names=tuple(d["joint_names"]),
+                tool_frame=str(d["tool_frame"]), seed=int(d["seed"]),
+                message=str(d["message"]))
+        except (KeyError, TypeError, ValueError, AssertionError) as exc:
+            raise FolifarmError(f"malformed plan document: {type(exc).__name__}: {exc}") \
+                from exc
 
     def to_json_dict(self) -> dict[str, Any]:
         return {"format_version": PLAN_FORMAT_VERSION, **self.summary(), "robot": self.robot,

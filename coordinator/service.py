@@ -21,6 +21,7 @@ import time
 from typing import Any
 
 from folifarm.coordinator.dispatch import DispatchOptions, ZenohBackend
+from folifarm.coordinator.planners import uses_roadmap
 from folifarm.shared.errors import FolifarmError, MessageError, UnknownNameError
 from folifarm.shared.keys import Keys
 from folifarm.shared.messages import (
@@ -123,7 +124,7 @@ class Coordinator:
         return problem
 
     def _roadmap_for(self, request: PlanRequest) -> Any:
-        if not request.planner.endswith("repmap"):
+        if not uses_roadmap(request.planner):
             return None
         with self._lock:
             if self._roadmap is None:

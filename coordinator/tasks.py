@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -113,3 +113,72 @@ class TaskPlanner(Protocol):
     def update(self, task: Task, feedback: TaskFeedback) -> None:
         """Take a motion planner's feedback on ``task`` into account."""
         ...
+
+
+Gaussians = tuple[NDArray[np.float64], NDArray[np.float64]]
+"""All distributions a planner's tasks may refer to: means ``[K, dof]`` and lower
+Cholesky factors ``[K, dof, dof]`` (``Task.components`` index them)."""
+
+
+@runtime_checkable
+class ObservingPlanner(Protocol):
+    """Capability: take streamed tagged samples as they arrive (the RepMap counts)."""
+
+    def observe(self, task: Task, samples: NDArray[np.float64],
+                tags: NDArray[np.uint8]) -> None: ...
+
+
+@runtime_checkable
+class RoadmapPlanner(Protocol):
+    """Capability: plans over a FoliatedRepMap, whose components are the tasks'
+    distributions."""
+
+    repmap: object
+
+
+class TaskPlannerDefaults:
+    """No-op defaults of the optional capabilities, for a planner to inherit."""
+
+    name: str = "?"
+
+    def observe(self, task: Task, samples: NDArray[np.float64],
+                tags: NDArray[np.uint8]) -> None:
+        """Streamed samples: ignored."""
+
+    def gaussians(self) -> Gaussians | None:
+        """No distributions: tasks are planned with uniform sampling."""
+        return None
+
+
+@dataclass(frozen=True)
+class Capabilities:
+    """What the loop may ask of one planner, resolved once (:func:`capabilities`)."""
+
+    planner: TaskPlanner
+
+    @property
+    def name(self) -> str:
+        return self.planner.name or "?"
+
+    def observe(self, task: Task, samples: NDArray[np.float64],
+                tags: NDArray[np.uint8]) -> None:
+        if isinstance(self.planner, ObservingPlanner):
+            self.planner.observe(task, samples, tags)
+
+    @property
+    def observes(self) -> bool:
+        return isinstance(self.planner, ObservingPlanner)
+
+    def gaussians(self) -> Gaussians | None:
+        g = self.planner.gaussians() if isinstance(self.planner, TaskPlannerDefaults) \
+            else None
+        if g is None and isinstance(self.planner, RoadmapPlanner):
+            comps = self.planner.repmap.roadmap.components  # type: ignore[attr-defined]
+            g = (comps.means, comps.covariance_cholesky())
+        return g
+
+
+def capabilities(planner: TaskPlanner) -> Capabilities:
+    """The planner's optional capabilities, checked against the protocols above (no-op
+    where a planner lacks one)."""
+    return Capabilities(planner)

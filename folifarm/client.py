@@ -2,8 +2,8 @@
 
 >>> from folifarm.client import FarmClient
 >>> with FarmClient.connect("tcp/127.0.0.1:7447") as client:      # doctest: +SKIP
-...     reply = client.solve("simple")
-...     print(reply.success, reply.summary["wall_seconds"])
+...     plan = client.solve("simple")                               # a PlanResult
+...     print(plan.success, plan.status, plan.wall_seconds)
 ...     print([w.worker_id for w in client.status().alive_workers])
 """
 
@@ -12,10 +12,12 @@ from __future__ import annotations
 import time
 from typing import Any, Self
 
-from folifarm.shared.errors import FolifarmError, MessageError
+from folifarm.coordinator.plan_result import PlanResult
+from folifarm.shared.errors import FolifarmError
 from folifarm.shared.keys import Keys
-from folifarm.shared.messages import ErrorReply, FarmStatus, PlanReply, PlanRequest
+from folifarm.shared.messages import FarmStatus, PlanReply, PlanRequest
 from folifarm.shared.problem import Problem
+from folifarm.shared.replies import error_of, payload_of
 from folifarm.shared.zenoh_config import ZenohFlags, ZenohMode, open_session
 
 
@@ -59,12 +61,8 @@ class FarmClient:
         replies = self.session.get(key, payload=payload, timeout=timeout)
         for reply in replies:
             if reply.ok is not None:
-                return reply.ok.payload.to_bytes()
-            raw = reply.err.payload.to_bytes()
-            try:
-                err = ErrorReply.decode(raw)
-            except MessageError:
-                raise FarmError(f"{key}: undecodable error reply") from None
+                return payload_of(reply.ok)
+            err = error_of(reply)
             raise FarmError(f"{key}: {err.code.value}: {err.message}", err.code)
         raise FarmError(f"no coordinator answered on {key} within {timeout:g} s")
 
@@ -74,9 +72,18 @@ class FarmClient:
 
     def solve(self, problem: str | Problem, *, planner: str = "mtg-repmap",
               max_loops: int = 100, time_limit: float = 2.0, rho: float = 0.8, seed: int = 0,
-              timeout: float = 3600.0) -> PlanReply:
+              timeout: float = 3600.0) -> PlanResult:
         """Plan ``problem`` (a shipped problem name, or a built :class:`Problem`, sent in
-        full) on the farm; blocks until the plan result arrives."""
+        full) on the farm; blocks until the plan arrives (see :meth:`request` for the
+        reply as sent)."""
+        return PlanResult.from_json_dict(self.request(
+            problem, planner=planner, max_loops=max_loops, time_limit=time_limit, rho=rho,
+            seed=seed, timeout=timeout).result)
+
+    def request(self, problem: str | Problem, *, planner: str = "mtg-repmap",
+                max_loops: int = 100, time_limit: float = 2.0, rho: float = 0.8,
+                seed: int = 0, timeout: float = 3600.0) -> PlanReply:
+        """:meth:`solve`, returning the :class:`PlanReply` message itself."""
         if isinstance(problem, Problem):
             request = PlanRequest(problem_bytes=problem.to_bytes(), planner=planner,
                                   max_loops=max_loops, time_limit=time_limit, rho=rho,

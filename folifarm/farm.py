@@ -10,7 +10,6 @@
 
 from __future__ import annotations
 
-import argparse
 import os
 import signal
 import socket
@@ -21,9 +20,13 @@ from dataclasses import replace
 from typing import Any
 
 from folifarm.coordinator.dispatch import DispatchOptions
+from folifarm.coordinator.loop import LoopOptions, ProgressCallback, solve_problem
+from folifarm.coordinator.plan_result import PlanResult
 from folifarm.coordinator.service import Coordinator
+from folifarm.coordinator.tasks import TaskPlanner
 from folifarm.shared.errors import FolifarmError
 from folifarm.shared.keys import Keys
+from folifarm.shared.problem import Problem
 from folifarm.shared.zenoh_config import (
     DEFAULT_ENDPOINT,
     ZenohFlags,
@@ -88,12 +91,12 @@ class Farm:
         self.close()
 
 
-def solve_embedded(problem: Any, planner: Any, options: Any, args: argparse.Namespace,
-                   progress: Any = None) -> Any:
-    """Plan ``problem`` on a loopback-only farm (one worker per core) and shut it down."""
-    from folifarm.coordinator.loop import solve_problem
-
-    n = getattr(args, "workers", None) or os.cpu_count() or 1
+def solve_embedded(problem: Problem, planner: TaskPlanner, options: LoopOptions,
+                   workers: int | None = None,
+                   progress: ProgressCallback | None = None) -> PlanResult:
+    """Plan ``problem`` on a loopback-only farm of ``workers`` workers (default: one per
+    core) and shut it down."""
+    n = workers or os.cpu_count() or 1
     flags = ZenohFlags(listen=(f"tcp/127.0.0.1:{free_port()}",), mode=ZenohMode.ROUTER,
                        prefix=f"folifarm-embedded-{os.getpid()}")
     with Farm(flags, n) as farm:

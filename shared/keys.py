@@ -6,7 +6,7 @@ The protocol (see ``docs/protocol.md``):
 ====================================  ===========  ===========  ===================================
 key                                   kind         served by    payload
 ====================================  ===========  ===========  ===================================
-``<p>/jobs/next``                     queryable    coordinator  JobRequest → MotionJob or JobIdle
+``<p>/jobs/next``                     queryable    coordinator  JobRequest → JobOffer
 ``<p>/jobs/result``                   queryable    coordinator  JobResultMessage → ResultAck
 ``<p>/jobs/feedback``                 pub/sub      coordinator  FeedbackBatch (BLOCK, reliable)
 ``<p>/jobs/cancel``                   pub/sub      workers      CancelMessage

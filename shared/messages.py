@@ -1,10 +1,12 @@
-"""Farm messages: frozen dataclasses with ``to_wire``/``from_wire`` over the one codec seam
-(:mod:`folifarm.shared.codec`, msgpack with a schema version).
+"""Farm messages: frozen dataclasses on the one strict codec of :mod:`folifarm.shared.wire`
+(fields named once, in the dataclass; msgpack with a schema version underneath,
+:mod:`folifarm.shared.codec`).
 
-Every message class has a wire ``KIND`` and :meth:`encode` / :meth:`decode` helpers;
+Every message sent on its own has a wire ``KIND`` and :meth:`encode` / :meth:`decode`;
 :meth:`decode` raises :class:`~folifarm.shared.errors.MessageError` on anything malformed
-(wrong schema, wrong kind, missing or mistyped fields, bad array shapes) so that a receiver
-can answer with an :class:`ErrorReply` and keep serving. Schemas: ``docs/protocol.md``.
+(wrong schema, wrong kind, missing or mistyped fields, bad values or array shapes) so that
+a receiver can answer with an :class:`ErrorReply` and keep serving. Schemas:
+``docs/protocol.md`` (kept in step by ``tests/shared/test_protocol_doc.py``).
 """
 
 from __future__ import annotations
@@ -12,65 +14,16 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import Any, ClassVar, Self
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
-from folifarm.shared import codec
 from folifarm.shared.errors import MessageError
-from folifarm.shared.motion_job import MotionJob
+from folifarm.shared.motion_job import SEED_MAX, MotionJob
 from folifarm.shared.motion_result import MotionResult
 from folifarm.shared.tags import SampleTag
-
-_N_TAGS = len(SampleTag)
-
-
-def _get(body: Any, name: str, kind: type | tuple[type, ...]) -> Any:
-    if not isinstance(body, dict):
-        raise MessageError("message body is not a mapping")
-    if name not in body:
-        raise MessageError(f"field {name!r} missing")
-    value = body[name]
-    # bool is an int subclass: never accept it for a numeric field (or vice versa)
-    if isinstance(value, bool) and kind is not bool:
-        raise MessageError(f"field {name!r} has type bool")
-    if not isinstance(value, kind):
-        raise MessageError(f"field {name!r} has type {type(value).__name__}")
-    return value
-
-
-def _finite(body: Any, name: str) -> float:
-    v = float(_get(body, name, (int, float)))
-    if not math.isfinite(v):
-        raise MessageError(f"field {name!r} is not finite")
-    return v
-
-
-class _Message:
-    """Mixin: ``encode``/``decode`` through :func:`codec.pack`/:func:`codec.unpack`."""
-
-    KIND: ClassVar[str]
-
-    def to_wire(self) -> dict[str, Any]:  # pragma: no cover - overridden
-        raise NotImplementedError
-
-    @classmethod
-    def from_wire(cls, body: Any) -> Self:  # pragma: no cover - overridden
-        raise NotImplementedError
-
-    def encode(self) -> bytes:
-        return codec.pack(self.KIND, self.to_wire())
-
-    @classmethod
-    def decode(cls, payload: bytes) -> Self:
-        body = codec.unpack(payload, cls.KIND)
-        try:
-            return cls.from_wire(body)
-        except MessageError:
-            raise
-        except Exception as exc:  # any decoding slip becomes a MessageError
-            raise MessageError(f"malformed {cls.KIND}: {type(exc).__name__}: {exc}") from exc
+from folifarm.shared.wire import WireMessage, array
 
 
 class ErrorCode(StrEnum):
@@ -84,71 +37,40 @@ class ErrorCode(StrEnum):
 
 
 @dataclass(frozen=True)
-class ErrorReply(_Message):
+class ErrorReply(WireMessage):
     """Sent with ``query.reply_err`` when a request cannot be served."""
 
     KIND: ClassVar[str] = "error"
     code: ErrorCode
     message: str
 
-    def to_wire(self) -> dict[str, Any]:
-        return {"code": self.code.value, "message": self.message}
-
-    @classmethod
-    def from_wire(cls, body: Any) -> ErrorReply:
-        try:
-            code = ErrorCode(_get(body, "code", str))
-        except ValueError as exc:
-            raise MessageError(f"unknown error code: {exc}") from exc
-        return cls(code, _get(body, "message", str))
-
 
 # -- dispatch -----------------------------------------------------------------------------
 @dataclass(frozen=True)
-class JobRequest(_Message):
+class JobRequest(WireMessage):
     """An idle worker asks for its next job (payload of a ``get`` on ``jobs/next``)."""
 
     KIND: ClassVar[str] = "job_request"
     worker_id: str
 
-    def to_wire(self) -> dict[str, Any]:
-        return {"worker_id": self.worker_id}
-
-    @classmethod
-    def from_wire(cls, body: Any) -> JobRequest:
-        return cls(_get(body, "worker_id", str))
-
 
 @dataclass(frozen=True)
-class JobOffer(_Message):
+class JobOffer(WireMessage):
     """The coordinator's answer to a :class:`JobRequest`: a job, or ``None`` (ask again)."""
 
     KIND: ClassVar[str] = "job_offer"
     job: MotionJob | None
 
-    def to_wire(self) -> dict[str, Any]:
-        return {"job": None if self.job is None else self.job.to_wire()}
 
-    @classmethod
-    def from_wire(cls, body: Any) -> JobOffer:
-        if not isinstance(body, dict) or "job" not in body:
-            raise MessageError("field 'job' missing")
-        j = body["job"]
-        return cls(None if j is None else MotionJob.from_wire(j))
-
-
-def _samples_tags(body: Any) -> tuple[NDArray[np.float64], NDArray[np.uint8]]:
-    samples = _get(body, "samples", np.ndarray)
-    tags = _get(body, "tags", np.ndarray)
-    if samples.ndim != 2 or tags.ndim != 1 or len(samples) != len(tags):
+def _check_samples(samples: NDArray[np.float64], tags: NDArray[np.uint8]) -> None:
+    if len(samples) != len(tags):
         raise MessageError("samples must be [m, dof] and tags [m]")
-    if tags.size and int(tags.max()) >= _N_TAGS:
+    if tags.size and int(tags.max()) >= len(SampleTag):
         raise MessageError("unknown sample tag")
-    return samples.astype(np.float64, copy=False), tags.astype(np.uint8, copy=False)
 
 
 @dataclass(frozen=True)
-class FeedbackBatch(_Message):
+class FeedbackBatch(WireMessage):
     """Tagged samples of one attempt of a job, streamed while it plans.
 
     Batch ``seq`` (0, 1, ...) of attempt ``attempt`` holds the samples following those of
@@ -161,26 +83,19 @@ class FeedbackBatch(_Message):
     attempt: int
     seq: int
     worker_id: str
-    samples: NDArray[np.float64] = field(repr=False)
-    tags: NDArray[np.uint8] = field(repr=False)
+    samples: NDArray[np.float64] = field(repr=False, metadata=array(np.float64, 2))
+    tags: NDArray[np.uint8] = field(repr=False, metadata=array(np.uint8, 1))
 
     @property
     def n_samples(self) -> int:
         return int(len(self.tags))
 
-    def to_wire(self) -> dict[str, Any]:
-        return {"job_id": self.job_id, "attempt": self.attempt, "seq": self.seq,
-                "worker_id": self.worker_id, "samples": self.samples, "tags": self.tags}
-
-    @classmethod
-    def from_wire(cls, body: Any) -> FeedbackBatch:
-        samples, tags = _samples_tags(body)
-        return cls(_get(body, "job_id", str), _get(body, "attempt", int),
-                   _get(body, "seq", int), _get(body, "worker_id", str), samples, tags)
+    def wire_check(self) -> None:
+        _check_samples(self.samples, self.tags)
 
 
 @dataclass(frozen=True)
-class JobResultMessage(_Message):
+class JobResultMessage(WireMessage):
     """A worker's result of one attempt (payload of a ``get`` on ``jobs/result``).
 
     ``n_batches``: how many feedback batches the attempt streamed before this result.
@@ -193,26 +108,9 @@ class JobResultMessage(_Message):
     result: MotionResult
     n_batches: int
 
-    def to_wire(self) -> dict[str, Any]:
-        return {"job_id": self.job_id, "attempt": self.attempt, "worker_id": self.worker_id,
-                "result": self.result.to_wire(), "n_batches": self.n_batches}
-
-    @classmethod
-    def from_wire(cls, body: Any) -> JobResultMessage:
-        r = _get(body, "result", dict)
-        samples, tags = _samples_tags(r)
-        try:
-            result = MotionResult.from_wire(r)
-        except (KeyError, TypeError, ValueError) as exc:
-            raise MessageError(f"malformed motion result: {exc}") from exc
-        if result.path.ndim != 2:
-            raise MessageError("result path must be [n, dof]")
-        return cls(_get(body, "job_id", str), _get(body, "attempt", int),
-                   _get(body, "worker_id", str), result, _get(body, "n_batches", int))
-
 
 @dataclass(frozen=True)
-class ResultAck(_Message):
+class ResultAck(WireMessage):
     """The coordinator's answer to a result: ``accepted`` false for a stale attempt."""
 
     KIND: ClassVar[str] = "result_ack"
@@ -220,31 +118,13 @@ class ResultAck(_Message):
     attempt: int
     accepted: bool
 
-    def to_wire(self) -> dict[str, Any]:
-        return {"job_id": self.job_id, "attempt": self.attempt, "accepted": self.accepted}
-
-    @classmethod
-    def from_wire(cls, body: Any) -> ResultAck:
-        return cls(_get(body, "job_id", str), _get(body, "attempt", int),
-                   _get(body, "accepted", bool))
-
 
 @dataclass(frozen=True)
-class CancelMessage(_Message):
+class CancelMessage(WireMessage):
     """Stop planning these jobs (any attempt); workers answer with a ``CANCELLED`` result."""
 
     KIND: ClassVar[str] = "cancel"
     job_ids: tuple[str, ...]
-
-    def to_wire(self) -> dict[str, Any]:
-        return {"job_ids": list(self.job_ids)}
-
-    @classmethod
-    def from_wire(cls, body: Any) -> CancelMessage:
-        ids = _get(body, "job_ids", list)
-        if not all(isinstance(i, str) for i in ids):
-            raise MessageError("job_ids must be strings")
-        return cls(tuple(ids))
 
 
 # -- workers ------------------------------------------------------------------------------
@@ -254,10 +134,11 @@ class WorkerState(StrEnum):
 
 
 @dataclass(frozen=True)
-class WorkerHeartbeat(_Message):
+class WorkerHeartbeat(WireMessage):
     """Published by each worker every ``heartbeat period`` (0.5 s by default).
 
     ``load``: the host's 1-minute load average divided by its core count.
+    ``current_job``: the job being planned, ``None`` when idle.
     """
 
     KIND: ClassVar[str] = "heartbeat"
@@ -267,56 +148,30 @@ class WorkerHeartbeat(_Message):
     load: float
     jobs_done: int
     state: WorkerState
-    current_job: str = ""
-
-    def to_wire(self) -> dict[str, Any]:
-        return {"worker_id": self.worker_id, "host": self.host, "pid": self.pid,
-                "load": self.load, "jobs_done": self.jobs_done, "state": self.state.value,
-                "current_job": self.current_job}
-
-    @classmethod
-    def from_wire(cls, body: Any) -> WorkerHeartbeat:
-        try:
-            state = WorkerState(_get(body, "state", str))
-        except ValueError as exc:
-            raise MessageError(f"unknown worker state: {exc}") from exc
-        return cls(_get(body, "worker_id", str), _get(body, "host", str),
-                   _get(body, "pid", int), _finite(body, "load"), _get(body, "jobs_done", int),
-                   state, _get(body, "current_job", str))
+    current_job: str | None = None
 
 
 @dataclass(frozen=True)
-class WorkerStatus:
+class WorkerStatus(WireMessage):
     """One worker as the coordinator sees it (part of :class:`FarmStatus`).
 
+    ``host``/``pid``: ``None`` until its first heartbeat (a worker known only from its job
+    requests or its token). ``current_job``: ``None`` when it holds no job.
     ``seconds_since_heartbeat``: −1 if none was received yet.
     """
 
     worker_id: str
-    host: str
-    pid: int
+    host: str | None
+    pid: int | None
     alive: bool
     jobs_done: int
     load: float
-    current_job: str
+    current_job: str | None
     seconds_since_heartbeat: float
-
-    def to_wire(self) -> dict[str, Any]:
-        return {"worker_id": self.worker_id, "host": self.host, "pid": self.pid,
-                "alive": self.alive, "jobs_done": self.jobs_done, "load": self.load,
-                "current_job": self.current_job,
-                "seconds_since_heartbeat": self.seconds_since_heartbeat}
-
-    @classmethod
-    def from_wire(cls, body: Any) -> WorkerStatus:
-        return cls(_get(body, "worker_id", str), _get(body, "host", str),
-                   _get(body, "pid", int), _get(body, "alive", bool),
-                   _get(body, "jobs_done", int), _finite(body, "load"),
-                   _get(body, "current_job", str), _finite(body, "seconds_since_heartbeat"))
 
 
 @dataclass(frozen=True)
-class ProblemInFlight:
+class ProblemInFlight(WireMessage):
     """A plan request the coordinator is working on."""
 
     request_id: str
@@ -324,18 +179,9 @@ class ProblemInFlight:
     planner: str
     seconds: float
 
-    def to_wire(self) -> dict[str, Any]:
-        return {"request_id": self.request_id, "problem": self.problem,
-                "planner": self.planner, "seconds": self.seconds}
-
-    @classmethod
-    def from_wire(cls, body: Any) -> ProblemInFlight:
-        return cls(_get(body, "request_id", str), _get(body, "problem", str),
-                   _get(body, "planner", str), _finite(body, "seconds"))
-
 
 @dataclass(frozen=True)
-class FarmStatus(_Message):
+class FarmStatus(WireMessage):
     """Reply of ``<p>/status``. ``workers`` includes gone workers (``alive`` false)."""
 
     KIND: ClassVar[str] = "status"
@@ -352,31 +198,13 @@ class FarmStatus(_Message):
     def alive_workers(self) -> tuple[WorkerStatus, ...]:
         return tuple(w for w in self.workers if w.alive)
 
-    def to_wire(self) -> dict[str, Any]:
-        return {"coordinator_id": self.coordinator_id,
-                "workers": [w.to_wire() for w in self.workers],
-                "queue_length": self.queue_length, "running_jobs": self.running_jobs,
-                "problems_in_flight": [p.to_wire() for p in self.problems_in_flight],
-                "jobs_accepted": self.jobs_accepted, "results_ignored": self.results_ignored,
-                "requeued": self.requeued}
-
-    @classmethod
-    def from_wire(cls, body: Any) -> FarmStatus:
-        return cls(_get(body, "coordinator_id", str),
-                   tuple(WorkerStatus.from_wire(w) for w in _get(body, "workers", list)),
-                   _get(body, "queue_length", int), _get(body, "running_jobs", int),
-                   tuple(ProblemInFlight.from_wire(p)
-                         for p in _get(body, "problems_in_flight", list)),
-                   _get(body, "jobs_accepted", int), _get(body, "results_ignored", int),
-                   _get(body, "requeued", int))
-
 
 # -- query API ----------------------------------------------------------------------------
 @dataclass(frozen=True)
-class PlanRequest(_Message):
+class PlanRequest(WireMessage):
     """Payload of a ``get`` on ``<p>/plan``: exactly one of ``problem_name`` (a shipped
-    problem, or a problem file path on the coordinator's machine) and ``problem_bytes``
-    (:meth:`Problem.to_bytes`), the task planner's name and the loop options."""
+    problem) and ``problem_bytes`` (:meth:`Problem.to_bytes`), the task planner's name and
+    the loop options. ``seed``: in ``[0, 2**63 - 1]``."""
 
     KIND: ClassVar[str] = "plan_request"
     problem_name: str | None = None
@@ -396,24 +224,15 @@ class PlanRequest(_Message):
             raise MessageError("plan request: time_limit must be positive")
         if not (math.isfinite(self.rho) and 0.0 <= self.rho <= 1.0):
             raise MessageError("plan request: rho must be in [0, 1]")
-
-    def to_wire(self) -> dict[str, Any]:
-        return {"problem_name": self.problem_name, "problem_bytes": self.problem_bytes,
-                "planner": self.planner, "max_loops": self.max_loops,
-                "time_limit": self.time_limit, "rho": self.rho, "seed": self.seed}
-
-    @classmethod
-    def from_wire(cls, body: Any) -> PlanRequest:
-        name = _get(body, "problem_name", (str, type(None)))
-        raw = _get(body, "problem_bytes", (bytes, type(None)))
-        return cls(name, raw, _get(body, "planner", str), _get(body, "max_loops", int),
-                   _finite(body, "time_limit"), _finite(body, "rho"), _get(body, "seed", int))
+        if not 0 <= self.seed <= SEED_MAX:
+            raise MessageError(f"plan request: seed {self.seed} outside [0, 2**63 - 1]")
 
 
 @dataclass(frozen=True)
-class PlanReply(_Message):
+class PlanReply(WireMessage):
     """Reply of ``<p>/plan``: the loop's summary (``PlanResult.summary()``) and its full
-    JSON-ready result (``PlanResult.to_json_dict()``)."""
+    JSON-ready result (``PlanResult.to_json_dict()``; typed again by
+    ``PlanResult.from_json_dict``)."""
 
     KIND: ClassVar[str] = "plan_reply"
     summary: dict[str, Any]
@@ -422,10 +241,3 @@ class PlanReply(_Message):
     @property
     def success(self) -> bool:
         return bool(self.summary.get("success", False))
-
-    def to_wire(self) -> dict[str, Any]:
-        return {"summary": self.summary, "result": self.result}
-
-    @classmethod
-    def from_wire(cls, body: Any) -> PlanReply:
-        return cls(_get(body, "summary", dict), _get(body, "result", dict))

@@ -4,7 +4,8 @@ Frames and units: configurations in rad (the robot's joint order); ``means`` ``[
 ``choleskys`` ``[k, dof, dof]`` (lower-triangular ``L`` with ``Σ = L Lᵀ``) are the task's
 distribution list (paper Sec. IV-A); ``time_limit`` in s. The worker finds the manifold's
 scene, object state and constraint in the problem named by ``problem_key``
-(:attr:`Problem.cache_key`).
+(:attr:`Problem.cache_key`). On the wire (:mod:`folifarm.shared.wire`) ``manifold`` is the
+pair ``[foliation index, co-parameter index]``.
 """
 
 from __future__ import annotations
@@ -17,17 +18,32 @@ from numpy.typing import NDArray
 
 from folifarm.shared.errors import MessageError
 from folifarm.shared.problem import ManifoldRef
+from folifarm.shared.wire import WireMessage, array, custom
+
+SEED_MAX = 2**63 - 1
+"""Largest seed on the wire (seeds are non-negative 64-bit signed integers)."""
+
+
+def _manifold_out(m: ManifoldRef) -> list[int]:
+    return [m.foliation, m.coparam]
+
+
+def _manifold_in(v: Any) -> ManifoldRef:
+    if (not isinstance(v, list) or len(v) != 2
+            or not all(isinstance(i, int) and not isinstance(i, bool) for i in v)):
+        raise ValueError("must be [foliation index, co-parameter index] (two ints)")
+    return ManifoldRef(v[0], v[1])
 
 
 @dataclass(frozen=True)
-class MotionJob:
+class MotionJob(WireMessage):
     job_id: str
     problem_key: str
-    manifold: ManifoldRef
-    start: NDArray[np.float64] = field(repr=False)
-    goal: NDArray[np.float64] = field(repr=False)
-    means: NDArray[np.float64] = field(repr=False)
-    choleskys: NDArray[np.float64] = field(repr=False)
+    manifold: ManifoldRef = field(metadata=custom(_manifold_out, _manifold_in))
+    start: NDArray[np.float64] = field(repr=False, metadata=array(np.float64, 1))
+    goal: NDArray[np.float64] = field(repr=False, metadata=array(np.float64, 1))
+    means: NDArray[np.float64] = field(repr=False, metadata=array(np.float64, 2))
+    choleskys: NDArray[np.float64] = field(repr=False, metadata=array(np.float64, 3))
     rho: float = 0.0
     time_limit: float = 2.0
     seed: int = 0
@@ -41,33 +57,11 @@ class MotionJob:
         L = self.choleskys
         return np.einsum("kij,klj->kil", L, L)
 
-    def to_wire(self) -> dict[str, Any]:
-        return {"job_id": self.job_id, "problem_key": self.problem_key,
-                "manifold": [self.manifold.foliation, self.manifold.coparam],
-                "start": self.start, "goal": self.goal, "means": self.means,
-                "choleskys": self.choleskys, "rho": self.rho, "time_limit": self.time_limit,
-                "seed": self.seed, "attempt": self.attempt}
-
-    @staticmethod
-    def from_wire(body: Any) -> MotionJob:
-        """Decode and validate; anything malformed raises :class:`MessageError`."""
-        try:
-            m = body["manifold"]
-            job = MotionJob(
-                job_id=str(body["job_id"]), problem_key=str(body["problem_key"]),
-                manifold=ManifoldRef(int(m[0]), int(m[1])),
-                start=np.asarray(body["start"], dtype=np.float64).reshape(-1),
-                goal=np.asarray(body["goal"], dtype=np.float64).reshape(-1),
-                means=np.asarray(body["means"], dtype=np.float64),
-                choleskys=np.asarray(body["choleskys"], dtype=np.float64),
-                rho=float(body["rho"]), time_limit=float(body["time_limit"]),
-                seed=int(body["seed"]), attempt=int(body["attempt"]))
-        except (KeyError, TypeError, ValueError, IndexError) as exc:
-            raise MessageError(f"malformed motion job: {type(exc).__name__}: {exc}") from exc
-        job.validate()
-        return job
+    def wire_check(self) -> None:
+        self.validate()
 
     def validate(self) -> None:
+        """Raise :class:`MessageError` unless the job is well formed."""
         dof = len(self.start)
         if self.goal.shape != (dof,):
             raise MessageError("motion job: start and goal differ in size")
@@ -82,3 +76,7 @@ class MotionJob:
             raise MessageError(f"motion job: rho {self.rho} outside [0, 1]")
         if not (self.time_limit > 0.0 and np.isfinite(self.time_limit)):
             raise MessageError(f"motion job: time limit {self.time_limit} must be positive")
+        if not 0 <= self.seed <= SEED_MAX:
+            raise MessageError(f"motion job: seed {self.seed} outside [0, 2**63 - 1]")
+        if self.attempt < 0:
+            raise MessageError(f"motion job: attempt {self.attempt} is negative")

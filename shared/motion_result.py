@@ -11,12 +11,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from folifarm.shared.errors import MessageError
 from folifarm.shared.tags import SampleTag
+from folifarm.shared.wire import WireMessage, array
 
 
 class MotionStatus(StrEnum):
@@ -27,10 +28,19 @@ class MotionStatus(StrEnum):
     INVALID_START = "invalid_start"
     INVALID_GOAL = "invalid_goal"
     CANCELLED = "cancelled"
+    COULD_NOT_RUN = "could_not_run"
+    """The job could not be run at all (its problem unavailable, the worker broken): an
+    infrastructure failure, not a planning outcome; the dispatcher requeues it and the
+    planning loop never reports it to a task planner."""
+
+    @property
+    def is_planning_outcome(self) -> bool:
+        """Whether the status says something about the task (all but ``COULD_NOT_RUN``)."""
+        return self is not MotionStatus.COULD_NOT_RUN
 
 
 @dataclass(frozen=True)
-class MotionResult:
+class MotionResult(WireMessage):
     """Result of :meth:`folifarm.workers.planner.MotionPlanner.plan`.
 
     ``path``: ``[n, dof]`` joint waypoints (rad), start first and goal last, consecutive
@@ -43,12 +53,12 @@ class MotionResult:
     """
 
     status: MotionStatus
-    path: NDArray[np.float64] = field(repr=False)
+    path: NDArray[np.float64] = field(repr=False, metadata=array(np.float64, 2))
     path_length: float
     iterations: int
     planning_seconds: float
-    samples: NDArray[np.float64] = field(repr=False)
-    tags: NDArray[np.uint8] = field(repr=False)
+    samples: NDArray[np.float64] = field(repr=False, metadata=array(np.float64, 2))
+    tags: NDArray[np.uint8] = field(repr=False, metadata=array(np.uint8, 1))
     message: str = ""
 
     @property
@@ -64,23 +74,13 @@ class MotionResult:
         counts = np.bincount(self.tags, minlength=len(SampleTag))
         return {t: int(counts[int(t)]) for t in SampleTag}
 
-    def to_wire(self) -> dict[str, Any]:
-        """Plain data for :func:`folifarm.shared.codec.pack` (numpy arrays kept as arrays)."""
-        return {
-            "status": self.status.value, "path": self.path, "path_length": self.path_length,
-            "iterations": self.iterations, "planning_seconds": self.planning_seconds,
-            "samples": self.samples, "tags": self.tags, "message": self.message,
-        }
-
-    @staticmethod
-    def from_wire(body: dict[str, Any]) -> MotionResult:
-        return MotionResult(
-            status=MotionStatus(body["status"]),
-            path=np.asarray(body["path"], dtype=np.float64),
-            path_length=float(body["path_length"]), iterations=int(body["iterations"]),
-            planning_seconds=float(body["planning_seconds"]),
-            samples=np.asarray(body["samples"], dtype=np.float64),
-            tags=np.asarray(body["tags"], dtype=np.uint8), message=str(body["message"]))
+    def wire_check(self) -> None:
+        if len(self.samples) != len(self.tags):
+            raise MessageError("motion result: samples [m, dof] and tags [m] differ in m")
+        if self.tags.size and int(self.tags.max()) >= len(SampleTag):
+            raise MessageError("motion result: unknown sample tag")
+        if self.path.size and self.samples.size and self.path.shape[1] != self.samples.shape[1]:
+            raise MessageError("motion result: path and samples differ in dof")
 
 
 def path_length(path: NDArray[np.float64]) -> float:

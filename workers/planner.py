@@ -29,26 +29,25 @@ are checked at every extension step and between edge checks.
 from __future__ import annotations
 
 import math
-import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from folifarm.shared.collision import ObjectState
 from folifarm.shared.constraint import ManifoldConstraint
-from folifarm.shared.motion_result import MotionResult, MotionStatus, path_length
+from folifarm.shared.motion_result import MotionResult
 from folifarm.shared.robot import Robot
 from folifarm.shared.scene import Scene
-from folifarm.shared.tags import SampleTag
 from folifarm.workers.constraints import ProjectionOptions
+from folifarm.workers.sample_log import SampleLog
 from folifarm.workers.sampler import BiasedSampler, Gaussian
-from folifarm.workers.tree import Tree
+from folifarm.workers.search import Cancel, Search
 from folifarm.workers.world import DEFAULT_RESOLUTION, NO_OBJECT, PlanningWorld
 
-Cancel = Callable[[], bool] | threading.Event | None
+__all__ = ["Cancel", "MotionPlanner", "PlannerOptions", "SampleLog"]
 
 
 @dataclass(frozen=True)
@@ -105,28 +104,12 @@ class PlannerOptions:
                                  max_iterations=self.projection_iterations)
 
 
-class _StopError(Exception):
-    """Raised inside the loop when the time is up or the caller cancelled."""
-
-    def __init__(self, status: MotionStatus) -> None:
-        self.status = status
-
-
-def _cancel_check(cancel: Cancel) -> Callable[[], bool]:
-    if cancel is None:
-        return lambda: False
-    if isinstance(cancel, threading.Event):
-        return cancel.is_set
-    if callable(cancel):
-        return cancel
-    raise TypeError("cancel must be a callable, a threading.Event or None")
-
-
 class MotionPlanner:
     """CBiRRT in one manifold: the object at ``object_state``, ``constraint`` ``None`` for a
     free arm (placement manifolds). Builds its :class:`PlanningWorld` (``self.world``) from
-    the options' clearance, projection and resolution. Not thread-safe; the random
-    generator (seeded by ``options.seed``) lives as long as the planner."""
+    the options' clearance, projection and resolution. One call at a time; the random
+    generator (seeded by ``options.seed``, reseeded by :meth:`reset`) lives as long as the
+    planner; each call's state lives in its own :class:`Search`."""
 
     def __init__(self, robot: Robot, scene: Scene, object_state: ObjectState = NO_OBJECT,
                  constraint: ManifoldConstraint | None = None,
@@ -142,295 +125,37 @@ class MotionPlanner:
     # -- public ---------------------------------------------------------------------------
     def plan(self, start: ArrayLike, goal: ArrayLike,
              gaussians: Sequence[Gaussian | tuple[ArrayLike, ArrayLike]] = (),
-             cancel: Cancel = None) -> MotionResult:
+             cancel: Cancel = None, sink: SampleLog | None = None) -> MotionResult:
         """Plan from ``start`` to ``goal`` (configurations, rad) inside the manifold.
 
         ``gaussians``: the task's distribution list (sampled with probability ``rho``).
         Malformed options/distributions raise :class:`ValueError`; a bad start or goal
         (NaN, wrong size, out of limits, in collision, off the manifold) gives the status
-        ``INVALID_START``/``INVALID_GOAL``.
+        ``INVALID_START``/``INVALID_GOAL``. ``sink``: the :class:`SampleLog` every sample is
+        appended to as it is drawn (thread-safe: another thread may stream from it while
+        this call runs); a fresh one if ``None``. The result holds the call's samples.
         """
         t0 = time.perf_counter()
         sampler = BiasedSampler(self.robot.lower, self.robot.upper, self.options.rho,
                                 gaussians, self.rng)
-        self._should_cancel = _cancel_check(cancel)
-        self._deadline = t0 + self.options.time_limit
-        self._samples: list[NDArray[np.float64]] = []
-        self._tags: list[int] = []
-        self._iterations = 0
-        self._shortened = False  # whether the search returned an already shortcut path
-        q_start, why = self._endpoint(start, "start")
-        if q_start is None:
-            return self._result(MotionStatus.INVALID_START, None, t0, why)
-        q_goal, why = self._endpoint(goal, "goal")
-        if q_goal is None:
-            return self._result(MotionStatus.INVALID_GOAL, None, t0, why)
-        try:
-            path = self._search(q_start, q_goal, sampler)
-            if path is None:
-                return self._result(MotionStatus.TIMEOUT, None, t0,
-                                    f"no path within {self.options.max_iterations} iterations")
-        except _StopError as stop:
-            return self._result(stop.status, None, t0, stop.status.value)
-        if not self._shortened:
-            path = self._shortcut(path, dense=True, attempts=self.options.dense_shortcuts)
-        return self._result(MotionStatus.SOLVED, path, t0, "")
+        log = SampleLog(self.robot.dof) if sink is None else sink
+        return self.search(log, t0 + self.options.time_limit, cancel).run(start, goal,
+                                                                          sampler, t0)
 
-    # -- bookkeeping ----------------------------------------------------------------------
-    def _endpoint(self, q: ArrayLike, name: str) -> tuple[NDArray[np.float64] | None, str]:
-        try:
-            arr = np.asarray(q, dtype=float).reshape(-1)
-        except (TypeError, ValueError):
-            return None, f"{name}: not a numeric vector"
-        if arr.shape != (self.robot.dof,):
-            return None, f"{name}: expected {self.robot.dof} joint values, got {arr.size}"
-        if not np.all(np.isfinite(arr)):
-            return None, f"{name}: contains NaN or inf"
-        tag = self._tag(arr)
-        if tag is not SampleTag.VALID:
-            return None, f"{name}: {tag.name.lower()}"
-        return arr, ""
+    def search(self, log: SampleLog, deadline: float, cancel: Cancel = None) -> Search:
+        """A fresh per-call :class:`Search` on this planner's world, options and generator
+        (what :meth:`plan` runs; exposed for tests of its steps)."""
+        return Search(self.robot, self.world, self.options, self.rng, log, deadline, cancel)
 
-    def _tag(self, q: NDArray[np.float64]) -> SampleTag:
-        tag = self.world.classify(q)
-        self._samples.append(q)
-        self._tags.append(int(tag))
-        return tag
-
-    def _tick(self) -> None:
-        if self._should_cancel():
-            raise _StopError(MotionStatus.CANCELLED)
-        if time.perf_counter() > self._deadline:
-            raise _StopError(MotionStatus.TIMEOUT)
-
-    def _result(self, status: MotionStatus, path: NDArray[np.float64] | None, t0: float,
-                message: str) -> MotionResult:
-        dof = self.robot.dof
-        samples = (np.array(self._samples, dtype=np.float64).reshape(-1, dof)
-                   if self._samples else np.empty((0, dof)))
-        p = np.empty((0, dof)) if path is None else path
-        return MotionResult(status=status, path=p, path_length=path_length(p),
-                            iterations=self._iterations,
-                            planning_seconds=time.perf_counter() - t0, samples=samples,
-                            tags=np.asarray(self._tags, dtype=np.uint8), message=message)
-
-    # -- search ---------------------------------------------------------------------------
-    def _search(self, q_start: NDArray[np.float64], q_goal: NDArray[np.float64],
-                sampler: BiasedSampler) -> NDArray[np.float64] | None:
-        trees = [Tree(q_start), Tree(q_goal)]
-        a = 0
-        target, target_tag, target_jac = q_goal, SampleTag.VALID, None
-        for it in range(self.options.max_iterations):
-            self._iterations = it + 1
-            self._tick()
-            if it > 0:
-                target, target_tag, target_jac = self._draw(sampler)
-            ta, tb = trees[a], trees[1 - a]
-            ia, reached = self._extend(ta, target, target_tag, target_jac)
-            if ia > 0 or reached:
-                ib, met = self._extend(tb, ta.Q[ia], SampleTag.VALID, ta.jacobians.get(ia))
-                if met:
-                    path = self._candidate(trees, a, ia, ib, direct=it == 0)
-                    if path is not None:
-                        return path
-            a = 1 - a
-        return None
-
-    def _tag_projected(self, q: NDArray[np.float64]) -> SampleTag:
-        """:meth:`_tag` of the output of a converged projection (within limits and on the
-        manifold by construction): the collision checks alone decide."""
-        tag = self.world.collision_tag(q)
-        self._samples.append(q)
-        self._tags.append(int(tag))
-        return tag
-
-    def _draw(self, sampler: BiasedSampler
-              ) -> tuple[NDArray[np.float64], SampleTag, NDArray[np.float64] | None]:
-        q = sampler.sample()
-        q_proj, ok, J = self.world.project_with_jacobian(q)
-        if not ok:
-            self._samples.append(q)
-            self._tags.append(int(SampleTag.CONSTRAINT_VIOLATION))
-            return q_proj, SampleTag.CONSTRAINT_VIOLATION, None
-        return q_proj, self._tag_projected(q_proj), J
-
-    def _step(self, q: NDArray[np.float64], d: NDArray[np.float64], dist: float,
-              J: NDArray[np.float64] | None
-              ) -> tuple[NDArray[np.float64] | None, NDArray[np.float64] | None]:
-        """One projected step from ``q`` (on the manifold) along ``d`` (``dist`` = ‖d‖ >
-        step size): a move of 0.9 step sizes, along the manifold's tangent space when the
-        constraint Jacobian ``J`` at ``q`` is known (the projection then starts a
-        second-order distance away and needs fewer Newton iterations), then projected.
-        Returns the new configuration and its Jacobian, or ``(None, None)`` when the
-        projection fails or lands more than a step size away."""
-        step = self.options.step_size
-        s = d * (0.9 * step / dist)
-        if J is not None:
-            assert self.world.projector is not None
-            t = self.world.projector.tangent(J, s)
-            nt = math.sqrt(t @ t)
-            if nt > 1e-9:
-                s = t * (0.9 * step / nt)
-        q_new, ok, J_new = self.world.project_with_jacobian(q + s)
-        if not ok:
-            return None, None
-        dn = q_new - q
-        if dn @ dn > step * step:
-            return None, None
-        return q_new, J_new
-
-    def _extend(self, tree: Tree, target: NDArray[np.float64], target_tag: SampleTag,
-                target_jacobian: NDArray[np.float64] | None = None) -> tuple[int, bool]:
-        """Grow ``tree`` from its node nearest to ``target`` toward it in projected steps.
-
-        Returns the last node added (or the start node) and whether ``target`` was reached.
-        """
-        step = self.options.step_size
-        i = tree.nearest(target)
-        q = tree.Q[i]
-        J = tree.jacobians.get(i)
-        d = target - q
-        dist = math.sqrt(d @ d)
-        while True:
-            self._tick()
-            if dist <= step:
-                if target_tag is not SampleTag.VALID:
-                    return i, False
-                return tree.add(target.copy(), i, jacobian=target_jacobian), True
-            q_new, J_new = self._step(q, d, dist, J)
-            if q_new is None:
-                return i, False
-            d_new = target - q_new
-            dist_new = math.sqrt(d_new @ d_new)
-            if dist_new >= dist - 1e-9:
-                return i, False
-            if self._tag_projected(q_new) is not SampleTag.VALID:
-                return i, False
-            i = tree.add(q_new, i, jacobian=J_new)
-            q, d, dist, J = q_new, d_new, dist_new, J_new
-
-    def _candidate(self, trees: list[Tree], a: int, ia: int, ib: int, direct: bool = False
-                   ) -> NDArray[np.float64] | None:
-        """The start-to-goal path through node ``ia`` of tree ``a`` and node ``ib`` of the
-        other tree (same configuration), with every edge densely checked, or ``None``.
-
-        The tree path is first shortcut with node checks only; if the shorter path passes
-        the dense check it is returned (and not shortcut again), otherwise the tree edges
-        themselves are checked (the first failing edge's subtree is pruned).
-
-        ``direct``: the trees met in the first iteration, i.e. the path is the projected
-        straight line from start to goal (what :meth:`_steer` would give between them):
-        shortcuts between its own waypoints cannot gain, so it is only checked."""
-        branch_a = trees[a].branch(ia)
-        branch_b = trees[1 - a].branch(ib)
-        raw = np.vstack([trees[a].Q[branch_a], trees[1 - a].Q[branch_b[::-1]][1:]])
-        if a == 1:
-            raw = raw[::-1].copy()
-        # The trees meet at a copy of one node: drop repeated waypoints.
-        keep = np.ones(len(raw), dtype=bool)
-        keep[1:] = np.any(raw[1:] != raw[:-1], axis=1)
-        raw = raw[keep]
-        if direct:
-            short = raw
-        else:
-            opts = self.options
-            short = self._shortcut(raw, dense=False,
-                                   attempts=opts.lazy_shortcuts + opts.dense_shortcuts)
-        if path_length(short) < path_length(raw) - 1e-9 and self._edges_valid(short):
-            self._shortened = True
-            return short
-        for tree, leaf in ((trees[a], ia), (trees[1 - a], ib)):
-            for k in reversed(tree.branch(leaf)[1:]):
-                if tree.verified[k]:
-                    continue
-                self._tick()
-                if not self.world.edge_valid(tree.Q[tree.parent[k]], tree.Q[k]):
-                    tree.remove_subtree(k)
-                    return None
-                tree.verified[k] = True
-        self._shortened = direct
-        return raw
-
-    def _edges_valid(self, path: NDArray[np.float64]) -> bool:
-        """Dense check of every segment of ``path`` (its waypoints are already valid)."""
-        for q_a, q_b in zip(path[:-1], path[1:], strict=True):
-            self._tick()
-            if not self.world.edge_valid(q_a, q_b):
-                return False
-        return True
-
-    # -- shortcutting ---------------------------------------------------------------------
-    def _steer(self, q_a: NDArray[np.float64], q_b: NDArray[np.float64]
-               ) -> list[NDArray[np.float64]] | None:
-        """Configurations after ``q_a`` up to and including ``q_b`` (both valid) along the
-        manifold (projected steps of at most ``step_size`` toward ``q_b``, as in
-        :meth:`_extend`), each new one tagged valid; ``None`` if blocked. Segments are not
-        densely checked here."""
-        step = self.options.step_size
-        out: list[NDArray[np.float64]] = []
-        q = q_a
-        J = None
-        d = q_b - q
-        dist = math.sqrt(d @ d)
-        while dist > step:
-            self._tick()
-            q_new, J = self._step(q, d, dist, J)
-            if q_new is None:
-                return None
-            d = q_b - q_new
-            dist_new = math.sqrt(d @ d)
-            if dist_new >= dist - 1e-9:
-                return None
-            if self._tag_projected(q_new) is not SampleTag.VALID:
-                return None
-            out.append(q_new)
-            q, dist = q_new, dist_new
-        out.append(q_b)
-        return out
-
-    def _shortcut(self, path: NDArray[np.float64], dense: bool, attempts: int
-                  ) -> NDArray[np.float64]:
-        """Random shortcuts between two waypoints, kept when shorter: ``attempts`` at most,
-        fewer when the path is nearly straight or ``max(4, n / 4)`` attempts in a row
-        failed (``n`` waypoints). Each shortcut's new waypoints are tagged valid.
-
-        ``dense``: ``path`` is densely checked; the new segments of the shortened path are
-        checked densely once, at the end (segments replaced by a later shortcut never are),
-        and ``path`` itself is returned if one of them fails or time runs out first."""
-        pts = list(path)
-        checked = [True] * (len(pts) - 1)  # whether segment k → k+1 is densely checked
-        failures = 0
-        direct = float(np.linalg.norm(path[-1] - path[0]))
-        try:
-            for _ in range(attempts):
-                if (len(pts) <= 2 or failures >= max(4, len(pts) // 4)
-                        or path_length(np.array(pts)) <= 1.01 * direct):
-                    break
-                i, j = sorted(self.rng.choice(len(pts), size=2, replace=False))
-                if j - i < 2:
-                    failures += 1
-                    continue
-                seg = self._steer(pts[i], pts[j])
-                old = path_length(np.array(pts[i:j + 1]))
-                if seg is None:
-                    failures += 1
-                    continue
-                new = path_length(np.array([pts[i], *seg]))
-                if new >= old - 1e-6:
-                    failures += 1
-                    continue
-                failures = 0
-                pts = pts[:i + 1] + seg + pts[j + 1:]
-                checked = checked[:i] + [False] * len(seg) + checked[j:]
-        except _StopError:
-            pass  # out of time or cancelled: the path found so far is valid at its nodes
-        if dense:
-            try:
-                for k, ok in enumerate(checked):
-                    if not ok:
-                        self._tick()
-                        if not self.world.edge_valid(pts[k], pts[k + 1]):
-                            return path
-            except _StopError:
-                return path
-        return np.array(pts)
+    def reset(self, options: PlannerOptions) -> None:
+        """Use ``options`` for the next calls and reseed the generator with
+        ``options.seed`` (how a cached planner serves a new job). The planning world is
+        kept, so ``clearance``, ``projection_*`` and ``resolution`` must not change."""
+        world_fields = ("clearance", "projection_tolerance", "projection_iterations",
+                        "resolution")
+        changed = [f for f in world_fields
+                   if getattr(options, f) != getattr(self.options, f)]
+        if changed:
+            raise ValueError(f"reset cannot change the planning world's {', '.join(changed)}")
+        self.options = options
+        self.rng = np.random.default_rng(options.seed)

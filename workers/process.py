@@ -18,7 +18,11 @@ by itself), declares a liveliness token ``<p>/alive/worker/<id>``, publishes a
    <p>/jobs/result``, answered by a :class:`ResultAck`).
 
 A :class:`CancelMessage` naming the current job sets the planner's cancel event (the
-planner checks it at every extension step). Malformed messages are logged and dropped.
+planner checks it at every extension step); a cancel that arrives before its job starts
+(it raced the offer) is remembered and stops the job when it starts. A job the worker
+cannot run at all (its problem unavailable, the manifold unknown, the job malformed) is
+reported with status ``COULD_NOT_RUN``, which the coordinator requeues and the planning
+loop never reports to a task planner. Malformed messages are logged and dropped.
 """
 
 from __future__ import annotations
@@ -33,7 +37,7 @@ import threading
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -41,7 +45,6 @@ from folifarm.shared.errors import FolifarmError, MessageError
 from folifarm.shared.keys import Keys
 from folifarm.shared.messages import (
     CancelMessage,
-    ErrorReply,
     FeedbackBatch,
     JobOffer,
     JobRequest,
@@ -52,10 +55,21 @@ from folifarm.shared.messages import (
 )
 from folifarm.shared.motion_job import MotionJob
 from folifarm.shared.motion_result import MotionResult, MotionStatus
-from folifarm.shared.problem import ManifoldRef, Problem
+from folifarm.shared.problem import Problem
+from folifarm.shared.replies import error_of, payload_of
 from folifarm.shared.zenoh_config import DEFAULT_ENDPOINT, ZenohFlags, ZenohMode, open_session
+from folifarm.workers.job_planner import job_gaussians
+from folifarm.workers.sample_log import SampleLog
+
+if TYPE_CHECKING:
+    from folifarm.workers.job_planner import JobPlanners
+    from folifarm.workers.planner import PlannerOptions
 
 log = logging.getLogger("folifarm.worker")
+
+CANCELS_KEPT = 1024
+"""Job ids of recent cancel messages a worker remembers (for cancels that overtake their
+offer)."""
 
 
 def default_worker_id() -> str:
@@ -82,6 +96,8 @@ class WorkerOptions:
     poll_timeout: float = 10.0
     planner_cache: int = 64
     lease_ms: int = 2000
+    planner: PlannerOptions | None = None
+    """Base planner options (the job sets ``rho``, ``time_limit`` and ``seed``)."""
 
 
 class Worker:
@@ -97,8 +113,8 @@ class Worker:
         self._cancel = threading.Event()
         self._lock = threading.Lock()
         self._problems: dict[str, Problem] = {}
-        self._planners: OrderedDict[tuple[str, ManifoldRef], Any] = OrderedDict()
-        self._robot: Any = None
+        self._planners: JobPlanners | None = None
+        self._cancelled: OrderedDict[str, None] = OrderedDict()  # recent cancels, bounded
         self._session: Any = None
         self._publisher: Any = None
 
@@ -145,7 +161,7 @@ class Worker:
             hb = WorkerHeartbeat(self.worker_id, self.host, os.getpid(),
                                  os.getloadavg()[0] / ncpu, self.jobs_done,
                                  WorkerState.BUSY if cur else WorkerState.IDLE,
-                                 cur.job_id if cur else "")
+                                 cur.job_id if cur else None)
             try:
                 self._session.put(key, hb.encode())
             except Exception as exc:  # session closing
@@ -154,12 +170,24 @@ class Worker:
 
     def _on_cancel(self, sample: Any) -> None:
         try:
-            msg = CancelMessage.decode(sample.payload.to_bytes())
+            msg = CancelMessage.decode(payload_of(sample))
         except MessageError as exc:
             log.warning("malformed cancel message dropped: %s", exc)
             return
         with self._lock:
+            for job_id in msg.job_ids:  # remembered: a cancel may overtake its offer
+                self._cancelled[job_id] = None
+            while len(self._cancelled) > CANCELS_KEPT:
+                self._cancelled.popitem(last=False)
             if self._current is not None and self._current.job_id in msg.job_ids:
+                self._cancel.set()
+
+    def _begin(self, job: MotionJob) -> None:
+        """Make ``job`` the current one; set its cancel event if it was cancelled already."""
+        with self._lock:
+            self._cancel.clear()
+            self._current = job
+            if job.job_id in self._cancelled:
                 self._cancel.set()
 
     # -- jobs -----------------------------------------------------------------------------
@@ -172,10 +200,10 @@ class Worker:
             for reply in replies:
                 got_answer = True
                 if reply.ok is None:
-                    self._log_error("job request refused", reply.err.payload.to_bytes())
+                    self._log_error("job request refused", reply)
                     continue
                 try:
-                    offer = JobOffer.decode(reply.ok.payload.to_bytes())
+                    offer = JobOffer.decode(payload_of(reply.ok))
                 except MessageError as exc:
                     log.warning("malformed job offer dropped: %s", exc)
                     continue
@@ -187,73 +215,49 @@ class Worker:
             stop.wait(0.2)
         return None
 
-    def _log_error(self, what: str, payload: bytes) -> None:
-        try:
-            err = ErrorReply.decode(payload)
-            log.warning("%s: %s: %s", what, err.code.value, err.message)
-        except MessageError:
-            log.warning("%s (undecodable error reply)", what)
+    def _log_error(self, what: str, reply: Any) -> None:
+        err = error_of(reply)
+        log.warning("%s: %s: %s", what, err.code.value, err.message)
 
     def _problem(self, key: str) -> Problem:
         if key in self._problems:
             return self._problems[key]
         for reply in self._session.get(self.keys.problem(key), timeout=30.0):
             if reply.ok is not None:
-                problem = Problem.from_bytes(reply.ok.payload.to_bytes())
+                problem = Problem.from_bytes(payload_of(reply.ok))
                 self._problems[key] = problem
                 return problem
-            self._log_error(f"problem {key}", reply.err.payload.to_bytes())
+            self._log_error(f"problem {key}", reply)
         raise FolifarmError(f"problem {key} is not available from the coordinator")
 
-    def _planner(self, problem_key: str, problem: Problem, job: MotionJob) -> Any:
-        from folifarm.shared.robot import load_panda
-        from folifarm.workers.planner import MotionPlanner, PlannerOptions
+    def _job_planners(self) -> JobPlanners:
+        if self._planners is None:  # this process's robot model, built on first use
+            from folifarm.shared.robot import load_panda
+            from folifarm.workers.job_planner import JobPlanners
 
-        options = PlannerOptions(rho=job.rho, time_limit=job.time_limit, seed=job.seed)
-        ck = (problem_key, job.manifold)
-        planner = self._planners.get(ck)
-        if planner is None:
-            if self._robot is None:
-                self._robot = load_panda()
-            m = job.manifold
-            planner = MotionPlanner(self._robot, problem.scene, problem.object_state(m),
-                                    problem.constraint(m), options)
-            self._planners[ck] = planner
-            while len(self._planners) > self.options.planner_cache:
-                self._planners.popitem(last=False)
-        else:
-            self._planners.move_to_end(ck)
-            # the cached planning world is kept; the job's options and seed are applied
-            planner.options = options
-            planner.rng = np.random.default_rng(job.seed)
-        return planner
+            self._planners = JobPlanners(load_panda(), self.options.planner,
+                                         self.options.planner_cache)
+        return self._planners
 
     def _run_job(self, job: MotionJob, stop: threading.Event) -> None:
         if stop.is_set():
             return
-        self._cancel.clear()
-        with self._lock:
-            self._current = job
-        streamer = _Streamer(self, job)
+        self._begin(job)
+        sink = SampleLog(len(job.start))
+        streamer = _Streamer(self, job, sink)
         try:
             try:
                 problem = self._problem(job.problem_key)
-                if job.manifold.foliation >= len(problem.foliations) or job.manifold.coparam \
-                        >= problem.foliations[job.manifold.foliation].n_manifolds:
-                    raise FolifarmError(f"manifold {job.manifold} not in the problem")
-                planner = self._planner(job.problem_key, problem, job)
-                cov = job.covariances()
-                cov = (cov + np.swapaxes(cov, 1, 2)) / 2.0  # exactly symmetric, as --local
-                gaussians = list(zip(job.means, cov, strict=True))
-                streamer.start(planner)
-                result = planner.plan(job.start, job.goal, gaussians=gaussians,
-                                      cancel=self._cancel)
-            except (FolifarmError, MessageError, ValueError) as exc:
+                planners = self._job_planners()
+                planner = planners.planner_for(job.problem_key, problem, job)
+                gaussians = job_gaussians(job)
+            except Exception as exc:  # infrastructure or a malformed job: not a plan
                 log.warning("job %s cannot run: %s", job.job_id, exc)
-                dof = len(job.start)
-                result = MotionResult(MotionStatus.INVALID_START, np.empty((0, dof)), 0.0, 0,
-                                      0.0, np.empty((0, dof)), np.empty(0, np.uint8),
-                                      f"job cannot run on worker {self.worker_id}: {exc}")
+                result = self._could_not_run(job, exc)
+            else:
+                streamer.start()
+                result = planner.plan(job.start, job.goal, gaussians, cancel=self._cancel,
+                                      sink=sink)
             n_batches = streamer.finish(result)
             if stop.is_set():  # stopping: no result; the coordinator requeues the job
                 return
@@ -264,6 +268,14 @@ class Worker:
             with self._lock:
                 self._current = None
 
+    def _could_not_run(self, job: MotionJob, exc: Exception) -> MotionResult:
+        dof = len(job.start)
+        why = exc if isinstance(exc, FolifarmError | MessageError | ValueError) else \
+            f"{type(exc).__name__}: {exc}"
+        return MotionResult(MotionStatus.COULD_NOT_RUN, np.empty((0, dof)), 0.0, 0, 0.0,
+                            np.empty((0, dof)), np.empty(0, np.uint8),
+                            f"job cannot run on worker {self.worker_id}: {why}")
+
     def _send_result(self, msg: JobResultMessage, stop: threading.Event) -> None:
         payload = msg.encode()
         for _ in range(3):
@@ -271,9 +283,9 @@ class Worker:
                 for reply in self._session.get(self.keys.job_result, payload=payload,
                                                timeout=10.0):
                     if reply.ok is None:
-                        self._log_error("result refused", reply.err.payload.to_bytes())
+                        self._log_error("result refused", reply)
                         return
-                    ack = ResultAck.decode(reply.ok.payload.to_bytes())
+                    ack = ResultAck.decode(payload_of(reply.ok))
                     if not ack.accepted:
                         log.info("result of %s attempt %d not accepted (stale attempt)",
                                  msg.job_id, msg.attempt)
@@ -292,50 +304,38 @@ class Worker:
 class _Streamer:
     """Publishes a running plan's samples in batches while it plans.
 
-    Reads the planner's sample lists (``MotionPlanner._samples``/``_tags``, appended to as
-    it samples) from a thread; if a planner does not expose them, every sample goes out in
-    the batch(es) sent after planning. The batches of one attempt are consecutive slices
-    of its result's ``samples``/``tags``.
+    Reads the call's :class:`SampleLog` (the planner's ``sink``) from a thread: a batch
+    every ``feedback_period`` s, or as soon as ``feedback_samples`` samples are waiting.
+    The batches of one attempt are consecutive slices of its result's ``samples``/``tags``.
     """
 
-    def __init__(self, worker: Worker, job: MotionJob) -> None:
+    def __init__(self, worker: Worker, job: MotionJob, log: SampleLog) -> None:
         self.worker = worker
         self.job = job
+        self.log = log
         self.sent = 0
         self.seq = 0
         self._done = threading.Event()
         self._thread: threading.Thread | None = None
         self._send_lock = threading.Lock()
 
-    def start(self, planner: Any) -> None:
-        old = getattr(planner, "_samples", None)
-        self._thread = threading.Thread(target=self._loop, args=(planner, old), daemon=True,
-                                        name="feedback")
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._loop, daemon=True, name="feedback")
         self._thread.start()
 
-    def _loop(self, planner: Any, old: Any) -> None:
+    def _loop(self) -> None:
         period = self.worker.options.feedback_period
         limit = self.worker.options.feedback_samples
-        while not self._done.wait(period / 4):
-            samples = getattr(planner, "_samples", None)
-            tags = getattr(planner, "_tags", None)
-            if samples is old or not isinstance(samples, list) or not isinstance(tags, list):
-                continue  # plan() has not started this job's lists yet
-            t_last = time.monotonic()
-            while not self._done.is_set():
-                n = min(len(samples), len(tags))
-                due = time.monotonic() - t_last >= period
-                if n > self.sent and (due or n - self.sent >= limit):
-                    with self._send_lock:
-                        if self._done.is_set():
-                            return
-                        hi = min(n, self.sent + limit)
-                        q = np.asarray(samples[self.sent:hi], dtype=np.float64)
-                        t = np.asarray(tags[self.sent:hi], dtype=np.uint8)
-                        self._send(q.reshape(len(t), -1), t)
-                    t_last = time.monotonic()
-                self._done.wait(min(period, 0.05))
-            return
+        t_last = time.monotonic()
+        while not self._done.wait(min(period / 4, 0.05)):
+            n = len(self.log)
+            due = time.monotonic() - t_last >= period
+            if n > self.sent and (due or n - self.sent >= limit):
+                with self._send_lock:
+                    if self._done.is_set():
+                        return
+                    self._send(*self.log.since(self.sent, limit))
+                t_last = time.monotonic()
 
     def _send(self, samples: np.ndarray, tags: np.ndarray) -> None:
         self.worker.publish_batch(FeedbackBatch(self.job.job_id, self.job.attempt, self.seq,
@@ -351,7 +351,7 @@ class _Streamer:
             self._thread.join()
         limit = self.worker.options.feedback_samples
         n = result.n_samples
-        if self.sent > n:  # planner internals changed under us: cannot happen with lists
+        if self.sent > n:  # cannot happen: the result holds the log's samples
             log.error("streamed more samples than the result holds")
         while self.sent < n or self.seq == 0:
             hi = min(n, self.sent + limit)

@@ -29,20 +29,19 @@ def _solve(args: argparse.Namespace) -> int:
 
         problem = load_problem(str(path), progress=not args.json)  # sent in full
     with _client(args) as client:
-        reply = client.solve(problem, planner=args.planner, max_loops=args.max_loops,
-                             time_limit=args.time_limit, rho=args.rho, seed=args.seed,
-                             timeout=args.timeout)
+        plan = client.solve(problem, planner=args.planner, max_loops=args.max_loops,
+                            time_limit=args.time_limit, rho=args.rho, seed=args.seed,
+                            timeout=args.timeout)
     if args.out:
-        Path(args.out).write_text(json.dumps(reply.result))
-    s = reply.summary
+        Path(args.out).write_text(json.dumps(plan.to_json_dict()))
     if args.json:
-        print(json.dumps(s))
+        print(json.dumps(plan.summary()))
     else:
-        verdict = "solved" if reply.success else f"not solved ({s.get('status')})"
-        print(f"{s.get('problem')} with {s.get('planner')} on the farm: {verdict} after "
-              f"{s.get('loops')} loops in {s.get('wall_seconds')} s, path length "
-              f"{s.get('path_length')} rad")
-    return 0 if reply.success else 1
+        verdict = "solved" if plan.success else f"not solved ({plan.status.value})"
+        print(f"{plan.problem} with {plan.planner} on the farm: {verdict} after "
+              f"{plan.loops} loops in {plan.wall_seconds:.4g} s, path length "
+              f"{plan.path_length:.4f} rad")
+    return 0 if plan.success else 1
 
 
 def _status(args: argparse.Namespace) -> int:
@@ -57,8 +56,8 @@ def _status(args: argparse.Namespace) -> int:
           f"{st.requeued} requeued, {st.results_ignored} late results ignored")
     for w in st.workers:
         state = "alive" if w.alive else "gone"
-        print(f"  {w.worker_id:<32} {w.host:<16} pid {w.pid:<7} {state:<5} "
-              f"{w.jobs_done:>5} jobs  load {w.load:.2f}  {w.current_job}")
+        print(f"  {w.worker_id:<32} {w.host or '?':<16} pid {w.pid or '?':<7} {state:<5} "
+              f"{w.jobs_done:>5} jobs  load {w.load:.2f}  {w.current_job or ''}")
     for p in st.problems_in_flight:
         print(f"  problem {p.problem} ({p.planner}) for {p.seconds:.1f} s")
     return 0

@@ -49,7 +49,8 @@ def _solve(args: argparse.Namespace) -> int:
         except ImportError:
             raise FolifarmError("the embedded worker farm is not available in this build; "
                                 "use --local") from None
-        result = solve_embedded(problem, planner, options, args, _progress)
+        result = solve_embedded(problem, planner, options, getattr(args, "workers", None),
+                                _progress)
     if args.out is not None:
         Path(args.out).write_text(json.dumps(result.to_json_dict()))
     if args.plot is not None and result.success:

@@ -108,3 +108,24 @@ def test_keys() -> None:
             Keys(bad)
     with pytest.raises(ValueError):
         k.problem("x/y")
+
+
+@pytest.mark.parametrize("field,value", [
+    ("seed", "7"), ("attempt", True), ("rho", "0.5"), ("manifold", [1.0, 3]),
+    ("start", [0.0] * 7), ("choleskys", np.zeros((2, 7))), ("job_id", 3),
+])
+def test_a_job_is_decoded_as_strictly_as_every_other_message(field, value) -> None:
+    body = {"job": {**_job().to_wire(), field: value}}
+    with pytest.raises(MessageError, match=field):
+        JobOffer.decode(codec.pack("job_offer", body))
+
+
+@pytest.mark.parametrize("field,value", [
+    ("status", "exploded"), ("iterations", 1.5), ("path", np.zeros(7)),
+    ("planning_seconds", float("nan")), ("tags", np.array([0], np.uint8)),
+])
+def test_a_result_is_validated(field, value) -> None:
+    body = {**JobResultMessage("j", 0, "w", _result(), 0).to_wire()}
+    body["result"] = {**body["result"], field: value}
+    with pytest.raises(MessageError):
+        JobResultMessage.decode(codec.pack("job_result", body))

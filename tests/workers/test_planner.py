@@ -17,7 +17,7 @@ from folifarm.shared.collision import CollisionWorld, ObjectState
 from folifarm.shared.motion_result import MotionStatus
 from folifarm.shared.scene import scene_from_dict
 from folifarm.shared.tags import SampleTag
-from folifarm.workers.planner import MotionPlanner, PlannerOptions
+from folifarm.workers.planner import MotionPlanner, PlannerOptions, SampleLog
 
 from .conftest import CUP, TABLE, placement
 
@@ -216,9 +216,8 @@ def test_dense_shortcutting_of_a_checked_path_stays_dense_valid(pillar_task):
     r = p.plan(t.q_start, t.q_goal)
     assert r.solved
     assert_dense_valid(t, r.path, 0.1)
-    p._deadline = time.perf_counter() + 20.0
-    p._should_cancel = lambda: False
-    short = p._shortcut(r.path, dense=True, attempts=30)
+    search = p.search(SampleLog(7), time.perf_counter() + 20.0)
+    short = search._shortcut(r.path, dense=True, attempts=30)
     np.testing.assert_array_equal(short[0], t.q_start)
     np.testing.assert_array_equal(short[-1], t.q_goal)
     assert np.linalg.norm(np.diff(short, axis=0), axis=1).sum() <= r.path_length + 1e-9
@@ -232,9 +231,8 @@ def test_tree_nodes_carry_the_constraint_jacobian(slide_task):
     assert r.solved
     from folifarm.workers.tree import Tree
     tree = Tree(t.q_start)
-    p._samples, p._tags = [], []
-    p._deadline, p._should_cancel = time.perf_counter() + 5.0, lambda: False
-    i, _ = p._extend(tree, t.q_goal, SampleTag.VALID)
+    i, _ = p.search(SampleLog(7), time.perf_counter() + 5.0)._extend(tree, t.q_goal,
+                                                                     SampleTag.VALID)
     assert i > 0 and len(tree.jacobians) >= 1
     for k, J in tree.jacobians.items():
         np.testing.assert_allclose(J, p.world.projector.jacobian(tree.Q[k]), atol=1e-12)

@@ -1,0 +1,362 @@
+"""The job book: every rule of farm dispatch, as plain state and return values.
+
+:class:`JobBook` owns the jobs, the queue, attempts, owners, feedback sequence numbers, the
+feedback ledger and every deadline (held job requests, hung workers, cancelled jobs). It
+has no Zenoh, no threads and no clock of its own: each method takes the time ``now`` (s,
+monotonic) and returns the :mod:`effects <folifarm.coordinator.dispatch.events>` its
+adapter must carry out. The adapter calls it under one lock.
+
+**Pull dispatch.** An idle worker's job request is held (``token``) until a job is queued or
+``hold_seconds`` pass (then answered with no job). A queued job goes to exactly one
+worker, which becomes its owner. A worker asks only when idle, so a job it still owns when
+it asks again was lost and is requeued.
+
+**Requeue.** A worker whose token vanishes, or whose heartbeats stop for
+``heartbeat_timeout`` s, loses its job: the job is queued again first, with ``attempt + 1``
+and a seed derived from the job's seed and the attempt. A result with status
+``COULD_NOT_RUN`` (the worker could not run the job: infrastructure, not planning) requeues
+the job the same way, up to ``could_not_run_retries`` times; after that it is delivered.
+
+**Results.** A result is accepted only from the job's current owner, for its current
+attempt, while it runs; anything else (a late result of a requeued attempt, a job given
+up, an unknown job) is ignored, so counts never double. The first accepted result of a
+call that is not ``SOLVED`` (with ``cancel_on_failure``) withdraws the call's queued jobs
+and cancels its running ones; a cancelled job's result is awaited ``cancel_grace`` s, then
+the job is withdrawn (by :meth:`tick`, whatever the call's other jobs stream meanwhile).
+
+**Feedback accounting** (exact). A batch is accepted iff it comes from the job's current
+owner, for its current attempt, while that attempt runs, with the next sequence number.
+When a result is accepted, the samples of the attempt not yet delivered are delivered as
+one final batch taken from the result, so for the accepted attempt the delivered samples
+are exactly the result's. A batch of an abandoned attempt is accepted only until it was
+abandoned. Hence the delivered samples = the sum over the ledger of its batches.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import OrderedDict, deque
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from folifarm.coordinator.dispatch.events import (
+    Deliver,
+    Effect,
+    Feedback,
+    Finished,
+    JobPhase,
+    LedgerEntry,
+    SendCancel,
+    SendOffer,
+    Withdrawn,
+)
+from folifarm.coordinator.dispatch.registry import WorkerInfo, WorkerRegistry
+from folifarm.shared.messages import (
+    FarmStatus,
+    FeedbackBatch,
+    JobResultMessage,
+    ProblemInFlight,
+    WorkerHeartbeat,
+)
+from folifarm.shared.motion_job import MotionJob
+from folifarm.shared.motion_result import MotionResult, MotionStatus
+
+log = logging.getLogger("folifarm.dispatch")
+
+LEDGER_SIZE = 100_000
+"""Attempts kept in :meth:`JobBook.feedback_ledger` (the oldest are forgotten)."""
+
+
+@dataclass(frozen=True)
+class DispatchOptions:
+    """``hold_seconds``: how long an idle worker's job request is held when the queue is
+    empty. ``heartbeat_timeout``: silence (s) after which a worker counts as hung.
+    ``cancel_grace``: how long a cancelled job's result is awaited (s).
+    ``could_not_run_retries``: requeues of a job whose worker could not run it.
+    ``problems_kept``: problems served at most."""
+
+    hold_seconds: float = 1.0
+    heartbeat_timeout: float = 3.0
+    cancel_grace: float = 5.0
+    cancel_on_failure: bool = True
+    problems_kept: int = 32
+    could_not_run_retries: int = 2
+
+
+class _Job:
+    """Mutable state of one job (book-internal)."""
+
+    __slots__ = ("uid", "job", "index", "call", "attempt", "phase", "owner", "next_seq",
+                 "delivered", "cancelled", "cancel_deadline", "could_not_run")
+
+    def __init__(self, uid: str, job: MotionJob, index: int, call: _Call) -> None:
+        self.uid, self.job, self.index, self.call = uid, job, index, call
+        self.attempt = job.attempt
+        self.phase = JobPhase.QUEUED
+        self.owner: str | None = None
+        self.next_seq = 0
+        self.delivered = 0
+        self.cancelled = False
+        self.cancel_deadline = 0.0
+        self.could_not_run = 0
+
+    def wire(self) -> MotionJob:
+        """The job as sent to a worker: a requeued attempt gets a seed derived from the
+        job's seed and the attempt, so that it does not redraw the abandoned attempt's
+        samples (which were already delivered as feedback)."""
+        seed = self.job.seed
+        if self.attempt != self.job.attempt:
+            seed = int(np.random.SeedSequence([self.job.seed, self.attempt])
+                       .generate_state(1)[0])
+        return replace(self.job, job_id=self.uid, attempt=self.attempt, seed=seed,
+                       problem_key=self.call.problem_key)
+
+    def as_attempt(self) -> MotionJob:
+        """The caller's job, carrying the current attempt."""
+        return replace(self.job, attempt=self.attempt)
+
+
+@dataclass
+class _Call:
+    call_id: int
+    problem_key: str
+    jobs: list[_Job]
+
+
+class JobBook:
+    """See the module docstring. ``coordinator_id`` prefixes the job ids workers see."""
+
+    def __init__(self, options: DispatchOptions, coordinator_id: str = "coord") -> None:
+        self.options = options
+        self.coordinator_id = coordinator_id
+        self.registry = WorkerRegistry(options.heartbeat_timeout)
+        self._counter = 0
+        self._calls: dict[int, _Call] = {}
+        self._jobs: dict[str, _Job] = {}
+        self._queue: deque[str] = deque()
+        self._waiting: deque[tuple[Any, str, float]] = deque()
+        self._ledger: OrderedDict[tuple[str, int], list[int]] = OrderedDict()
+        self._accepted_attempts: set[tuple[str, int]] = set()
+        self.jobs_accepted = 0
+        self.results_ignored = 0
+        self.batches_dropped = 0
+        self.requeued = 0
+
+    # -- calls ----------------------------------------------------------------------------
+    def open_call(self, problem_key: str, jobs: Sequence[MotionJob], now: float
+                  ) -> tuple[int, list[Effect]]:
+        """Queue ``jobs`` (one call); returns the call's id and the offers now possible."""
+        self._counter += 1
+        call = _Call(self._counter, problem_key, [])
+        for i, job in enumerate(jobs):
+            self._counter += 1
+            st = _Job(f"{self.coordinator_id}.{self._counter}", job, i, call)
+            call.jobs.append(st)
+            self._jobs[st.uid] = st
+            self._queue.append(st.uid)
+        self._calls[call.call_id] = call
+        return call.call_id, self._match()
+
+    def close_call(self, call_id: int) -> list[Effect]:
+        """Forget a call's jobs; a job still running is cancelled on its worker."""
+        call = self._calls.pop(call_id)
+        leftover: list[str] = []
+        for st in call.jobs:
+            if st.phase is JobPhase.QUEUED:
+                self._queue.remove(st.uid)
+            elif st.phase is JobPhase.RUNNING:
+                leftover.append(st.uid)
+                self._release(st)
+            st.phase = JobPhase.DONE
+            self._jobs.pop(st.uid, None)
+        return [SendCancel(tuple(leftover))] if leftover else []
+
+    # -- worker messages ------------------------------------------------------------------
+    def job_request(self, token: Any, worker_id: str, now: float) -> list[Effect]:
+        """An idle worker asks for a job (``token``: its query, answered by an offer)."""
+        w = self.registry.get(worker_id)
+        self.registry.mark_alive(w, "job request")
+        out: list[Effect] = []
+        if w.owned is not None:  # it is idle, so the job it holds was lost
+            out += self._requeue_owned(w, "asked for a job while holding one")
+        self._waiting.append((token, worker_id, now))
+        return out + self._match()
+
+    def result(self, msg: JobResultMessage, now: float) -> tuple[bool, list[Effect]]:
+        """A worker's result; returns whether it was taken, and the effects."""
+        st = self._jobs.get(msg.job_id)
+        if (st is None or st.phase is not JobPhase.RUNNING or st.attempt != msg.attempt
+                or st.owner != msg.worker_id
+                or msg.result.samples.shape[1:] != st.job.start.shape):
+            self.results_ignored += 1
+            log.info("result of %s attempt %d from %s ignored", msg.job_id, msg.attempt,
+                     msg.worker_id)
+            return False, []
+        out = self._deliver_missing(st, msg.result)
+        if (msg.result.status is MotionStatus.COULD_NOT_RUN and not st.cancelled
+                and st.could_not_run < self.options.could_not_run_retries):
+            st.could_not_run += 1
+            w = self.registry.get(msg.worker_id)
+            return True, out + self._requeue_owned(w, msg.result.message) + self._match()
+        st.phase = JobPhase.DONE
+        self._release(st)
+        self.jobs_accepted += 1
+        self._accepted_attempts.add((st.uid, st.attempt))
+        out.append(Deliver(st.call.call_id, Finished(st.index, st.as_attempt(), msg.result)))
+        if not msg.result.solved and self.options.cancel_on_failure:
+            out += self._cancel_call(st.call, now)
+        return True, out
+
+    def feedback(self, batch: FeedbackBatch, now: float) -> list[Effect]:
+        st = self._jobs.get(batch.job_id)
+        if (st is None or st.phase is not JobPhase.RUNNING or batch.attempt != st.attempt
+                or batch.worker_id != st.owner or batch.seq != st.next_seq
+                or (batch.n_samples and batch.samples.shape[1:] != st.job.start.shape)):
+            self.batches_dropped += 1
+            return []
+        return [self._deliver(st, batch.samples, batch.tags)]
+
+    def heartbeat(self, hb: WorkerHeartbeat, now: float) -> list[Effect]:
+        self.registry.heartbeat(hb, now)
+        return []
+
+    def token(self, worker_id: str, present: bool, now: float) -> list[Effect]:
+        """A worker's liveliness token appeared (``present``) or vanished."""
+        w = self.registry.token(worker_id, present, now)
+        out = [] if present else self._requeue_owned(w, "liveliness token gone")
+        return out + self._match()
+
+    # -- time -----------------------------------------------------------------------------
+    def tick(self, now: float) -> list[Effect]:
+        """Every deadline: expire held job requests, count silent workers as hung (their
+        jobs requeued), withdraw cancelled jobs whose result did not come in time."""
+        out: list[Effect] = []
+        while self._waiting and now - self._waiting[0][2] >= self.options.hold_seconds:
+            token, _, _ = self._waiting.popleft()
+            out.append(SendOffer(token, None))
+        for w in self.registry.sweep_hung(now):
+            out += self._requeue_owned(w, "missed heartbeats")
+        for st in list(self._jobs.values()):
+            if st.cancelled and st.phase is JobPhase.RUNNING and now > st.cancel_deadline:
+                self._release(st)
+                st.phase = JobPhase.DONE
+                out.append(Deliver(st.call.call_id, Withdrawn(st.index, st.job)))
+        return out + self._match()
+
+    def close(self) -> list[Effect]:
+        """Answer every held job request with no job."""
+        out: list[Effect] = [SendOffer(token, None) for token, _, _ in self._waiting]
+        self._waiting.clear()
+        return out
+
+    # -- introspection --------------------------------------------------------------------
+    def status(self, now: float, problems_in_flight: Sequence[ProblemInFlight] = ()
+               ) -> FarmStatus:
+        running = sum(1 for j in self._jobs.values() if j.phase is JobPhase.RUNNING)
+        return FarmStatus(self.coordinator_id, self.registry.status(now), len(self._queue),
+                          running, tuple(problems_in_flight), self.jobs_accepted,
+                          self.results_ignored, self.requeued)
+
+    def feedback_ledger(self) -> list[LedgerEntry]:
+        """Every attempt that had feedback or a result accepted (see module doc)."""
+        keys = set(self._ledger) | self._accepted_attempts
+        return [LedgerEntry(j, a, tuple(self._ledger.get((j, a), ())),
+                            (j, a) in self._accepted_attempts) for j, a in sorted(keys)]
+
+    def owner_of(self, job_id: str) -> str | None:
+        st = self._jobs.get(job_id)
+        return None if st is None else st.owner
+
+    def phase_of(self, job_id: str) -> JobPhase | None:
+        st = self._jobs.get(job_id)
+        return None if st is None else st.phase
+
+    def attempt_of(self, job_id: str) -> int | None:
+        st = self._jobs.get(job_id)
+        return None if st is None else st.attempt
+
+    # -- internals ------------------------------------------------------------------------
+    def _deliver(self, st: _Job, samples: np.ndarray, tags: np.ndarray) -> Deliver:
+        st.next_seq += 1
+        st.delivered += len(tags)
+        key = (st.uid, st.attempt)
+        if key not in self._ledger:
+            self._ledger[key] = []
+            while len(self._ledger) > LEDGER_SIZE:  # bounded memory: oldest attempts go
+                old, _ = self._ledger.popitem(last=False)
+                self._accepted_attempts.discard(old)
+        self._ledger[key].append(int(len(tags)))
+        return Deliver(st.call.call_id, Feedback(st.index, st.as_attempt(), samples, tags))
+
+    def _deliver_missing(self, st: _Job, result: MotionResult) -> list[Effect]:
+        """The attempt's samples not yet delivered, taken from its result."""
+        n = result.n_samples
+        if st.delivered > n:  # cannot happen with a conforming worker
+            log.error("job %s: %d samples streamed but the result holds %d", st.uid,
+                      st.delivered, n)
+        if st.delivered >= n:
+            return []
+        return [self._deliver(st, result.samples[st.delivered:], result.tags[st.delivered:])]
+
+    def _release(self, st: _Job) -> None:
+        if st.owner is not None:
+            w = self.registry.find(st.owner)
+            if w is not None and w.owned == st.uid:
+                w.owned = None
+        st.owner = None
+
+    def _requeue_owned(self, w: WorkerInfo, why: str) -> list[Effect]:
+        uid, w.owned = w.owned, None
+        st = self._jobs.get(uid) if uid else None
+        if st is None or st.phase is not JobPhase.RUNNING or st.owner != w.worker_id:
+            return []
+        st.owner = None
+        if st.cancelled:  # nobody wants it any more
+            st.phase = JobPhase.DONE
+            return [Deliver(st.call.call_id, Withdrawn(st.index, st.job))]
+        log.warning("job %s attempt %d requeued (%s: %s)", st.uid, st.attempt, w.worker_id,
+                    why)
+        st.attempt += 1
+        st.phase = JobPhase.QUEUED
+        st.next_seq = 0
+        st.delivered = 0
+        self.requeued += 1
+        self._queue.appendleft(st.uid)
+        return []
+
+    def _match(self) -> list[Effect]:
+        """Pair held job requests with queued jobs."""
+        out: list[Effect] = []
+        while self._queue and self._waiting:
+            token, wid, _ = self._waiting.popleft()
+            if not self.registry.can_take_job(wid):
+                out.append(SendOffer(token, None))
+                continue
+            st = self._jobs[self._queue.popleft()]
+            st.phase = JobPhase.RUNNING
+            st.owner = wid
+            self.registry.get(wid).owned = st.uid
+            out.append(SendOffer(token, st.wire()))
+        return out
+
+    def _cancel_call(self, call: _Call, now: float) -> list[Effect]:
+        """Withdraw the call's queued jobs, cancel its running ones."""
+        out: list[Effect] = []
+        to_cancel: list[str] = []
+        for st in call.jobs:
+            if st.phase is JobPhase.DONE or st.cancelled:
+                continue
+            st.cancelled = True
+            if st.phase is JobPhase.QUEUED:
+                self._queue.remove(st.uid)
+                st.phase = JobPhase.DONE
+                out.append(Deliver(call.call_id, Withdrawn(st.index, st.job)))
+            else:
+                st.cancel_deadline = now + self.options.cancel_grace
+                to_cancel.append(st.uid)
+        if to_cancel:
+            out.append(SendCancel(tuple(to_cancel)))
+        return out

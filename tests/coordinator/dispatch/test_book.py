@@ -1,0 +1,269 @@
+"""The job book's rules without Zenoh, threads or a real clock: the scenarios of the farm's
+dispatch and hung-worker tests, in milliseconds (time is a number passed in)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from folifarm.coordinator.dispatch import DispatchOptions, JobBook, JobPhase
+from folifarm.coordinator.dispatch.events import (
+    Deliver,
+    Feedback,
+    Finished,
+    SendCancel,
+    SendOffer,
+    Withdrawn,
+)
+from folifarm.shared.messages import (
+    FeedbackBatch,
+    JobResultMessage,
+    WorkerHeartbeat,
+    WorkerState,
+)
+from folifarm.shared.motion_job import MotionJob
+from folifarm.shared.motion_result import MotionResult, MotionStatus
+from folifarm.shared.problem import ManifoldRef
+
+DOF = 7
+OPTS = DispatchOptions(hold_seconds=1.0, heartbeat_timeout=3.0, cancel_grace=5.0)
+
+
+def job(name: str, seed: int = 0) -> MotionJob:
+    z = np.zeros(DOF)
+    return MotionJob(name, "", ManifoldRef(0, 0), z, z + 0.1, np.zeros((0, DOF)),
+                     np.zeros((0, DOF, DOF)), 0.0, 2.0, seed)
+
+
+def result(status: MotionStatus, n: int, offset: float = 0.0) -> MotionResult:
+    samples = np.arange(n * DOF, dtype=float).reshape(n, DOF) + offset
+    path = np.zeros((2, DOF)) if status is MotionStatus.SOLVED else np.zeros((0, DOF))
+    return MotionResult(status, path, 0.0, 1, 0.1, samples, np.zeros(n, np.uint8))
+
+
+def batch(uid: str, attempt: int, seq: int, wid: str, samples: np.ndarray) -> FeedbackBatch:
+    return FeedbackBatch(uid, attempt, seq, wid, samples, np.zeros(len(samples), np.uint8))
+
+
+def hb(wid: str) -> WorkerHeartbeat:
+    return WorkerHeartbeat(wid, "host", 1, 0.0, 0, WorkerState.IDLE)
+
+
+def offers(effects) -> list[SendOffer]:
+    return [e for e in effects if isinstance(e, SendOffer)]
+
+
+def events(effects) -> list:
+    return [e.event for e in effects if isinstance(e, Deliver)]
+
+
+class Farm:
+    """A book, a fake clock and helpers: ``ask(wid)`` returns the job offered (or None)."""
+
+    def __init__(self, options: DispatchOptions = OPTS) -> None:
+        self.book = JobBook(options, "c")
+        self.now = 0.0
+        self.delivered: list = []
+
+    def run(self, effects) -> list:
+        self.delivered += events(effects)
+        return effects
+
+    def ask(self, wid: str) -> MotionJob | None:
+        eff = self.run(self.book.job_request(wid, wid, self.now))
+        got = [o.job for o in offers(eff) if o.token == wid]
+        return got[0] if got else None
+
+    def tick(self, dt: float) -> list:
+        self.now += dt
+        return self.run(self.book.tick(self.now))
+
+    def finish(self, j: MotionJob, wid: str, res: MotionResult) -> bool:
+        taken, eff = self.book.result(JobResultMessage(j.job_id, j.attempt, wid, res, 0),
+                                      self.now)
+        self.run(eff)
+        return taken
+
+
+def test_pull_dispatch_offers_each_job_to_exactly_one_worker() -> None:
+    f = Farm()
+    assert f.ask("w1") is None  # held: nothing queued yet
+    call, eff = f.book.open_call("pk", [job("a"), job("b")], f.now)
+    (o,) = offers(eff)  # the held request gets the first job
+    assert o.token == "w1" and o.job.problem_key == "pk" and o.job.attempt == 0
+    b = f.ask("w2")
+    assert b is not None and b.job_id != o.job.job_id
+    assert f.ask("w3") is None and f.book.status(f.now).running_jobs == 2
+    # the held request of w3 expires after hold_seconds with an empty offer
+    assert offers(f.tick(0.5)) == []
+    assert offers(f.tick(0.6)) == [SendOffer("w3", None)]
+
+
+def test_owner_lost_requeues_with_attempt_plus_one_and_ignores_the_late_result() -> None:
+    f = Farm()
+    f.ask("w1")
+    call, eff = f.book.open_call("pk", [job("long", seed=7)], f.now)
+    first = offers(eff)[0].job
+    uid = first.job_id
+    f.run(f.book.feedback(batch(uid, 0, 0, "w1", np.ones((4, DOF))), f.now))
+    f.run(f.book.token("w1", False, f.now))  # SIGKILL: the token vanishes
+    assert f.book.phase_of(uid) is JobPhase.QUEUED and f.book.attempt_of(uid) == 1
+    second = f.ask("w2")
+    assert second.job_id == uid and second.attempt == 1 and second.seed != first.seed
+    # the dead attempt's late batch and result are ignored
+    f.run(f.book.feedback(batch(uid, 0, 1, "w1", np.ones((3, DOF))), f.now))
+    assert not f.finish(first, "w1", result(MotionStatus.SOLVED, 9))
+    assert f.book.batches_dropped == 1 and f.book.results_ignored == 1
+    # attempt 1: one batch streamed, then the result with 5 samples in all
+    res = result(MotionStatus.TIMEOUT, 5)
+    f.run(f.book.feedback(batch(uid, 1, 0, "w2", res.samples[:2]), f.now))
+    assert f.finish(second, "w2", res)
+    fed = [e for e in f.delivered if isinstance(e, Feedback)]
+    assert [(e.job.attempt, len(e.tags)) for e in fed] == [(0, 4), (1, 2), (1, 3)]
+    np.testing.assert_array_equal(np.vstack([e.samples for e in fed[1:]]), res.samples)
+    (done,) = [e for e in f.delivered if isinstance(e, Finished)]
+    assert done.job.attempt == 1 and done.result is res
+    ledger = {(e.job_id, e.attempt): e for e in f.book.feedback_ledger()}
+    assert ledger[(uid, 0)].batch_sizes == (4,) and not ledger[(uid, 0)].result_accepted
+    assert ledger[(uid, 1)].batch_sizes == (2, 3) and ledger[(uid, 1)].result_accepted
+    assert sum(len(e.tags) for e in fed) == sum(e.n_samples for e in ledger.values())
+    st = f.book.status(f.now)
+    assert st.requeued == 1 and st.jobs_accepted == 1 and st.results_ignored == 1
+    assert [w.alive for w in st.workers] == [False, True]
+
+
+def test_a_hung_worker_is_requeued_by_its_heartbeats_and_its_token_does_not_revive_it() -> None:
+    f = Farm()
+    f.run(f.book.heartbeat(hb("w1"), f.now))
+    f.ask("w1")
+    _, eff = f.book.open_call("pk", [job("long")], f.now)
+    uid = offers(eff)[0].job.job_id
+    f.tick(2.9)
+    assert f.book.attempt_of(uid) == 0
+    f.tick(0.2)  # 3.1 s of silence: hung
+    assert f.book.attempt_of(uid) == 1 and f.book.phase_of(uid) is JobPhase.QUEUED
+    f.run(f.book.token("w1", True, f.now))  # a re-declared token alone
+    assert not f.book.status(f.now).workers[0].alive
+    f.run(f.book.heartbeat(hb("w1"), f.now))  # it resumes
+    assert f.book.status(f.now).workers[0].alive
+    assert f.book.requeued == 1
+
+
+def test_a_job_request_from_its_owner_means_the_offer_was_lost() -> None:
+    f = Farm()
+    f.ask("w1")
+    _, eff = f.book.open_call("pk", [job("a")], f.now)
+    uid = offers(eff)[0].job.job_id
+    again = f.ask("w1")  # it is idle, so it never got the job
+    assert again.job_id == uid and again.attempt == 1 and f.book.requeued == 1
+
+
+def test_cancel_expiry_runs_while_a_sibling_streams() -> None:
+    """A failed job cancels its running sibling; the sibling's result never comes, and the
+    withdrawal happens at the deadline although a third job streams all the time."""
+    f = Farm()
+    for w in ("w1", "w2", "w3"):
+        f.ask(w)
+    _, eff = f.book.open_call("pk", [job("bad"), job("silent"), job("chatty")], f.now)
+    by_name = {o.job.job_id: o for o in offers(eff)}
+    bad, silent, chatty = (by_name[f"c.{i}"].job for i in (2, 3, 4))
+    # (both siblings are cancelled; the chatty one's worker streams on, as a worker does
+    # until it sees the cancel, which used to postpone the deadline of the whole call)
+    f.finish(bad, "w1", result(MotionStatus.INVALID_GOAL, 0))
+    cancels = [e for e in f.delivered if isinstance(e, Finished)]
+    assert cancels and cancels[0].result.status is MotionStatus.INVALID_GOAL
+    seq = 0
+    while f.now < OPTS.cancel_grace - 0.1:
+        f.run(f.book.feedback(batch(chatty.job_id, 0, seq, "w3", np.ones((1, DOF))), f.now))
+        seq += 1
+        f.tick(0.1)
+    assert not any(isinstance(e, Withdrawn) for e in f.delivered)
+    f.tick(0.3)
+    withdrawn = [e for e in f.delivered if isinstance(e, Withdrawn)]
+    assert {e.job.job_id for e in withdrawn} == {"silent", "chatty"}
+    assert f.book.owner_of(silent.job_id) is None
+    # the late CANCELLED result is then ignored
+    assert not f.finish(silent, "w2", result(MotionStatus.CANCELLED, 0))
+
+
+def test_cancel_of_a_sequence_withdraws_queued_jobs_and_cancels_running_ones() -> None:
+    f = Farm()
+    f.ask("w1")
+    f.ask("w2")
+    _, eff = f.book.open_call("pk", [job("a"), job("b"), job("q1"), job("q2")], f.now)
+    a, b = (o.job for o in offers(eff))
+    taken, eff = f.book.result(JobResultMessage(a.job_id, 0, "w1",
+                                                result(MotionStatus.TIMEOUT, 2), 0), f.now)
+    f.run(eff)
+    assert taken and [e for e in eff if isinstance(e, SendCancel)] == \
+        [SendCancel((b.job_id,))]
+    assert {e.job.job_id for e in f.delivered if isinstance(e, Withdrawn)} == {"q1", "q2"}
+    assert f.book.status(f.now).queue_length == 0
+    assert f.finish(b, "w2", result(MotionStatus.CANCELLED, 1))  # in time: accepted
+
+
+def test_a_cancel_racing_the_offer() -> None:
+    """The sibling is offered and cancelled before its worker runs it: the worker's
+    CANCELLED result is accepted within the grace; once its owner is lost instead, the
+    job is withdrawn, not requeued."""
+    f = Farm()
+    f.ask("w1")
+    f.ask("w2")
+    _, eff = f.book.open_call("pk", [job("a"), job("b")], f.now)
+    a, b = (o.job for o in offers(eff))
+    f.finish(a, "w1", result(MotionStatus.INVALID_START, 0))
+    f.run(f.book.token("w2", False, f.now))  # its worker dies with the offer in flight
+    (w,) = [e for e in f.delivered if isinstance(e, Withdrawn)]
+    assert w.job.job_id == "b" and f.book.requeued == 0
+    assert f.ask("w3") is None
+
+
+def test_could_not_run_is_requeued_then_delivered() -> None:
+    f = Farm(DispatchOptions(could_not_run_retries=1))
+    f.ask("w1")
+    _, eff = f.book.open_call("pk", [job("a"), job("b")], f.now)
+    (a,) = (o.job for o in offers(eff))
+    assert f.finish(a, "w1", result(MotionStatus.COULD_NOT_RUN, 0))
+    assert f.book.attempt_of(a.job_id) == 1 and f.delivered == []  # b not withdrawn
+    assert f.book.status(f.now).queue_length == 2
+    again = f.ask("w1")
+    assert again.job_id == a.job_id and again.attempt == 1
+    assert f.finish(again, "w1", result(MotionStatus.COULD_NOT_RUN, 0))  # retries spent
+    (done,) = [e for e in f.delivered if isinstance(e, Finished)]
+    assert done.result.status is MotionStatus.COULD_NOT_RUN and f.book.jobs_accepted == 1
+
+
+def test_feedback_out_of_order_or_from_a_stranger_is_dropped() -> None:
+    f = Farm()
+    f.ask("w1")
+    _, eff = f.book.open_call("pk", [job("a")], f.now)
+    uid = offers(eff)[0].job.job_id
+    ones = np.ones((2, DOF))
+    f.run(f.book.feedback(batch(uid, 0, 1, "w1", ones), f.now))  # seq 1 before 0
+    f.run(f.book.feedback(batch(uid, 0, 0, "w9", ones), f.now))  # not the owner
+    f.run(f.book.feedback(batch(uid, 0, 0, "w1", np.ones((2, 3))), f.now))  # wrong dof
+    f.run(f.book.feedback(batch("nope", 0, 0, "w1", ones), f.now))
+    assert f.book.batches_dropped == 4 and f.delivered == []
+    f.run(f.book.feedback(batch(uid, 0, 0, "w1", ones), f.now))
+    assert len(f.delivered) == 1
+
+
+def test_close_call_cancels_its_running_jobs_and_forgets_them() -> None:
+    f = Farm()
+    f.ask("w1")
+    call, eff = f.book.open_call("pk", [job("a"), job("b")], f.now)
+    uid = offers(eff)[0].job.job_id
+    assert f.book.close_call(call) == [SendCancel((uid,))]
+    st = f.book.status(f.now)
+    assert st.queue_length == 0 and st.running_jobs == 0 and f.book.owner_of(uid) is None
+    assert f.book.status(f.now).workers[0].current_job is None
+
+
+@pytest.mark.parametrize("present", [True, False])
+def test_status_of_a_worker_known_only_from_its_requests_has_no_host_or_pid(present) -> None:
+    f = Farm()
+    f.ask("w1")
+    f.run(f.book.token("w1", present, f.now))
+    (w,) = f.book.status(f.now).workers
+    assert (w.host, w.pid, w.current_job, w.seconds_since_heartbeat) == (None, None, None, -1)
+    assert w.alive is present
