@@ -6,8 +6,10 @@ and serves
 * ``<p>/plan`` — a :class:`PlanRequest` (a shipped problem name, or a full serialised
   problem; the task planner's name; loop options) answered, when planning is done, with a
   :class:`PlanReply` (``PlanResult.summary()`` and ``PlanResult.to_json_dict()``), or with
-  an :class:`ErrorReply`. Each request is planned in its own thread, so several problems are
-  in flight at once; their jobs share the one worker pool.
+  an :class:`ErrorReply`. Requests are planned by a bounded pool of ``max_plans`` threads
+  (more wait their turn), so several problems are in flight at once; their jobs share the
+  one worker pool. A shipped problem (and the roadmap) is loaded once, by the first
+  request that needs it, while the others wait for it; ``status`` never waits for a load.
 * ``<p>/status`` — a :class:`FarmStatus` (workers, queue length, problems in flight).
 * the liveliness token ``<p>/alive/coordinator``.
 """
@@ -18,22 +20,44 @@ import logging
 import secrets
 import threading
 import time
+from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
 from folifarm.coordinator.dispatch import DispatchOptions, ZenohBackend
 from folifarm.coordinator.planners import uses_roadmap
 from folifarm.shared.errors import FolifarmError, MessageError, UnknownNameError
 from folifarm.shared.keys import Keys
-from folifarm.shared.messages import (
-    ErrorCode,
-    ErrorReply,
-    PlanReply,
-    PlanRequest,
-    ProblemInFlight,
-)
+from folifarm.shared.messages import ErrorCode, PlanReply, PlanRequest, ProblemInFlight
 from folifarm.shared.problem import Problem
+from folifarm.shared.replies import payload_of, reply_error, reply_ok
 
 log = logging.getLogger("folifarm.coordinator")
+
+
+class LoadOnce:
+    """Values loaded once per key, by the first caller, outside any lock another caller
+    needs; concurrent callers of the same key wait for that one load. A failed load is
+    not kept: the next caller tries again."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._futures: dict[str, Future[Any]] = {}
+
+    def get(self, key: str, load: Callable[[], Any]) -> Any:
+        with self._lock:
+            fut = self._futures.get(key)
+            mine = fut is None
+            if fut is None:
+                fut = self._futures[key] = Future()
+        if mine:
+            try:
+                fut.set_result(load())
+            except BaseException as exc:
+                with self._lock:
+                    del self._futures[key]
+                fut.set_exception(exc)
+        return fut.result()
 
 
 class Coordinator:
@@ -41,15 +65,16 @@ class Coordinator:
     when ``owns_session``)."""
 
     def __init__(self, session: Any, keys: Keys | None = None,
-                 options: DispatchOptions | None = None, *, owns_session: bool = False) -> None:
+                 options: DispatchOptions | None = None, *, owns_session: bool = False,
+                 max_plans: int = 8) -> None:
         self.session = session
         self.keys = keys or Keys()
         self.owns_session = owns_session
         self.backend = ZenohBackend(session, self.keys, options)
-        self._lock = threading.Lock()
+        self._lock = threading.Lock()  # the in-flight table only: never held long
         self._inflight: dict[str, tuple[str, str, float]] = {}
-        self._problems: dict[str, Problem] = {}
-        self._roadmap: Any = None
+        self._loads = LoadOnce()  # shipped problems and the roadmap
+        self._pool = ThreadPoolExecutor(max_workers=max_plans, thread_name_prefix="plan")
         self._closed = threading.Event()
         self._decls = [
             session.declare_queryable(self.keys.plan, self._on_plan),
@@ -101,6 +126,7 @@ class Coordinator:
             self._token.undeclare()
         except Exception as exc:
             log.debug("token undeclare failed: %s", exc)
+        self._pool.shutdown(wait=False, cancel_futures=True)
         self.backend.close()
         if self.owns_session:
             self.session.close()
@@ -115,42 +141,31 @@ class Coordinator:
         known = list(shipped_problems())
         if name not in known:
             raise UnknownNameError("problem", name, known)
-        with self._lock:
-            problem = self._problems.get(name)
-        if problem is None:
-            problem = load_problem(name)
-            with self._lock:
-                self._problems[name] = problem
-        return problem
+        return self._loads.get(f"problem:{name}", lambda: load_problem(name))
 
     def _roadmap_for(self, request: PlanRequest) -> Any:
         if not uses_roadmap(request.planner):
             return None
-        with self._lock:
-            if self._roadmap is None:
-                from folifarm.coordinator.roadmap import load_default_roadmap
+        from folifarm.coordinator.roadmap import load_default_roadmap
 
-                self._roadmap = load_default_roadmap()
-            return self._roadmap
+        return self._loads.get("roadmap", load_default_roadmap)
 
     def _on_status(self, query: Any) -> None:
-        try:
-            query.reply(self.keys.status, self.status().encode())
-        except Exception as exc:
-            log.debug("status reply failed: %s", exc)
+        reply_ok(query, self.keys.status, self.status().encode())
 
     def _on_plan(self, query: Any) -> None:
         try:
-            payload = b"" if query.payload is None else query.payload.to_bytes()
-            request = PlanRequest.decode(payload)
+            request = PlanRequest.decode(payload_of(query))
         except MessageError as exc:
-            self._reply_err(query, ErrorCode.MALFORMED, str(exc))
+            reply_error(query, ErrorCode.MALFORMED, str(exc))
             return
         if self._closed.is_set():
-            self._reply_err(query, ErrorCode.SHUTTING_DOWN, "the coordinator is stopping")
+            reply_error(query, ErrorCode.SHUTTING_DOWN, "the coordinator is stopping")
             return
-        threading.Thread(target=self._serve_plan, args=(query, request), daemon=True,
-                         name="plan-request").start()
+        try:
+            self._pool.submit(self._serve_plan, query, request)
+        except RuntimeError:  # the pool shut down meanwhile
+            reply_error(query, ErrorCode.SHUTTING_DOWN, "the coordinator is stopping")
 
     def _serve_plan(self, query: Any, request: PlanRequest) -> None:
         try:
@@ -158,32 +173,13 @@ class Coordinator:
         except UnknownNameError as exc:
             code = (ErrorCode.UNKNOWN_PLANNER if exc.kind == "planner"
                     else ErrorCode.UNKNOWN_PROBLEM)
-            self._reply_err(query, code, str(exc))
-            return
+            reply_error(query, code, str(exc))
         except MessageError as exc:
-            self._reply_err(query, ErrorCode.MALFORMED, str(exc))
-            return
+            reply_error(query, ErrorCode.MALFORMED, str(exc))
         except FolifarmError as exc:
-            self._reply_err(query, ErrorCode.PLAN_FAILED, str(exc))
-            return
+            reply_error(query, ErrorCode.PLAN_FAILED, str(exc))
         except Exception as exc:  # keep serving whatever happened
             log.exception("plan request failed")
-            self._reply_err(query, ErrorCode.PLAN_FAILED, f"{type(exc).__name__}: {exc}")
-            return
-        try:
-            query.reply(self.keys.plan, reply.encode())
-        except Exception as exc:
-            log.warning("plan reply failed (client gone?): %s", exc)
-        finally:
-            query.drop()
-
-    def _reply_err(self, query: Any, code: ErrorCode, message: str) -> None:
-        try:
-            query.reply_err(ErrorReply(code, message).encode())
-        except Exception as exc:
-            log.debug("error reply failed: %s", exc)
-        finally:
-            try:
-                query.drop()
-            except Exception as exc:
-                log.debug("drop failed: %s", exc)
+            reply_error(query, ErrorCode.PLAN_FAILED, f"{type(exc).__name__}: {exc}")
+        else:
+            reply_ok(query, self.keys.plan, reply.encode())

@@ -9,6 +9,7 @@ between the finger pads). The robot base frame is the world frame.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -57,9 +58,10 @@ def panda_files() -> RobotFiles:
 class Robot:
     """A loaded robot model. One instance per process is enough (see :func:`load_panda`).
 
-    ``model``/``data`` are Pinocchio's; ``geometry`` is the robot's own collision model
-    (self pairs already filtered by the SRDF). Use :meth:`new_data` for a private data
-    object in each thread or world.
+    ``model`` is Pinocchio's (never modified after loading); ``geometry`` is the robot's
+    own collision model (self pairs already filtered by the SRDF). ``data``, the default
+    scratch of :meth:`fk` and friends, is private to each thread, so one cached robot is
+    safe to share between threads; use :meth:`new_data` for a private one in each world.
     """
 
     name: str
@@ -67,12 +69,20 @@ class Robot:
     geometry: pin.GeometryModel
     tool_frame: str
     files: RobotFiles
-    data: pin.Data = field(init=False)
     tool_frame_id: int = field(init=False)
+    _local: threading.local = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        self.data = self.model.createData()
         self.tool_frame_id = self.model.getFrameId(self.tool_frame)
+        self._local = threading.local()
+
+    @property
+    def data(self) -> pin.Data:
+        """This thread's Pinocchio data (created on first use in each thread)."""
+        d = getattr(self._local, "data", None)
+        if d is None:
+            d = self._local.data = self.model.createData()
+        return d
 
     @property
     def dof(self) -> int:

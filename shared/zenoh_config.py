@@ -1,5 +1,6 @@
-"""One helper building a :class:`zenoh.Config` from the shared command-line flags
-(``--connect``, ``--listen``, ``--mode``, ``--config FILE``, ``--prefix``).
+"""One helper building a :class:`zenoh.Config` from the typed :class:`ZenohFlags` (what the
+shared command-line flags ``--connect``, ``--listen``, ``--mode``, ``--config FILE``,
+``--prefix`` give; the argparse side is :mod:`folifarm.commands.zenoh_args`).
 
 Defaults: multicast scouting **off** (endpoints are explicit), and — for sessions that need
 a router (``wait_for_router``) — ``connect/timeout_ms = -1`` so that a worker or client
@@ -10,7 +11,6 @@ its entries; multicast scouting stays as the file says when a file is given.
 
 from __future__ import annotations
 
-import argparse
 import json
 from dataclasses import dataclass
 from enum import StrEnum
@@ -94,25 +94,3 @@ def open_session(flags: ZenohFlags, *, wait_for_router: bool = False):  # -> zen
         raise FolifarmError(f"cannot open zenoh session ({flags.mode or 'default mode'}, "
                             f"connect={list(flags.connect)}, listen={list(flags.listen)}): "
                             f"{exc}") from exc
-
-
-def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add the shared Zenoh flags to a sub-command's parser."""
-    g = parser.add_argument_group("zenoh")
-    g.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
-                   help=f"endpoint to connect to, e.g. {DEFAULT_ENDPOINT} (repeatable)")
-    g.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
-                   help="endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)")
-    g.add_argument("--mode", choices=[m.value for m in ZenohMode], default=None,
-                   help="zenoh session mode (default depends on the command)")
-    g.add_argument("--config", dest="zenoh_config", metavar="FILE", default=None,
-                   help="zenoh json5 config file (flags override its entries)")
-    g.add_argument("--prefix", default=DEFAULT_PREFIX,
-                   help=f"key-expression prefix of the farm (default {DEFAULT_PREFIX})")
-
-
-def flags_from_args(args: argparse.Namespace) -> ZenohFlags:
-    """The :class:`ZenohFlags` of parsed arguments (see :func:`add_zenoh_arguments`)."""
-    return ZenohFlags(connect=tuple(args.connect), listen=tuple(args.listen),
-                      mode=None if args.mode is None else ZenohMode(args.mode),
-                      config_file=args.zenoh_config, prefix=args.prefix)

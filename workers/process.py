@@ -60,6 +60,7 @@ from folifarm.shared.replies import error_of, payload_of
 from folifarm.shared.zenoh_config import DEFAULT_ENDPOINT, ZenohFlags, ZenohMode, open_session
 from folifarm.workers.job_planner import job_gaussians
 from folifarm.workers.sample_log import SampleLog
+from folifarm.workers.streamer import Streamer
 
 if TYPE_CHECKING:
     from folifarm.workers.job_planner import JobPlanners
@@ -126,6 +127,9 @@ class Worker:
             flags = replace(flags, lease_ms=self.options.lease_ms)
         import zenoh
 
+        # the robot model first (seconds of C++ holding the GIL): loaded while holding a job,
+        # it would delay the heartbeats past a short heartbeat timeout
+        self._job_planners()
         session = open_session(flags, wait_for_router=True)
         self._session = session
         try:
@@ -244,7 +248,8 @@ class Worker:
             return
         self._begin(job)
         sink = SampleLog(len(job.start))
-        streamer = _Streamer(self, job, sink)
+        streamer = Streamer(self.publish_batch, job, self.worker_id, sink,
+                            self.options.feedback_period, self.options.feedback_samples)
         try:
             try:
                 problem = self._problem(job.problem_key)
@@ -299,66 +304,6 @@ class Worker:
 
     def publish_batch(self, batch: FeedbackBatch) -> None:
         self._publisher.put(batch.encode())
-
-
-class _Streamer:
-    """Publishes a running plan's samples in batches while it plans.
-
-    Reads the call's :class:`SampleLog` (the planner's ``sink``) from a thread: a batch
-    every ``feedback_period`` s, or as soon as ``feedback_samples`` samples are waiting.
-    The batches of one attempt are consecutive slices of its result's ``samples``/``tags``.
-    """
-
-    def __init__(self, worker: Worker, job: MotionJob, log: SampleLog) -> None:
-        self.worker = worker
-        self.job = job
-        self.log = log
-        self.sent = 0
-        self.seq = 0
-        self._done = threading.Event()
-        self._thread: threading.Thread | None = None
-        self._send_lock = threading.Lock()
-
-    def start(self) -> None:
-        self._thread = threading.Thread(target=self._loop, daemon=True, name="feedback")
-        self._thread.start()
-
-    def _loop(self) -> None:
-        period = self.worker.options.feedback_period
-        limit = self.worker.options.feedback_samples
-        t_last = time.monotonic()
-        while not self._done.wait(min(period / 4, 0.05)):
-            n = len(self.log)
-            due = time.monotonic() - t_last >= period
-            if n > self.sent and (due or n - self.sent >= limit):
-                with self._send_lock:
-                    if self._done.is_set():
-                        return
-                    self._send(*self.log.since(self.sent, limit))
-                t_last = time.monotonic()
-
-    def _send(self, samples: np.ndarray, tags: np.ndarray) -> None:
-        self.worker.publish_batch(FeedbackBatch(self.job.job_id, self.job.attempt, self.seq,
-                                                self.worker.worker_id, samples, tags))
-        self.seq += 1
-        self.sent += len(tags)
-
-    def finish(self, result: MotionResult) -> int:
-        """Stop streaming, send the samples not sent yet; returns the number of batches."""
-        with self._send_lock:
-            self._done.set()
-        if self._thread is not None:
-            self._thread.join()
-        limit = self.worker.options.feedback_samples
-        n = result.n_samples
-        if self.sent > n:  # cannot happen: the result holds the log's samples
-            log.error("streamed more samples than the result holds")
-        while self.sent < n or self.seq == 0:
-            hi = min(n, self.sent + limit)
-            self._send(result.samples[self.sent:hi], result.tags[self.sent:hi])
-            if n == 0:
-                break
-        return self.seq
 
 
 # -- processes ----------------------------------------------------------------------------

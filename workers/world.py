@@ -33,9 +33,10 @@ NO_OBJECT = ObjectState()
 
 @lru_cache(maxsize=64)
 def bisection_order(n: int) -> NDArray[np.float64]:
-    """Interior fractions ``k/n`` (0 < k < n) ordered coarse to fine (midpoint first)."""
+    """Interior fractions ``k/n`` (0 < k < n) ordered coarse to fine (midpoint first);
+    cached, so read-only."""
     if n < 2:
-        return np.empty(0)
+        return _readonly(np.empty(0))
     order: list[int] = []
     seen = {0, n}
     step = n
@@ -45,7 +46,12 @@ def bisection_order(n: int) -> NDArray[np.float64]:
             if k not in seen:
                 seen.add(k)
                 order.append(k)
-    return np.asarray(order, dtype=float) / n
+    return _readonly(np.asarray(order, dtype=float) / n)
+
+
+def _readonly(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    a.flags.writeable = False
+    return a
 
 
 class PlanningWorld:

@@ -11,6 +11,7 @@ the problem file's content, the seed and :data:`CONSTRUCTION_VERSION`.
 from __future__ import annotations
 
 import hashlib
+import multiprocessing
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -110,22 +111,32 @@ class _HeldWorlds:
         return self.items[key]
 
 
-_HELD_WORLDS = _HeldWorlds()
+_POOL_HELD: _HeldWorlds | None = None
+"""The held worlds of a pool process (set by :func:`_init_pool_process`, only there)."""
 
 
-def _run_chunk(chunk: _Chunk) -> list[tuple[int, int, NDArray[np.float64]]]:
-    """Intersections of one placement: ``(grasp foliation, grasp index, motion)``."""
+def _init_pool_process() -> None:
+    global _POOL_HELD
+    _POOL_HELD = _HeldWorlds()
+
+
+def _run_chunk(chunk: _Chunk, held: _HeldWorlds | None = None
+               ) -> list[tuple[int, int, NDArray[np.float64]]]:
+    """Intersections of one placement: ``(grasp foliation, grasp index, motion)``.
+    ``held``: the held worlds to reuse (a pool process's own when ``None``)."""
+    held = _POOL_HELD if held is None else held
+    assert held is not None, "a pool process without its initialiser"
     robot = load_panda()
     scene: Scene = scene_from_dict(chunk.scene)
     rng = np.random.default_rng(list(chunk.seed))
     inter = PlacementIntersector(robot, scene, chunk.X_WorldObject, chunk.spec_construction,
                                  rng)
-    _HELD_WORLDS.use(chunk)
+    held.use(chunk)
     clearance = chunk.spec_construction.clearance
     out = []
     for fol_index, side in chunk.sides:
         for g, X_ObjectHand in enumerate(side.grasps):
-            world, constraint = _HELD_WORLDS.get(robot, scene, clearance, side, X_ObjectHand)
+            world, constraint = held.get(robot, scene, clearance, side, X_ObjectHand)
             for motion in inter.intersect(X_ObjectHand, world, constraint):  # type: ignore[arg-type]
                 out.append((fol_index, g, motion))
     return out
@@ -196,10 +207,14 @@ def build_problem(spec: ProblemSpec, seed: int = 0, workers: int | None = None,
     bar = tqdm(total=len(chunks), desc=f"intersections {spec.name}", unit="placement",
                disable=not progress, leave=False)
     if n_workers <= 1:
-        results = map(_run_chunk, (c for _, _, c in chunks))
+        held = _HeldWorlds()  # this build's own
+        results = (_run_chunk(c, held) for _, _, c in chunks)
         pool = None
     else:
-        pool = ProcessPoolExecutor(max_workers=n_workers)
+        # spawn, as everywhere in the project: the caller may run Zenoh's threads (a
+        # coordinator building a problem for a request), which a fork would copy mid-state
+        pool = ProcessPoolExecutor(max_workers=n_workers, initializer=_init_pool_process,
+                                   mp_context=multiprocessing.get_context("spawn"))
         results = pool.map(_run_chunk, [c for _, _, c in chunks])
     try:
         for (pi, k, _), res in zip(chunks, results, strict=True):

@@ -6,8 +6,8 @@ import argparse
 import json
 from pathlib import Path
 
+from folifarm.commands.zenoh_args import add_zenoh_arguments, flags_from_args
 from folifarm.shared.errors import FolifarmError
-from folifarm.shared.zenoh_config import add_zenoh_arguments, flags_from_args
 
 
 def _client(args: argparse.Namespace):

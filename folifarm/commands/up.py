@@ -6,8 +6,9 @@ import argparse
 import os
 
 from folifarm.commands.coordinator import add_dispatch_arguments, dispatch_options
+from folifarm.commands.zenoh_args import add_zenoh_arguments, flags_from_args
 from folifarm.shared.errors import FolifarmError
-from folifarm.shared.zenoh_config import DEFAULT_ENDPOINT, add_zenoh_arguments, flags_from_args
+from folifarm.shared.zenoh_config import DEFAULT_ENDPOINT
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -5,8 +5,9 @@ from __future__ import annotations
 import argparse
 import os
 
+from folifarm.commands.zenoh_args import add_zenoh_arguments, flags_from_args
 from folifarm.shared.errors import FolifarmError
-from folifarm.shared.zenoh_config import DEFAULT_ENDPOINT, add_zenoh_arguments, flags_from_args
+from folifarm.shared.zenoh_config import DEFAULT_ENDPOINT
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -121,7 +121,7 @@ def test_feedback_counts_follow_the_tags(small, held_out) -> None:
 
 @pytest.mark.slow  # ~25 s when the crossing problem is not in the construction cache yet
 def test_crossing_problem_nodes_and_edges(small) -> None:
-    construction = pytest.importorskip("folifarm.coordinator.construction")
+    from folifarm.coordinator import construction
     prob = construction.load_problem("crossing", seed=0)
     rm = small.built.roadmap
     fr = FoliatedRepMap(prob, rm)

@@ -79,7 +79,9 @@ def test_workers_in_other_namespaces_solve_a_problem(netns, built_problems) -> N
             assert result.success
             st = farm.coordinator.status()
             assert st.jobs_accepted > 0
-            assert all(w.jobs_done >= 0 for w in st.alive_workers)
+            # the namespaced workers' own counts (heartbeats) cover every accepted job
+            wait_until(lambda: sum(w.jobs_done for w in farm.coordinator.status()
+                                   .alive_workers) >= st.jobs_accepted, 10, "job counts")
         finally:
             worker.send_signal(signal.SIGTERM)
             worker.wait(timeout=30)

@@ -87,3 +87,17 @@ def test_ik_is_collision_aware() -> None:
     # a target inside the table cannot be accepted
     X[2, 3] = -0.05
     assert solve_ik(robot, X, rng, accept=world.is_free, options=IKOptions(restarts=5)) == []
+
+
+def test_the_cached_robot_gives_each_thread_its_own_data() -> None:
+    import threading
+
+    from folifarm.shared.robot import load_panda
+
+    robot = load_panda()
+    assert load_panda() is robot
+    seen: list[object] = []
+    t = threading.Thread(target=lambda: seen.append(robot.data))
+    t.start()
+    t.join()
+    assert seen[0] is not robot.data and robot.data is robot.data

@@ -106,3 +106,14 @@ def test_collision_tag_and_batched_edge_checks_agree_with_classify(pillar_task):
         assert w.edge_valid(a, b) is expected
         outcomes.add(expected)
     assert outcomes == {True, False}
+
+
+def test_the_cached_bisection_order_is_read_only() -> None:
+    import pytest
+
+    from folifarm.workers.world import bisection_order
+
+    order = bisection_order(8)
+    assert order[0] == 0.5
+    with pytest.raises(ValueError):
+        order[0] = 0.0

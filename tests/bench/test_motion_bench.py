@@ -1,4 +1,5 @@
-"""``folifarm bench motion`` end to end with a tiny number of tasks (CI)."""
+"""``folifarm bench motion`` (:mod:`folifarm.bench.motion`) end to end with a tiny number of
+tasks (CI): the report's numbers are checked for sense, not only for presence."""
 
 from __future__ import annotations
 
@@ -7,8 +8,6 @@ import json
 import pytest
 
 from folifarm.cli import main
-
-pytest.importorskip("folifarm.coordinator.construction")
 
 
 @pytest.mark.slow
@@ -22,9 +21,13 @@ def test_bench_motion_writes_the_report(tmp_path, capsys):
     assert report["task_selection"] and "targets" in report and "sliding" in report
     for stats in report["planners"].values():
         assert stats["tasks"] == 2
-        for key in ("success_rate", "median_seconds", "p90_seconds", "median_path_length",
-                    "samples_per_second", "dense_valid_rate"):
-            assert key in stats
+        assert 0.0 <= stats["success_rate"] <= 1.0
+        assert stats["solved"] == round(stats["success_rate"] * 2)
+        if stats["solved"]:
+            assert 0.0 < stats["median_seconds"] <= stats["p90_seconds"]
+            assert stats["median_path_length"] > 0.0
+            assert 0.0 <= stats["dense_valid_rate"] <= 1.0
+        assert stats["samples_per_second"] >= 0.0
     ours = report["planners"]["folifarm"]
     if ours["solved"]:
         assert ours["dense_valid_rate"] == 1.0
