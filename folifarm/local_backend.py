@@ -25,19 +25,23 @@ class LocalBackend:
     def base(self) -> PlannerOptions:
         return self.planners.base
 
-    def plan_job(self, problem: Problem, job: MotionJob) -> MotionResult:
-        key = problem.cache_key or content_key(problem.to_bytes())  # a build's key, or content
-        return self.planners.plan(f"{problem.name}-{key}", problem, job)
+    def plan_job(self, problem: Problem, job: MotionJob, key: str | None = None
+                 ) -> MotionResult:
+        """Plan one job; ``key``: the problem's content key (computed if not given), which
+        keys the cached planning worlds."""
+        key = content_key(problem.to_bytes()) if key is None else key
+        return self.planners.plan(key, problem, job)
 
     def solve_jobs(self, problem: Problem, jobs: Sequence[MotionJob],
                    on_feedback: FeedbackCallback) -> list[JobOutcome]:
         outcomes: list[JobOutcome] = []
+        key = content_key(problem.to_bytes())
         failed = False
         for job in jobs:
             if failed:
                 outcomes.append(JobOutcome(job, None))
                 continue
-            result = self.plan_job(problem, job)
+            result = self.plan_job(problem, job, key)
             on_feedback(job, result.samples, result.tags)
             outcomes.append(JobOutcome(job, result))
             failed = not result.solved

@@ -187,14 +187,9 @@ class ZenohBackend:
     # -- problems -------------------------------------------------------------------------
     def register_problem(self, problem: Problem) -> str:
         """Serve ``problem`` on ``<p>/problem/<key>``; returns the key (a content hash)."""
+        raw = problem.to_bytes()  # outside the lock
         with self._lock:
-            key, raw = self.store.key_of(problem)
-            if raw is None:
-                self.store.add(problem, key, None)
-                return key
-        with self._lock:  # serialised outside the lock; added now
-            self.store.add(problem, key, raw)
-        return key
+            return self.store.add(raw)
 
     def _on_problem(self, query: Any) -> None:
         ke = str(query.key_expr)
