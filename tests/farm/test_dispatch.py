@@ -9,9 +9,11 @@ import threading
 
 import pytest
 
+from folifarm.coordinator.dispatch import DispatchOptions
 from folifarm.coordinator.loop import LoopOptions, solve_problem
 from folifarm.coordinator.planners import make_task_planner
 from folifarm.shared.motion_result import MotionStatus
+from folifarm.shared.problem import ManifoldRef
 
 from .conftest import FeedbackObserver, long_job, make_farm, quick_jobs, wait_until
 
@@ -54,6 +56,21 @@ def test_failure_cancels_the_sequence(farm, simple) -> None:
     assert outcomes[0].result is None or outcomes[0].result.status is MotionStatus.CANCELLED
     assert outcomes[0].result is not None  # it was running: cancelled, not abandoned
     assert outcomes[0].result.planning_seconds < 10.0
+
+
+def test_a_job_that_cannot_run_is_requeued_not_failed(farm, simple) -> None:
+    """A worker that cannot run a job (here: a manifold the problem lacks) reports
+    ``COULD_NOT_RUN``; the coordinator requeues it ``could_not_run_retries`` times, then
+    delivers it (the sequence cannot complete: its sibling is solved or cancelled)."""
+    good = quick_jobs(simple, 1)[0]
+    bad = type(good)(**{**good.__dict__, "job_id": "bad", "manifold": ManifoldRef(99, 0)})
+    before = farm.coordinator.status()
+    outcomes = farm.backend.solve_jobs(simple, [bad, good], lambda *a: None)
+    assert outcomes[0].result.status is MotionStatus.COULD_NOT_RUN
+    assert "not in the problem" in outcomes[0].result.message
+    assert outcomes[0].job.attempt == DispatchOptions().could_not_run_retries
+    assert outcomes[1].result.status in (MotionStatus.SOLVED, MotionStatus.CANCELLED)
+    assert farm.coordinator.status().requeued - before.requeued == outcomes[0].job.attempt
 
 
 def test_sigkill_while_holding_a_job(simple) -> None:
