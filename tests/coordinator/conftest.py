@@ -34,7 +34,9 @@ class SmallRoadmap:
 def small(tmp_path_factory: pytest.TempPathFactory) -> SmallRoadmap:
     robot = load_panda()
     parts = tmp_path_factory.mktemp("parts")
-    opts = DatasetOptions(n_paths=SMALL_PATHS, seed=11, workers=2, chunk_size=20)
+    # one pool process: chunks run in order, so the OMPL random stream (one per process) and
+    # hence the dataset are the same on every run
+    opts = DatasetOptions(n_paths=SMALL_PATHS, seed=11, workers=1, chunk_size=20)
     dataset = generate_dataset(opts, parts)
     built = build_roadmap(
         dataset.waypoints, dataset.offsets, robot=robot.name, joint_names=robot.joint_names,
