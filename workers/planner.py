@@ -79,6 +79,7 @@ class PlannerOptions:
     resolution: float = DEFAULT_RESOLUTION
     lazy_shortcuts: int = 40
     dense_shortcuts: int = 10
+    broadphase: bool = True  # two-tier collision checks (spheres, then Coal); False: Coal only
 
     def __post_init__(self) -> None:
         if not (isinstance(self.rho, int | float) and math.isfinite(self.rho)
@@ -136,7 +137,7 @@ class MotionPlanner:
         self.options = options
         self.world = PlanningWorld(robot, scene, object_state, constraint,
                                    clearance=options.clearance, projection=options.projection,
-                                   resolution=options.resolution)
+                                   resolution=options.resolution, broadphase=options.broadphase)
         self.rng = np.random.default_rng(options.seed)
 
     # -- public ---------------------------------------------------------------------------

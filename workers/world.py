@@ -20,6 +20,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from folifarm.shared.broadphase import BroadphaseUnsupportedError, TwoTierChecker
 from folifarm.shared.collision import CollisionWorld, ObjectState
 from folifarm.shared.constraint import ManifoldConstraint
 from folifarm.shared.robot import Robot
@@ -52,13 +53,16 @@ class PlanningWorld:
     """Validity checks for planning inside one manifold (not thread-safe).
 
     ``constraint`` is ``None`` on placement manifolds (free arm). ``clearance`` (m) is the
-    collision margin; ``resolution`` (rad) the edge-check spacing.
+    collision margin; ``resolution`` (rad) the edge-check spacing. ``broadphase``: check
+    collisions two-tier (:class:`~folifarm.shared.broadphase.TwoTierChecker`: compiled
+    enclosing spheres, then Coal on the pairs they cannot clear; the same answers as Coal
+    alone), or with Coal alone when ``False``.
     """
 
     def __init__(self, robot: Robot, scene: Scene, object_state: ObjectState = NO_OBJECT,
                  constraint: ManifoldConstraint | None = None, clearance: float = 0.0,
                  projection: ProjectionOptions | None = None,
-                 resolution: float = DEFAULT_RESOLUTION) -> None:
+                 resolution: float = DEFAULT_RESOLUTION, broadphase: bool = True) -> None:
         if not np.isfinite(clearance) or clearance < 0:
             raise ValueError(f"clearance must be a non-negative number of metres, got {clearance}")
         if not np.isfinite(resolution) or resolution <= 0:
@@ -93,6 +97,18 @@ class PlanningWorld:
                 for req in gd.collisionRequests:
                     req.security_margin = c.clearance
             self._pools.append(pool)
+        self.two_tier: TwoTierChecker | None = None
+        if broadphase:
+            try:
+                self.two_tier = TwoTierChecker(c)
+            except BroadphaseUnsupportedError:
+                self.two_tier = None  # a geometry without a sphere model: Coal alone
+
+    @property
+    def coal_checks(self) -> int:
+        """Configurations that reached Coal (all of them without the broadphase)."""
+        return self.collision_checks if self.two_tier is None else \
+            self.two_tier.coal_configurations
 
     @property
     def constrained(self) -> bool:
@@ -132,6 +148,8 @@ class PlanningWorld:
         object, each group stopping at its first hit. Equal to :meth:`classify` for such
         a ``q`` (e.g. the output of a converged :meth:`project`)."""
         self.collision_checks += 1
+        if self.two_tier is not None:
+            return self.two_tier.tag(q)
         model, data = self._model, self._pin_data
         pin.forwardKinematics(model, data, q)
         for gm, gd in self._robot_groups:
@@ -178,6 +196,8 @@ class PlanningWorld:
                 if not projector.satisfied(q):
                     return False
         self.collision_checks += len(Q)
+        if self.two_tier is not None:
+            return self.two_tier.all_free(Q)
         QT = np.asfortranarray(Q.T)
         return not any(pin.computeCollisionsInParallel(1, pool, QT, True, True).any()
                        for pool in self._pools)
