@@ -3,6 +3,8 @@
 Planners (same tasks, same :class:`PlanningWorld` checks, same time limit):
 
 * ``folifarm``: :class:`MotionPlanner` with uniform sampling (ρ = 0);
+* ``folifarm-coal``: the same with Coal alone as collision checker (no sphere broadphase),
+  the "before" of the two-tier checker (issue 11), same seeds;
 * ``folifarm-biased``: ρ = 0.8 with Gaussians fitted to the solutions of a few training
   tasks of each family (a stand-in for the roadmap);
 * ``ompl-rrtconnect-projected``: :class:`OmplPlanner` (ProjectedStateSpace + RRTConnect,
@@ -11,9 +13,11 @@ Planners (same tasks, same :class:`PlanningWorld` checks, same time limit):
 Statistics per planner: ``success_rate``; ``median_seconds``/``p90_seconds`` over all tasks
 (an unsolved task counts with the time it used, about the limit); ``median_path_length``
 (rad) over solved tasks; ``samples_per_second`` (configurations tagged by the planner, or
-validity checks for OMPL, per planning second); ``dense_valid_rate``: share of returned
-paths that pass an independent re-check (fresh Coal models without clearance, the
-constraint's own tolerances, joint limits) by linear interpolation every 0.005 rad.
+validity checks for OMPL, per planning second); ``coal_fraction``: share of the checked
+configurations that reached Coal (the rest the spheres proved free);
+``dense_valid_rate``: share of returned paths that pass an independent re-check (fresh
+Coal models without clearance, the constraint's own tolerances, joint limits) by linear
+interpolation every 0.005 rad.
 """
 
 from __future__ import annotations
@@ -45,7 +49,8 @@ from folifarm.shared.tags import SampleTag
 from folifarm.workers.planner import MotionPlanner, PlannerOptions
 from folifarm.workers.sampler import Gaussian
 
-PLANNERS = ("folifarm", "folifarm-biased", "ompl-rrtconnect-projected")
+PLANNERS = ("folifarm", "folifarm-biased", "ompl-rrtconnect-projected", "folifarm-coal")
+OMPL = PLANNERS[2]
 PROBLEMS = ("simple", "simple-obstacles", "crossing")
 DENSE_RESOLUTION = 0.005
 TRAINING_PER_FAMILY = 3
@@ -54,13 +59,16 @@ TRAINING_PER_FAMILY = 3
 @dataclass(frozen=True)
 class BenchOptions:
     """``tasks``: number of benchmark tasks; ``seed``: of the task draw and the planners;
-    ``time_limit``: per planning call (s); ``clearance``: collision margin (m)."""
+    ``time_limit``: per planning call (s); ``clearance``: collision margin (m);
+    ``broadphase``: two-tier collision checks for every planner (``False``: Coal alone, and
+    no separate ``folifarm-coal`` run)."""
 
     tasks: int = 30
     seed: int = 0
     time_limit: float = 2.0
     clearance: float = 0.003
     progress: bool = True
+    broadphase: bool = True
 
 
 @dataclass(frozen=True)
@@ -76,6 +84,7 @@ class Run:
     samples: int
     dense_valid: bool | None  # None when unsolved
     checks: int = 0  # configurations through the planning world's collision checks
+    coal_checks: int = 0  # of those, configurations that reached Coal
 
 
 def dense_valid(problem: Problem, task: MotionTask, path: NDArray[np.float64]) -> bool:
@@ -116,32 +125,60 @@ def _folifarm(problem: Problem, task: MotionTask, opts: PlannerOptions,
     r = planner.plan(task.q_start, task.q_goal, gaussians)
     return Run(name, task.label, task.family, r.solved, r.planning_seconds, r.path_length,
                r.n_samples, dense_valid(problem, task, r.path) if r.solved else None,
-               planner.world.collision_checks)
+               planner.world.collision_checks, planner.world.coal_checks)
 
 
 def _ompl(problem: Problem, task: MotionTask, options: BenchOptions) -> Run:
-    world = world_for(problem, task, options.clearance)
+    world = world_for(problem, task, options.clearance, options.broadphase)
     r = OmplPlanner(world).plan(task.q_start, task.q_goal, options.time_limit)
-    return Run(PLANNERS[2], task.label, task.family, r.solved, r.seconds,
+    return Run(OMPL, task.label, task.family, r.solved, r.seconds,
                path_length(r.path) if r.solved else 0.0, r.checks,
                dense_valid(problem, task, r.path) if r.solved else None,
-               world.collision_checks)
+               world.collision_checks, world.coal_checks)
 
 
 def bare_collision_rate(problem: Problem, task: MotionTask, clearance: float,
-                        n: int = 3000, seed: int = 0, shared: bool = False) -> float:
+                        n: int = 3000, seed: int = 0, shared: bool = False,
+                        broadphase: bool = True) -> float:
     """Collision checks per second on uniform random configurations of the checker the
-    planners use, :meth:`PlanningWorld.collision_tag` (one forward kinematics, then arm and
-    object groups, each stopping at its first hit), without the constraint; with
+    planners use, :meth:`PlanningWorld.collision_tag` (one call per configuration, as for
+    samples; two-tier with ``broadphase``, else Coal alone: one forward kinematics, then arm
+    and object groups, each stopping at its first hit), without the constraint; with
     ``shared``, of :meth:`CollisionWorld.classify` instead (limits, a forward kinematics per
     group)."""
-    world = world_for(problem, task, clearance)
+    world = world_for(problem, task, clearance, broadphase)
     check = world.collision.classify if shared else world.collision_tag
     Q = load_panda().random_configurations(np.random.default_rng(seed), n)
+    check(Q[0])  # compiled code loaded before timing
     t0 = time.perf_counter()
     for q in Q:
         check(q)
     return n / (time.perf_counter() - t0)
+
+
+def collision_rates(problem: Problem, task: MotionTask, clearance: float, n: int = 3000,
+                    seed: int = 0) -> dict[str, float]:
+    """Two-tier and Coal-only rates on the same uniform random configurations of
+    ``task``'s scene and object state (configurations/s, one core): one call per
+    configuration (``collision_checks_per_second`` / ``coal_checks_per_second``), the
+    two-tier checker on the whole batch (``batched_checks_per_second``), and the share of
+    configurations that reached Coal (``coal_fraction``)."""
+    world = world_for(problem, task, clearance, True)
+    two = world.two_tier
+    Q = load_panda().random_configurations(np.random.default_rng(seed), n)
+    out = {"collision_checks_per_second": bare_collision_rate(problem, task, clearance, n, seed),
+           "coal_checks_per_second": bare_collision_rate(problem, task, clearance, n, seed,
+                                                         broadphase=False)}
+    if two is not None:
+        two.tags(Q[:2])
+        c0, k0 = two.coal_configurations, two.checks
+        t0 = time.perf_counter()
+        two.tags(Q)
+        out["batched_checks_per_second"] = n / (time.perf_counter() - t0)
+        out["coal_fraction"] = (two.coal_configurations - c0) / (two.checks - k0)
+    out["two_tier_over_coal"] = (out["collision_checks_per_second"]
+                                 / out["coal_checks_per_second"])
+    return out
 
 
 def _stats(runs: list[Run]) -> dict[str, Any]:
@@ -159,6 +196,8 @@ def _stats(runs: list[Run]) -> dict[str, Any]:
         if solved else None,
         "samples_per_second": float(sum(r.samples for r in runs) / max(secs.sum(), 1e-9)),
         "checks_per_second": float(sum(r.checks for r in runs) / max(secs.sum(), 1e-9)),
+        "coal_fraction": float(sum(r.coal_checks for r in runs)
+                               / max(sum(r.checks for r in runs), 1)),
         "dense_valid_rate": float(np.mean([bool(r.dense_valid) for r in solved]))
         if solved else None,
     }
@@ -179,9 +218,9 @@ def _targets(sliding: dict[str, dict[str, Any]], by_family: dict[str, dict[str, 
     family), and ``samples_per_second`` over the bare collision rate (≥ 1/3; also with every
     configuration through the checker, dense edge checks included, which is how OMPL's
     figure counts)."""
-    ours, peer = sliding.get(PLANNERS[0], {}), sliding.get(PLANNERS[2], {})
+    ours, peer = sliding.get(PLANNERS[0], {}), sliding.get(OMPL, {})
     fam = {f: _ratio(by_family[f].get(PLANNERS[0], {}).get("median_seconds"),
-                     by_family[f].get(PLANNERS[2], {}).get("median_seconds"))
+                     by_family[f].get(OMPL, {}).get("median_seconds"))
            for f in ("slide", "slide-obstacle")}
     o = overall.get(PLANNERS[0], {})
     return {
@@ -193,6 +232,8 @@ def _targets(sliding: dict[str, dict[str, Any]], by_family: dict[str, dict[str, 
                                          if bare else None),
         "checks_per_second_over_bare": (o.get("checks_per_second", 0.0) / bare
                                         if bare else None),
+        "median_speedup_two_tier_vs_coal_only": _ratio(
+            o.get("median_seconds"), overall.get(PLANNERS[3], {}).get("median_seconds")),
     }
 
 
@@ -206,10 +247,13 @@ def run_motion_bench(options: BenchOptions) -> dict[str, Any]:
     tasks, training = build_tasks(problems, options.tasks, options.seed, options.clearance,
                                   TRAINING_PER_FAMILY)
     base = PlannerOptions(rho=0.0, time_limit=options.time_limit,
-                          clearance=options.clearance, seed=options.seed)
+                          clearance=options.clearance, seed=options.seed,
+                          broadphase=options.broadphase)
+    planners = PLANNERS if options.broadphase else PLANNERS[:3]
     # Gaussians per family from the uniform planner's solutions of the training tasks.
     train_opts = PlannerOptions(time_limit=options.time_limit,
-                                clearance=options.clearance, seed=options.seed + 1)
+                                clearance=options.clearance, seed=options.seed + 1,
+                                broadphase=options.broadphase)
     paths: dict[str, list[NDArray[np.float64]]] = {f: [] for f in FAMILIES}
     for t in tqdm(training, desc="training", disable=not options.progress, leave=False):
         r = MotionPlanner(load_panda(), problems[t.problem].scene, t.object_state,
@@ -226,21 +270,40 @@ def run_motion_bench(options: BenchOptions) -> dict[str, Any]:
         biased = PlannerOptions(**{**opts.__dict__, "rho": 0.8 if g else 0.0})
         runs.append(_folifarm(problem, t, biased, g, PLANNERS[1]))
         runs.append(_ompl(problem, t, options))
+        if options.broadphase:
+            coal_only = PlannerOptions(**{**opts.__dict__, "broadphase": False})
+            runs.append(_folifarm(problem, t, coal_only, [], PLANNERS[3]))
     slide = [t for t in tasks if t.family != "placement"]
     probe = slide[0] if slide else tasks[0]
     sliding = {name: _stats([r for r in runs if r.planner == name and r.family != "placement"])
-               for name in PLANNERS}
+               for name in planners}
     by_family = {f: {name: _stats([r for r in runs if r.planner == name and r.family == f])
-                     for name in PLANNERS} for f in FAMILIES}
-    bare = bare_collision_rate(problems[probe.problem], probe, options.clearance)
+                     for name in planners} for f in FAMILIES}
+    bare = bare_collision_rate(problems[probe.problem], probe, options.clearance,
+                               broadphase=options.broadphase)
+    # Two-tier vs Coal-only rate on the same configurations, per scene and object state
+    # (the first task of each problem and family).
+    probes: dict[str, MotionTask] = {}
+    for t in tasks:
+        probes.setdefault(f"{t.problem}/{t.family}", t)
+    rates = {key: collision_rates(problems[t.problem], t, options.clearance)
+             for key, t in probes.items()}
     report: dict[str, Any] = {
-        "planners": {name: _stats([r for r in runs if r.planner == name]) for name in PLANNERS},
+        "planners": {name: _stats([r for r in runs if r.planner == name]) for name in planners},
         "by_family": by_family,
         "sliding": sliding,
         "targets": _targets(sliding, by_family, report_planners(runs), bare),
+        "broadphase": options.broadphase,
         "collision_checks_per_second": bare,
+        "coal_checks_per_second": float(np.median([r["coal_checks_per_second"]
+                                                   for r in rates.values()])),
+        "two_tier_collision_checks_per_second": float(np.median(
+            [r["collision_checks_per_second"] for r in rates.values()])),
+        "coal_fraction": float(np.median([r.get("coal_fraction", 1.0)
+                                          for r in rates.values()])),
+        "collision_rates_by_scene": rates,
         "shared_collision_world_checks_per_second": bare_collision_rate(
-            problems[probe.problem], probe, options.clearance, shared=True),
+            problems[probe.problem], probe, options.clearance, shared=True, broadphase=False),
         "task_selection": TASK_SELECTION,
         "cores": os.cpu_count(),
         "tasks": len(tasks),
@@ -258,9 +321,9 @@ def run_motion_bench(options: BenchOptions) -> dict[str, Any]:
 def format_table(report: dict[str, Any]) -> str:
     """A short text table of the per-planner statistics."""
     cols = ("success_rate", "median_seconds", "p90_seconds", "median_path_length",
-            "samples_per_second", "checks_per_second", "dense_valid_rate")
+            "samples_per_second", "checks_per_second", "coal_fraction", "dense_valid_rate")
     head = ["planner", "success", "median s", "p90 s", "med. length", "samples/s",
-            "checks/s", "dense valid"]
+            "checks/s", "to Coal", "dense valid"]
     rows = [head]
     for name, s in report["planners"].items():
         cells = [name]
@@ -275,6 +338,12 @@ def format_table(report: dict[str, Any]) -> str:
     lines.append(f"bare collision checks/s: {report['collision_checks_per_second']:.0f}  "
                  f"cores: {report['cores']}  tasks: {report['tasks']}  "
                  f"time limit: {report['time_limit']} s")
+    for key, r in report.get("collision_rates_by_scene", {}).items():
+        lines.append(f"  {key}: two-tier {r['collision_checks_per_second']:.0f}/s "
+                     f"(batched {r.get('batched_checks_per_second', 0):.0f}/s), Coal only "
+                     f"{r['coal_checks_per_second']:.0f}/s: "
+                     f"{r['two_tier_over_coal']:.1f}x; to Coal "
+                     f"{r.get('coal_fraction', 1.0):.3f} of uniform configurations")
     t = report.get("targets")
     if t:
         def f(v: float | None, fmt: str) -> str:
@@ -287,6 +356,8 @@ def format_table(report: dict[str, Any]) -> str:
             f"{f(fam['slide-obstacle'], '.2f')}x); samples/s over bare "
             f"{f(t['samples_per_second_over_bare'], '.2f')} (target >= 0.33; all checks "
             f"{f(t['checks_per_second_over_bare'], '.2f')})")
+        lines.append(f"folifarm two-tier vs Coal-only checker: median "
+                     f"{f(t.get('median_speedup_two_tier_vs_coal_only'), '.2f')}x lower")
     return "\n".join(lines)
 
 

@@ -135,9 +135,10 @@ def candidate_tasks(problem: Problem, family: str, rng: np.random.Generator,
     return [out[k] for k in order]
 
 
-def world_for(problem: Problem, task: MotionTask, clearance: float) -> PlanningWorld:
+def world_for(problem: Problem, task: MotionTask, clearance: float,
+              broadphase: bool = True) -> PlanningWorld:
     return PlanningWorld(load_panda(), problem.scene, task.object_state, task.constraint,
-                         clearance=clearance)
+                         clearance=clearance, broadphase=broadphase)
 
 
 def build_tasks(problems: dict[str, Problem], n: int, seed: int, clearance: float,

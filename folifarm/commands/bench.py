@@ -29,7 +29,8 @@ def _run_motion(args: argparse.Namespace) -> int:
     try:
         report = run_motion_bench(BenchOptions(tasks=args.tasks, seed=args.seed,
                                                time_limit=args.time_limit,
-                                               progress=not args.no_progress))
+                                               progress=not args.no_progress,
+                                               broadphase=not args.no_broadphase))
     except ValueError as exc:
         raise FolifarmError(str(exc)) from exc
     print(format_table(report))
@@ -47,6 +48,10 @@ def _add_motion(sub: argparse._SubParsersAction) -> None:
                    help="seconds per planning call (default 2.0)")
     p.add_argument("--json", metavar="OUT", help="write the full report as JSON here")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-broadphase", action="store_true",
+                   help="Coal alone as collision checker for every planner (default: the "
+                   "two-tier sphere broadphase + Coal, with a Coal-only 'folifarm-coal' run "
+                   "side by side)")
     p.set_defaults(func=_run_motion)
 
 
