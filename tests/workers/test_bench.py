@@ -18,7 +18,7 @@ def test_bench_motion_writes_the_report(tmp_path, capsys):
                  "--no-progress"]) == 0
     report = json.loads(out.read_text())
     assert set(report["planners"]) == {"folifarm", "folifarm-biased",
-                                       "ompl-rrtconnect-projected"}
+                                       "ompl-rrtconnect-projected", "folifarm-coal"}
     assert report["task_selection"] and "targets" in report and "sliding" in report
     for stats in report["planners"].values():
         assert stats["tasks"] == 2
@@ -29,6 +29,16 @@ def test_bench_motion_writes_the_report(tmp_path, capsys):
     if ours["solved"]:
         assert ours["dense_valid_rate"] == 1.0
     assert report["collision_checks_per_second"] > 0 and report["cores"] >= 1
+    # two-tier and Coal-only checkers side by side: same tasks, same answers
+    coal = report["planners"]["folifarm-coal"]
+    assert coal["coal_fraction"] == 1.0 and 0.0 <= ours["coal_fraction"] < 1.0
+    assert report["coal_checks_per_second"] > 0
+    for rates in report["collision_rates_by_scene"].values():
+        assert 0.0 < rates["coal_fraction"] < 1.0
+    runs = {(r["planner"], r["task"]): r for r in report["runs"]}
+    for (name, task), r in runs.items():
+        if name == "folifarm":  # same seed, same answers: the same search and path
+            assert runs[("folifarm-coal", task)]["path_length"] == r["path_length"]
     assert "folifarm-biased" in capsys.readouterr().out
 
 
