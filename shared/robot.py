@@ -2,7 +2,9 @@
 
 The URDF/SRDF come from the installed ``example-robot-data`` package (located through
 ``importlib.metadata``, never a hard-coded path). The two finger joints are locked open at
-0.04 m each (8 cm opening), the SRDF's disabled self-collision pairs are removed, and the
+``finger_opening`` m each (default 0.04 m, the URDF's upper limit: 8 cm opening; a data
+set may use another, e.g. MotionBenchMaker's 0.065 m, see :func:`load_panda`), the SRDF's
+disabled self-collision pairs are removed, and the
 tool frame is ``panda_hand_tcp`` (z: approach axis, y: finger closing axis, origin midway
 between the finger pads). The robot base frame is the world frame.
 """
@@ -67,6 +69,7 @@ class Robot:
     geometry: pin.GeometryModel
     tool_frame: str
     files: RobotFiles
+    finger_opening: float = FINGER_OPENING_M  # m per finger (locked)
     data: pin.Data = field(init=False)
     tool_frame_id: int = field(init=False)
 
@@ -139,9 +142,19 @@ class Robot:
         return str(self.model.frames[go.parentFrame].name)
 
 
-@lru_cache(maxsize=1)
-def load_panda() -> Robot:
-    """Build (once per process) the reduced 7-DoF Panda with fingers locked open."""
+def load_panda(finger_opening: float = FINGER_OPENING_M) -> Robot:
+    """The reduced 7-DoF Panda with both fingers locked at ``finger_opening`` (m per
+    finger), built once per process and opening. The arm's joint limits stay the model's;
+    an opening beyond the finger joint's limit (a data set's convention) is honoured as
+    given — the finger geometry is placed there."""
+    v = float(finger_opening)
+    if not (np.isfinite(v) and 0.0 <= v <= 0.1):
+        raise ConfigurationError(f"finger opening must be in [0, 0.1] m, got {finger_opening!r}")
+    return _load_panda(round(v, 9))
+
+
+@lru_cache(maxsize=4)
+def _load_panda(finger_opening: float) -> Robot:
     files = panda_files()
     full, collision, _visual = pin.buildModelsFromUrdf(
         str(files.urdf), package_dirs=[str(files.package_dir)],
@@ -149,11 +162,12 @@ def load_panda() -> Robot:
     finger_ids = [full.getJointId(n) for n in full.names if "finger" in n]
     q_ref = pin.neutral(full)
     for jid in finger_ids:
-        q_ref[full.joints[jid].idx_q] = FINGER_OPENING_M
+        q_ref[full.joints[jid].idx_q] = finger_opening
     model, geometry = pin.buildReducedModel(full, collision, finger_ids, q_ref)
     geometry.addAllCollisionPairs()
     pin.removeCollisionPairs(model, geometry, str(files.srdf))
-    return Robot(name="panda", model=model, geometry=geometry, tool_frame=TOOL_FRAME, files=files)
+    return Robot(name="panda", model=model, geometry=geometry, tool_frame=TOOL_FRAME, files=files,
+                 finger_opening=finger_opening)
 
 
 def home_configuration() -> NDArray[np.float64]:

@@ -80,6 +80,70 @@ def _add_farm(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_run_farm)
 
 
+def _run_mbm(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from folifarm.bench.mbm import (
+        SCENARIOS,
+        MbmOptions,
+        format_table,
+        parse_range,
+        run_mbm_bench,
+        write_report,
+    )
+
+    root = Path(args.dir)
+    if not root.is_dir():
+        raise FolifarmError(f"{root}: not a folder (unpack MotionBenchMaker's problems there)")
+    bad = [s for s in args.scenarios if s not in SCENARIOS]
+    if bad:
+        raise FolifarmError(f"unknown scenario(s) {', '.join(bad)}; known: {', '.join(SCENARIOS)}")
+    try:
+        requests = parse_range(args.requests)
+    except ValueError as exc:
+        raise FolifarmError(str(exc)) from exc
+    report = run_mbm_bench(MbmOptions(root=root, scenarios=tuple(args.scenarios),
+                                      requests=requests, time_limit=args.time_limit,
+                                      clearance=args.clearance, seed=args.seed,
+                                      progress=not args.no_progress))
+    print(format_table(report))
+    if args.json:
+        write_report(report, args.json)
+    return 0
+
+
+def _non_negative_float(text: str) -> float:
+    v = float(text)
+    if not math.isfinite(v) or v < 0:
+        raise argparse.ArgumentTypeError("must be a non-negative number")
+    return v
+
+
+def _add_mbm(sub: argparse._SubParsersAction) -> None:
+    from folifarm.bench.mbm import SCENARIOS
+
+    p = sub.add_parser(
+        "mbm", help="MotionBenchMaker Panda requests: folifarm vs OMPL RRTConnect (0.005 rad)",
+        description="Plan MotionBenchMaker requests (MoveIt scene + joint goal, the request's "
+        "finger opening) with folifarm's free-arm planner and OMPL RRTConnect checking every "
+        "0.005 rad with the same checker; every path is re-checked at 0.005 rad in a fresh "
+        "zero-clearance Coal world. Requests outside the joint limits are refused and listed.")
+    p.add_argument("dir", help="folder with <scenario>_panda/ sub-folders (unpacked "
+                   "panda-problems tarball, e.g. shared/mbm/ unpacked)")
+    p.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), metavar="NAME",
+                   help=f"scenarios (default all: {', '.join(SCENARIOS)})")
+    p.add_argument("--requests", default="1-20", help="request numbers, e.g. 1-50 or 1,4,7-9 "
+                   "(default 1-20)")
+    p.add_argument("--time-limit", type=_positive_float, default=10.0,
+                   help="seconds per planning call (default 10)")
+    p.add_argument("--clearance", type=_non_negative_float, default=0.0,
+                   help="collision margin of the planners' checker, m (default 0)")
+    p.add_argument("--seed", type=int, default=0, help="planner seed (default 0)")
+    p.add_argument("--json", metavar="OUT", help="write the full report as JSON here")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_run_mbm)
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``bench`` and its benchmark sub-commands to the ``folifarm`` parser."""
     p = subparsers.add_parser("bench", help="benchmarks (motion planner, ...)")
@@ -87,3 +151,4 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sub.required = True
     _add_motion(sub)
     _add_farm(sub)
+    _add_mbm(sub)
