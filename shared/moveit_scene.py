@@ -107,8 +107,8 @@ def _mesh(entry: Any, field: str) -> Shape:
         raise SceneError(f"{field}.triangles", "expected vertex_indices triples") from exc
     if T.ndim != 2 or T.shape[1] != 3 or len(T) == 0 or T.min() < 0 or T.max() >= len(V):
         raise SceneError(f"{field}.triangles", "expected triples of valid vertex indices")
-    text = "".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in V)
-    text += "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in T)
+    text = "".join(f"v {x:.17g} {y:.17g} {z:.17g}\n" for x, y, z in V.tolist())
+    text += "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in T.tolist())
     file = _cache_dir() / "meshes" / f"{hashlib.sha256(text.encode()).hexdigest()[:20]}.obj"
     if not file.is_file():
         file.parent.mkdir(parents=True, exist_ok=True)
