@@ -19,7 +19,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from folifarm.shared.sphere_kernel import BOX, CYLINDER, SPHERE, uncertain_pairs
+from folifarm.shared.sphere_kernel import BOX, CYLINDER, SPHERE, pack, uncertain_pairs_packed
 from folifarm.shared.sphere_model import MESH_SPHERES, SphereSet, geometry_spheres, mesh_arrays
 from folifarm.shared.tags import SampleTag
 
@@ -122,6 +122,10 @@ class SphereBroadphase:
         self.pair_slot = both[:, 2].copy()
         self.pair_index = both[:, 3].copy()
         self.n_spheres = int(len(self.s_radius))
+        parent, jR, jt, axis, iq = self.kin
+        self._packed = pack(parent, jR, jt, axis, iq, self.s_joint, self.s_local,
+                            self.s_radius, *self.g, *self.o, *self.go, *self.gg)
+        self._by_slot = np.argsort(self.pair_slot, kind="stable")
 
     def _arrays(self, sets, obst_data, go_pairs, gg_pairs) -> None:
         joints, local, radius, start, end = [], [], [], [], []
@@ -162,8 +166,7 @@ class SphereBroadphase:
         Q = np.ascontiguousarray(Q, dtype=float)
         if Q.ndim == 1:
             Q = Q[None]
-        return uncertain_pairs(Q, *self.kin, self.s_joint, self.s_local, self.s_radius,
-                               *self.g, *self.o, *self.go, *self.gg, self.margin)
+        return uncertain_pairs_packed(Q, *self._packed, self.margin)
 
 
 _SLOT_TAGS = (SampleTag.ROBOT_ENV_COLLISION, SampleTag.ROBOT_ENV_COLLISION,
@@ -191,16 +194,14 @@ class TwoTierChecker:
         self.coal_pairs = 0
 
     def _coal_tag(self, q: NDArray[np.float64], row: NDArray[np.uint8]) -> SampleTag:
-        cols = np.flatnonzero(row)
+        bp = self.broadphase
+        cols = bp._by_slot[row[bp._by_slot] != 0]  # env, then self, then object pairs
         if cols.size == 0:
             return SampleTag.VALID
         self.coal_configurations += 1
-        bp = self.broadphase
-        slots = bp.pair_slot[cols]
-        order = np.argsort(slots, kind="stable")
         pin.forwardKinematics(self._model, self._data, q)
         placed = -1
-        for c in cols[order]:
+        for c in cols.tolist():
             slot = int(bp.pair_slot[c])
             gm, gd = self._groups[slot]
             if slot != placed:
@@ -214,7 +215,8 @@ class TwoTierChecker:
     def tag(self, q: NDArray[np.float64]) -> SampleTag:
         """Collision tag of one configuration (within limits: the caller knows)."""
         self.checks += 1
-        return self._coal_tag(q, self.broadphase.uncertain(q)[0])
+        row = self.broadphase.uncertain(q)[0]
+        return self._coal_tag(q, row) if row.any() else SampleTag.VALID
 
     def tags(self, Q: NDArray[np.float64]) -> NDArray[np.uint8]:
         """Collision tags (``int(SampleTag)``) of every row of ``Q`` ``[n, nq]``."""

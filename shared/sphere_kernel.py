@@ -138,8 +138,15 @@ def uncertain_pairs(Q, parent, jR, jt, axis, iq,
             rr = g_radius[a] + g_radius[b] + margin
             if dx * dx + dy * dy + dz * dz > rr * rr:
                 continue
+            # spheres of a that reach b's bounding sphere, each against b's spheres
             hit = False
             for s in range(g_start[a], g_end[a]):
+                dx = sw[s, 0] - gw[b, 0]
+                dy = sw[s, 1] - gw[b, 1]
+                dz = sw[s, 2] - gw[b, 2]
+                rr = s_radius[s] + g_radius[b] + margin
+                if dx * dx + dy * dy + dz * dz > rr * rr:
+                    continue
                 for u in range(g_start[b], g_end[b]):
                     dx = sw[s, 0] - sw[u, 0]
                     dy = sw[s, 1] - sw[u, 1]
@@ -153,3 +160,75 @@ def uncertain_pairs(Q, parent, jR, jt, axis, iq,
             if hit:
                 out[i, n_go + p] = 1
     return out
+
+
+@njit(cache=True, nogil=True)
+def uncertain_pairs_packed(Q, F, I, off, margin):
+    """:func:`uncertain_pairs` with its arrays packed into one float64 array ``F`` and one
+    int64 array ``I`` (see :func:`pack`): one call costs a few µs of dispatch instead of
+    ~20 µs for 23 separate arrays."""
+    nj = off[0]
+    S = off[1]
+    G = off[2]
+    O = off[3]
+    P = off[4]
+    R = off[5]
+    f = 0
+    jR = F[f:f + 9 * nj].reshape((nj, 3, 3))
+    f += 9 * nj
+    jt = F[f:f + 3 * nj].reshape((nj, 3))
+    f += 3 * nj
+    s_local = F[f:f + 3 * S].reshape((S, 3))
+    f += 3 * S
+    s_radius = F[f:f + S]
+    f += S
+    g_local = F[f:f + 3 * G].reshape((G, 3))
+    f += 3 * G
+    g_radius = F[f:f + G]
+    f += G
+    o_R = F[f:f + 9 * O].reshape((O, 3, 3))
+    f += 9 * O
+    o_t = F[f:f + 3 * O].reshape((O, 3))
+    f += 3 * O
+    o_dims = F[f:f + 3 * O].reshape((O, 3))
+    k = 0
+    parent = I[k:k + nj]
+    k += nj
+    axis = I[k:k + nj]
+    k += nj
+    iq = I[k:k + nj]
+    k += nj
+    s_joint = I[k:k + S]
+    k += S
+    g_start = I[k:k + G]
+    k += G
+    g_end = I[k:k + G]
+    k += G
+    g_joint = I[k:k + G]
+    k += G
+    o_kind = I[k:k + O]
+    k += O
+    go_geom = I[k:k + P]
+    k += P
+    go_obst = I[k:k + P]
+    k += P
+    gg_a = I[k:k + R]
+    k += R
+    gg_b = I[k:k + R]
+    return uncertain_pairs(Q, parent, jR, jt, axis, iq, s_joint, s_local, s_radius,
+                           g_start, g_end, g_joint, g_local, g_radius, o_kind, o_R, o_t,
+                           o_dims, go_geom, go_obst, gg_a, gg_b, margin)
+
+
+def pack(parent, jR, jt, axis, iq, s_joint, s_local, s_radius, g_start, g_end, g_joint,
+         g_local, g_radius, o_kind, o_R, o_t, o_dims, go_geom, go_obst, gg_a, gg_b):
+    """``(F, I, off)`` for :func:`uncertain_pairs_packed` (same argument order as
+    :func:`uncertain_pairs` without ``Q`` and ``margin``)."""
+    F = np.concatenate([np.ravel(a).astype(np.float64) for a in
+                        (jR, jt, s_local, s_radius, g_local, g_radius, o_R, o_t, o_dims)])
+    I = np.concatenate([np.ravel(a).astype(np.int64) for a in
+                        (parent, axis, iq, s_joint, g_start, g_end, g_joint, o_kind, go_geom,
+                         go_obst, gg_a, gg_b)])
+    off = np.array([len(parent), len(s_joint), len(g_joint), len(o_kind), len(go_geom),
+                    len(gg_a)], dtype=np.int64)
+    return F, I, off
