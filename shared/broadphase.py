@@ -20,7 +20,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from folifarm.shared.sphere_kernel import BOX, CYLINDER, SPHERE, pack, uncertain_pairs_packed
-from folifarm.shared.sphere_model import MESH_SPHERES, SphereSet, geometry_spheres, mesh_arrays
+from folifarm.shared.sphere_model import MESH_SPHERES, SphereSet, geometry_spheres
 from folifarm.shared.tags import SampleTag
 
 ENV, SELF, OBJECT = 1, 2, 4
@@ -65,7 +65,7 @@ def _obstacle(go: pin.GeometryObject) -> tuple[int, NDArray, NDArray, NDArray]:
     if isinstance(g, coal.Sphere):
         return SPHERE, X[:3, :3], X[:3, 3], np.array([g.radius, 0.0, 0.0])
     if hasattr(g, "vertices"):
-        V, _ = mesh_arrays(g)
+        V = np.asarray(g.vertices(), dtype=float)
         lo, hi = V.min(axis=0), V.max(axis=0)
         centre = X[:3, :3] @ (lo + hi) / 2 + X[:3, 3]
         return BOX, X[:3, :3], centre, (hi - lo) / 2 + 1e-9

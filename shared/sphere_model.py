@@ -172,8 +172,13 @@ def mesh_spheres(V: NDArray[np.float64], T: NDArray[np.int64], k: int = MESH_SPH
     return s
 
 
+_MESH_MEMO: dict[tuple, SphereSet] = {}
+
+
 def geometry_spheres(go: pin.GeometryObject, n_mesh: int = MESH_SPHERES) -> SphereSet:
-    """Spheres enclosing one Pinocchio geometry object, in its parent joint's frame."""
+    """Spheres enclosing one Pinocchio geometry object, in its parent joint's frame. Mesh
+    results are kept in memory per mesh file, scale and count (every world of a process
+    shares the robot's link meshes)."""
     import coal
 
     g = go.geometry
@@ -185,7 +190,14 @@ def geometry_spheres(go: pin.GeometryObject, n_mesh: int = MESH_SPHERES) -> Sphe
     elif isinstance(g, coal.Cylinder):
         s = cylinder_spheres(float(g.radius), 2.0 * float(g.halfLength))
     elif hasattr(g, "vertices"):
-        s = mesh_spheres(*mesh_arrays(g), n_mesh)
+        key = (str(go.meshPath), tuple(np.asarray(go.meshScale, float)), n_mesh,
+               int(g.num_vertices), int(g.num_tris))
+        if go.meshPath and key in _MESH_MEMO:
+            s = _MESH_MEMO[key]
+        else:
+            s = mesh_spheres(*mesh_arrays(g), n_mesh)
+            if go.meshPath:
+                _MESH_MEMO[key] = s
     else:
         raise TypeError(f"no sphere model for geometry {go.name!r} ({type(g).__name__})")
     return s.transformed(X)
