@@ -28,6 +28,40 @@ from numpy.typing import NDArray
 
 from folifarm.shared.constraint import ManifoldConstraint
 from folifarm.shared.robot import Robot
+from folifarm.workers import projection_kernel as _kernel
+
+_AXES = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2}
+
+
+def _compiled_args(robot: Robot, a: NDArray[np.float64], o: NDArray[np.float64],
+                   sliding: bool, h: float) -> tuple | None:
+    """Arguments of the compiled projection, or ``None`` when the model has a joint other
+    than a revolute one about a local axis (then Pinocchio's path is used)."""
+    model = robot.model
+    nj = model.njoints
+    parent = np.zeros(nj, dtype=np.int64)
+    jR = np.zeros((nj, 3, 3))
+    jt = np.zeros((nj, 3))
+    axis = np.zeros(nj, dtype=np.int64)
+    iq = np.zeros(nj, dtype=np.int64)
+    jR[0] = np.eye(3)
+    for j in range(1, nj):
+        kind = model.joints[j].shortname()
+        if kind not in _AXES:
+            return None
+        parent[j], axis[j], iq[j] = model.parents[j], _AXES[kind], model.joints[j].idx_q
+        jR[j] = model.jointPlacements[j].rotation
+        jt[j] = model.jointPlacements[j].translation
+    frame = model.frames[robot.tool_frame_id]
+    ancestors = np.zeros(nj, dtype=np.bool_)
+    j = int(frame.parentJoint)
+    while j > 0:
+        ancestors[j] = True
+        j = int(model.parents[j])
+    return (parent, jR, jt, axis, iq, ancestors, int(frame.parentJoint),
+            np.ascontiguousarray(frame.placement.rotation),
+            np.ascontiguousarray(frame.placement.translation), np.ascontiguousarray(a),
+            np.ascontiguousarray(o), bool(sliding), float(h))
 
 
 @dataclass(frozen=True)
@@ -80,6 +114,7 @@ class ConstraintProjector:
         self._cos_tol = float(np.cos(constraint.tilt_tolerance))
         self._height_tol = float(constraint.height_tolerance)
         self.evaluations = 0  # residual evaluations (FK + Jacobian), for profiling
+        self._compiled = _compiled_args(robot, self._a, self._o, self._sliding, self._h)
 
     @property
     def n_rows(self) -> int:
@@ -125,7 +160,11 @@ class ConstraintProjector:
 
     def satisfied(self, q: NDArray[np.float64]) -> bool:
         """Whether ``q`` lies on the manifold within the constraint's tolerances."""
-        r, _ = self._evaluate(q, False)
+        if self._compiled is not None:
+            self.evaluations += 1
+            r = _kernel.residual(np.asarray(q, dtype=float), *self._compiled)
+        else:
+            r, _ = self._evaluate(q, False)
         # cos(tilt) = (R a)_z = r[2] + 1
         if r[2] + 1.0 < self._cos_tol:
             return False
@@ -151,6 +190,12 @@ class ConstraintProjector:
         opts = self.options
         lower, upper = self._lower, self._upper
         q = np.asarray(q, dtype=float)
+        if self._compiled is not None:  # the same iteration, compiled (projection_kernel)
+            q, ok, J, n = _kernel.project(q, *self._compiled, lower, upper, opts.tolerance,
+                                          opts.max_iterations, self._lam2s, opts.max_step,
+                                          self._cos_tol, self._height_tol)
+            self.evaluations += n
+            return q, bool(ok), J if ok else None
         if (q < lower).any() or (q > upper).any():
             q = np.minimum(np.maximum(q, lower), upper)
         tol2 = opts.tolerance ** 2
