@@ -60,6 +60,8 @@ TRAINING_PER_FAMILY = 3
 class BenchOptions:
     """``tasks``: number of benchmark tasks; ``seed``: of the task draw and the planners;
     ``time_limit``: per planning call (s); ``clearance``: collision margin (m);
+    ``rate_configurations``: uniform configurations per scene for the checker rates and the
+    two-tier/Coal agreement count;
     ``broadphase``: two-tier collision checks for every planner (``False``: Coal alone, and
     no separate ``folifarm-coal`` run)."""
 
@@ -69,6 +71,7 @@ class BenchOptions:
     clearance: float = 0.003
     progress: bool = True
     broadphase: bool = True
+    rate_configurations: int = 3000
 
 
 @dataclass(frozen=True)
@@ -158,27 +161,40 @@ def bare_collision_rate(problem: Problem, task: MotionTask, clearance: float,
 
 def collision_rates(problem: Problem, task: MotionTask, clearance: float, n: int = 3000,
                     seed: int = 0) -> dict[str, float]:
-    """Two-tier and Coal-only rates on the same uniform random configurations of
-    ``task``'s scene and object state (configurations/s, one core): one call per
-    configuration (``collision_checks_per_second`` / ``coal_checks_per_second``), the
-    two-tier checker on the whole batch (``batched_checks_per_second``), and the share of
-    configurations that reached Coal (``coal_fraction``)."""
-    world = world_for(problem, task, clearance, True)
-    two = world.two_tier
-    Q = load_panda().random_configurations(np.random.default_rng(seed), n)
-    out = {"collision_checks_per_second": bare_collision_rate(problem, task, clearance, n, seed),
-           "coal_checks_per_second": bare_collision_rate(problem, task, clearance, n, seed,
-                                                         broadphase=False)}
+    """Two-tier and Coal-only checkers on the same ``n`` uniform random configurations of
+    ``task``'s scene and object state (configurations/s, one core, one call per
+    configuration as for samples): ``collision_checks_per_second`` (two-tier),
+    ``coal_checks_per_second`` (Coal alone), ``batched_checks_per_second`` (two-tier on the
+    whole batch, as for edges), ``coal_fraction`` (share of configurations that reached
+    Coal) and ``disagreements`` (configurations whose tags differ; must be 0)."""
+    robot = load_panda()
+    Q = robot.random_configurations(np.random.default_rng(seed), n)
+    worlds = {bp: world_for(problem, task, clearance, bp) for bp in (True, False)}
+    tags = {bp: np.zeros(n, np.uint8) for bp in worlds}
+    spent = dict.fromkeys(worlds, 0.0)
+    for w in worlds.values():
+        w.collision_tag(Q[0])  # compiled code loaded before timing
+    # Interleaved chunks, so that a busy machine slows both checkers alike.
+    for chunk in np.array_split(np.arange(n), max(n // 250, 1)):
+        for bp, world in worlds.items():
+            t0 = time.perf_counter()
+            tags[bp][chunk] = [int(world.collision_tag(q)) for q in Q[chunk]]
+            spent[bp] += time.perf_counter() - t0
+    rate = {bp: n / max(spent[bp], 1e-12) for bp in worlds}
+    batched_rate, coal_fraction, batched = 0.0, 1.0, None  # no broadphase for this world
+    two = worlds[True].two_tier
     if two is not None:
-        two.tags(Q[:2])
         c0, k0 = two.coal_configurations, two.checks
         t0 = time.perf_counter()
-        two.tags(Q)
-        out["batched_checks_per_second"] = n / (time.perf_counter() - t0)
-        out["coal_fraction"] = (two.coal_configurations - c0) / (two.checks - k0)
-    out["two_tier_over_coal"] = (out["collision_checks_per_second"]
-                                 / out["coal_checks_per_second"])
-    return out
+        batched = two.tags(Q)
+        batched_rate = n / (time.perf_counter() - t0)
+        coal_fraction = (two.coal_configurations - c0) / (two.checks - k0)
+    return {"collision_checks_per_second": rate[True], "coal_checks_per_second": rate[False],
+            "batched_checks_per_second": batched_rate, "coal_fraction": coal_fraction,
+            "two_tier_over_coal": rate[True] / rate[False], "configurations": n,
+            "disagreements": int(np.count_nonzero(tags[True] != tags[False])
+                                 + (0 if batched is None
+                                    else np.count_nonzero(batched != tags[False])))}
 
 
 def _stats(runs: list[Run]) -> dict[str, Any]:
@@ -286,7 +302,8 @@ def run_motion_bench(options: BenchOptions) -> dict[str, Any]:
     probes: dict[str, MotionTask] = {}
     for t in tasks:
         probes.setdefault(f"{t.problem}/{t.family}", t)
-    rates = {key: collision_rates(problems[t.problem], t, options.clearance)
+    rates = {key: collision_rates(problems[t.problem], t, options.clearance,
+                                  options.rate_configurations, options.seed)
              for key, t in probes.items()}
     report: dict[str, Any] = {
         "planners": {name: _stats([r for r in runs if r.planner == name]) for name in planners},
@@ -301,6 +318,7 @@ def run_motion_bench(options: BenchOptions) -> dict[str, Any]:
             [r["collision_checks_per_second"] for r in rates.values()])),
         "coal_fraction": float(np.median([r.get("coal_fraction", 1.0)
                                           for r in rates.values()])),
+        "two_tier_disagreements": int(sum(r["disagreements"] for r in rates.values())),
         "collision_rates_by_scene": rates,
         "shared_collision_world_checks_per_second": bare_collision_rate(
             problems[probe.problem], probe, options.clearance, shared=True, broadphase=False),
@@ -343,7 +361,8 @@ def format_table(report: dict[str, Any]) -> str:
                      f"(batched {r.get('batched_checks_per_second', 0):.0f}/s), Coal only "
                      f"{r['coal_checks_per_second']:.0f}/s: "
                      f"{r['two_tier_over_coal']:.1f}x; to Coal "
-                     f"{r.get('coal_fraction', 1.0):.3f} of uniform configurations")
+                     f"{r.get('coal_fraction', 1.0):.3f}, disagreements {r['disagreements']} "
+                     f"of {r['configurations']}")
     t = report.get("targets")
     if t:
         def f(v: float | None, fmt: str) -> str:
