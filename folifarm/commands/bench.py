@@ -30,7 +30,8 @@ def _run_motion(args: argparse.Namespace) -> int:
         report = run_motion_bench(BenchOptions(tasks=args.tasks, seed=args.seed,
                                                time_limit=args.time_limit,
                                                progress=not args.no_progress,
-                                               broadphase=not args.no_broadphase))
+                                               broadphase=not args.no_broadphase,
+                                               rate_configurations=args.rate_configurations))
     except ValueError as exc:
         raise FolifarmError(str(exc)) from exc
     print(format_table(report))
@@ -52,6 +53,9 @@ def _add_motion(sub: argparse._SubParsersAction) -> None:
                    help="Coal alone as collision checker for every planner (default: the "
                    "two-tier sphere broadphase + Coal, with a Coal-only 'folifarm-coal' run "
                    "side by side)")
+    p.add_argument("--rate-configurations", type=_positive_int, default=3000, metavar="N",
+                   help="uniform configurations per scene for the two-tier vs Coal-only "
+                   "rates and agreement count (default 3000)")
     p.set_defaults(func=_run_motion)
 
 
