@@ -19,7 +19,14 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from folifarm.shared.sphere_kernel import BOX, CYLINDER, SPHERE, pack, uncertain_pairs_packed
+from folifarm.shared.sphere_kernel import (
+    BOX,
+    CYLINDER,
+    SPHERE,
+    chain_arrays,
+    pack,
+    uncertain_pairs_packed,
+)
 from folifarm.shared.sphere_model import MESH_SPHERES, SphereSet, geometry_spheres
 from folifarm.shared.tags import SampleTag
 
@@ -27,31 +34,10 @@ ENV, SELF, OBJECT = 1, 2, 4
 # Added to the clearance (m): a pair is only proved free when it is this much farther than
 # Coal's security margin, so that Coal's own tolerances cannot make a difference.
 NUMERIC_SLACK = 1e-4
-_AXES = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2}
 
 
 class BroadphaseUnsupportedError(ValueError):
     """The model has a joint or geometry the broadphase cannot represent."""
-
-
-def _kinematics(model: pin.Model) -> tuple[NDArray, ...]:
-    nj = model.njoints
-    parent = np.zeros(nj, dtype=np.int64)
-    jR = np.zeros((nj, 3, 3))
-    jt = np.zeros((nj, 3))
-    axis = np.zeros(nj, dtype=np.int64)
-    iq = np.zeros(nj, dtype=np.int64)
-    jR[0] = np.eye(3)
-    for j in range(1, nj):
-        kind = model.joints[j].shortname()
-        if kind not in _AXES:
-            raise BroadphaseUnsupportedError(f"joint {model.names[j]!r} is {kind}")
-        parent[j] = model.parents[j]
-        jR[j] = model.jointPlacements[j].rotation
-        jt[j] = model.jointPlacements[j].translation
-        axis[j] = _AXES[kind]
-        iq[j] = model.joints[j].idx_q
-    return parent, jR, jt, axis, iq
 
 
 def _obstacle(go: pin.GeometryObject) -> tuple[int, NDArray, NDArray, NDArray]:
@@ -77,7 +63,11 @@ class SphereBroadphase:
 
     def __init__(self, world, mesh_spheres: int = MESH_SPHERES) -> None:
         model = world.robot.model
-        self.kin = _kinematics(model)
+        kin = chain_arrays(model)
+        if kin is None:
+            raise BroadphaseUnsupportedError("the model has a joint other than a revolute one "
+                                             "about a local axis")
+        self.kin = kin
         self.margin = float(world.clearance) + NUMERIC_SLACK
         geoms: dict[tuple[str, int], int] = {}
         sets: list[tuple[int, SphereSet]] = []

@@ -19,6 +19,27 @@ import numpy as np
 from numba import njit
 
 BOX, CYLINDER, SPHERE = 0, 1, 2
+_AXES = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2}
+
+
+def chain_arrays(model) -> tuple[np.ndarray, ...] | None:
+    """``(parent, jR, jt, axis, iq)`` of a Pinocchio model for :func:`_fk`, or ``None`` when
+    a joint is not revolute about a local axis (then callers fall back to Pinocchio)."""
+    nj = model.njoints
+    parent = np.zeros(nj, dtype=np.int64)
+    jR = np.zeros((nj, 3, 3))
+    jt = np.zeros((nj, 3))
+    axis = np.zeros(nj, dtype=np.int64)
+    iq = np.zeros(nj, dtype=np.int64)
+    jR[0] = np.eye(3)
+    for j in range(1, nj):
+        kind = model.joints[j].shortname()
+        if kind not in _AXES:
+            return None
+        parent[j], axis[j], iq[j] = model.parents[j], _AXES[kind], model.joints[j].idx_q
+        jR[j] = model.jointPlacements[j].rotation
+        jt[j] = model.jointPlacements[j].translation
+    return parent, jR, jt, axis, iq
 
 
 @njit(cache=True, fastmath=False, nogil=True)

@@ -28,9 +28,8 @@ from numpy.typing import NDArray
 
 from folifarm.shared.constraint import ManifoldConstraint
 from folifarm.shared.robot import Robot
+from folifarm.shared.sphere_kernel import chain_arrays
 from folifarm.workers import projection_kernel as _kernel
-
-_AXES = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2}
 
 
 def _compiled_args(robot: Robot, a: NDArray[np.float64], o: NDArray[np.float64],
@@ -38,27 +37,17 @@ def _compiled_args(robot: Robot, a: NDArray[np.float64], o: NDArray[np.float64],
     """Arguments of the compiled projection, or ``None`` when the model has a joint other
     than a revolute one about a local axis (then Pinocchio's path is used)."""
     model = robot.model
+    kin = chain_arrays(model)
+    if kin is None:
+        return None
     nj = model.njoints
-    parent = np.zeros(nj, dtype=np.int64)
-    jR = np.zeros((nj, 3, 3))
-    jt = np.zeros((nj, 3))
-    axis = np.zeros(nj, dtype=np.int64)
-    iq = np.zeros(nj, dtype=np.int64)
-    jR[0] = np.eye(3)
-    for j in range(1, nj):
-        kind = model.joints[j].shortname()
-        if kind not in _AXES:
-            return None
-        parent[j], axis[j], iq[j] = model.parents[j], _AXES[kind], model.joints[j].idx_q
-        jR[j] = model.jointPlacements[j].rotation
-        jt[j] = model.jointPlacements[j].translation
     frame = model.frames[robot.tool_frame_id]
     ancestors = np.zeros(nj, dtype=np.bool_)
     j = int(frame.parentJoint)
     while j > 0:
         ancestors[j] = True
         j = int(model.parents[j])
-    return (parent, jR, jt, axis, iq, ancestors, int(frame.parentJoint),
+    return (*kin, ancestors, int(frame.parentJoint),
             np.ascontiguousarray(frame.placement.rotation),
             np.ascontiguousarray(frame.placement.translation), np.ascontiguousarray(a),
             np.ascontiguousarray(o), bool(sliding), float(h))
