@@ -159,6 +159,16 @@ class ConstraintProjector:
             return False
         return not (self._sliding and abs(r[3]) > self._height_tol)
 
+    def all_satisfied(self, Q: NDArray[np.float64]) -> bool:
+        """Whether every row of ``Q`` ``[m, dof]`` satisfies :meth:`satisfied` (rows in the
+        given order, stopping at the first that does not; one compiled call)."""
+        if self._compiled is None:
+            return all(self.satisfied(q) for q in Q)
+        i = _kernel.first_unsatisfied(np.ascontiguousarray(Q, dtype=float), *self._compiled,
+                                      self._cos_tol, self._height_tol)
+        self.evaluations += len(Q) if i < 0 else i + 1
+        return bool(i < 0)
+
     def project(self, q: NDArray[np.float64]) -> tuple[NDArray[np.float64], bool]:
         """Project ``q`` (rad) onto the manifold; returns ``(q_projected, converged)``.
 

@@ -132,3 +132,21 @@ def residual(q, kin_parent, kin_R, kin_t, kin_axis, kin_iq, ancestors, tool_join
     _evaluate(q, kin_parent, kin_R, kin_t, kin_axis, kin_iq, ancestors, tool_joint, tR, tt,
               a, o, sliding, h, oR, ot, r, J, False)
     return r
+
+
+@njit(cache=True, nogil=True)
+def first_unsatisfied(Q, kin_parent, kin_R, kin_t, kin_axis, kin_iq, ancestors, tool_joint,
+                      tR, tt, a, o, sliding, h, cos_tol, height_tol):
+    """Index of the first row of ``Q`` off the manifold (tilt beyond ``cos_tol``, or height
+    beyond ``height_tol`` when sliding), or -1 when every row satisfies the constraint."""
+    nj = kin_parent.shape[0]
+    oR = np.empty((nj, 3, 3))
+    ot = np.empty((nj, 3))
+    r = np.zeros(4 if sliding else 3)
+    J = np.zeros((1, 1))
+    for i in range(Q.shape[0]):
+        _evaluate(Q[i], kin_parent, kin_R, kin_t, kin_axis, kin_iq, ancestors, tool_joint, tR,
+                  tt, a, o, sliding, h, oR, ot, r, J, False)
+        if r[2] + 1.0 < cos_tol or (sliding and abs(r[3]) > height_tol):
+            return i
+    return -1

@@ -191,10 +191,8 @@ class PlanningWorld:
         batch in one call that stops at the first colliding row (rows in the given order,
         e.g. bisection order)."""
         projector = self.projector
-        if projector is not None:
-            for q in Q:
-                if not projector.satisfied(q):
-                    return False
+        if projector is not None and not projector.all_satisfied(Q):
+            return False
         self.collision_checks += len(Q)
         if self.two_tier is not None:
             return self.two_tier.all_free(Q)

@@ -36,3 +36,12 @@ def test_compiled_projection_matches_pinocchio(robot, slide_task, sliding):
         assert fast.satisfied(q0) == slow.satisfied(q0)
     assert converged >= 20
     assert fast.evaluations > 0
+    on = np.array([fast.project(slide_task.q_start + rng.normal(0.0, 0.05, 7))[0]
+                   for _ in range(12)])
+    on = on[[slow.satisfied(q) for q in on]]
+    assert len(on) >= 6
+    assert fast.all_satisfied(on) and slow.all_satisfied(on)
+    off = on.copy()
+    off[len(on) // 2] = slide_task.q_start + 1.0
+    assert not slow.satisfied(off[len(on) // 2])
+    assert not fast.all_satisfied(off) and not slow.all_satisfied(off)
