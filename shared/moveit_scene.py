@@ -6,8 +6,8 @@ sphere: ``[radius]``) with ``primitive_poses``, and/or ``meshes`` (inline ``vert
 ``triangles[].vertex_indices``) with ``mesh_poses``; poses are ``position`` (m) and
 ``orientation`` quaternions in **x, y, z, w** order; an object's optional ``pose`` composes
 with (is applied before) its shapes' poses. The world frame is the robot's base frame.
-Inline meshes are written once as OBJ files under ``$FOLIFARM_CACHE/meshes`` (named by
-their content hash) so that Coal can load them.
+Inline meshes are written once as OBJ files under ``meshes/`` of the folifarm cache folder
+(named by their content hash) so that Coal can load them.
 
 A MotionBenchMaker request gives ``start_state.joint_state`` (names and positions, the
 finger joints included) and ``goal_constraints[0].joint_constraints``. The finger opening
@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 from folifarm.shared.errors import ConfigurationError, SceneError
 from folifarm.shared.robot import Robot
 from folifarm.shared.scene import ManipulatedObject, Obstacle, Scene, Shape
-from folifarm.shared.sphere_model import _cache_dir
+from folifarm.shared.sphere_model import cache_folder
 
 ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
@@ -109,7 +109,7 @@ def _mesh(entry: Any, field: str) -> Shape:
         raise SceneError(f"{field}.triangles", "expected triples of valid vertex indices")
     text = "".join(f"v {x:.17g} {y:.17g} {z:.17g}\n" for x, y, z in V.tolist())
     text += "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in T.tolist())
-    file = _cache_dir() / "meshes" / f"{hashlib.sha256(text.encode()).hexdigest()[:20]}.obj"
+    file = cache_folder() / "meshes" / f"{hashlib.sha256(text.encode()).hexdigest()[:20]}.obj"
     if not file.is_file():
         file.parent.mkdir(parents=True, exist_ok=True)
         file.write_text(text)

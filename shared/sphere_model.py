@@ -11,7 +11,8 @@ Mesh spheres come from k-means clusters of triangle centroids (each triangle is 
 one cluster); a cluster's centre is refined towards its minimal enclosing sphere
 (Bădoiu–Clarkson iterations) and the radius is then the largest vertex distance, so the
 enclosure never depends on the iteration. Mesh results are cached on disk under
-``$FOLIFARM_CACHE`` (default ``~/.cache/folifarm``) keyed by the mesh file's hash and the
+``spheres/`` of the folifarm cache folder (``$FOLIFARM_CACHE_DIR``, default
+``~/.cache/folifarm``) keyed by the hash of the mesh's vertex and triangle arrays and the
 build parameters, so they are computed once per mesh (no download). Units: m; centres are
 in the frame of the geometry's parent joint.
 """
@@ -135,8 +136,12 @@ def cylinder_spheres(radius: float, length: float, slices: int | None = None) ->
     return SphereSet(centres, np.full(slices, float(np.hypot(radius, h))))
 
 
-def _cache_dir() -> Path:
-    return Path(os.environ.get("FOLIFARM_CACHE", Path.home() / ".cache" / "folifarm"))
+def cache_folder() -> Path:
+    """The folifarm cache folder: ``$FOLIFARM_CACHE_DIR``, else ``$XDG_CACHE_HOME/folifarm``
+    (default ``~/.cache/folifarm``), as for the problem cache."""
+    env = os.environ.get("FOLIFARM_CACHE_DIR")
+    return Path(env) if env else Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")
+                                      ) / "folifarm"
 
 
 def mesh_arrays(geometry) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
@@ -154,7 +159,7 @@ def mesh_spheres(V: NDArray[np.float64], T: NDArray[np.int64], k: int = MESH_SPH
     h = hashlib.sha256(np.ascontiguousarray(V).tobytes())
     h.update(np.ascontiguousarray(T).tobytes())
     name = f"v{MODEL_VERSION}-{h.hexdigest()[:20]}-{k}-{MAX_EDGE:g}.npz"
-    file = _cache_dir() / "spheres" / name
+    file = cache_folder() / "spheres" / name
     if file.is_file():
         try:
             with np.load(file) as z:

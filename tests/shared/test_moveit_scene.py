@@ -38,7 +38,7 @@ def test_quaternions_are_x_y_z_w():
 
 
 def test_primitives_meshes_and_object_pose(tmp_path, monkeypatch):
-    monkeypatch.setenv("FOLIFARM_CACHE", str(tmp_path))
+    monkeypatch.setenv("FOLIFARM_CACHE_DIR", str(tmp_path))
     raw = {"world": {"collision_objects": [
         {"id": "can", "pose": {"position": [0, 0, 1]},
          "primitives": [{"type": "cylinder", "dimensions": [0.2, 0.05]},
@@ -113,7 +113,7 @@ def test_two_tier_equals_coal_on_an_mbm_scene(name):
 
 def test_two_tier_equals_coal_with_a_mesh_obstacle(tmp_path, monkeypatch):
     """A mesh obstacle goes through its bounding box (conservative), answers unchanged."""
-    monkeypatch.setenv("FOLIFARM_CACHE", str(tmp_path))
+    monkeypatch.setenv("FOLIFARM_CACHE_DIR", str(tmp_path))
     c = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], float)
     V = (c - 0.5) * [0.3, 0.2, 0.4]
     V[7] *= 0.3  # one corner pulled in: not a box
