@@ -46,7 +46,8 @@ DENSE_RESOLUTION = 0.005
 class MbmOptions:
     """``root``: folder holding ``<scenario>_panda/`` (or ``problems/<scenario>_panda/``);
     ``requests``: 1-based request numbers; ``time_limit`` (s) per planning call;
-    ``clearance`` (m) of the planners' checker; ``seed`` of the planners."""
+    ``clearance`` (m) of the planners' checker; ``seed`` of the planners; ``broadphase``:
+    the two-tier checker (spheres, then Coal) for both planners, else Coal alone."""
 
     root: Path
     scenarios: tuple[str, ...] = SCENARIOS
@@ -55,6 +56,7 @@ class MbmOptions:
     clearance: float = 0.0
     seed: int = 0
     progress: bool = True
+    broadphase: bool = True
 
 
 @dataclass(frozen=True)
@@ -112,7 +114,8 @@ def _folifarm(scene: Scene, robot, req, options: MbmOptions) -> tuple[bool, floa
 
     planner = MotionPlanner(robot, scene, ObjectState(), None,
                             PlannerOptions(time_limit=options.time_limit,
-                                           clearance=options.clearance, seed=options.seed))
+                                           clearance=options.clearance, seed=options.seed,
+                                           broadphase=options.broadphase))
     r = planner.plan(req.q_start, req.q_goal)
     return r.solved, r.planning_seconds, r.path
 
@@ -121,7 +124,8 @@ def _ompl(scene: Scene, robot, req, options: MbmOptions) -> tuple[bool, float, N
     from folifarm.bench.ompl_peer import OmplPlanner
     from folifarm.workers.world import PlanningWorld
 
-    world = PlanningWorld(robot, scene, ObjectState(), None, clearance=options.clearance)
+    world = PlanningWorld(robot, scene, ObjectState(), None, clearance=options.clearance,
+                          broadphase=options.broadphase)
     peer = OmplPlanner(world)
     peer.si.setStateValidityCheckingResolution(DENSE_RESOLUTION / peer.space.getMaximumExtent())
     r = peer.plan(req.q_start, req.q_goal, options.time_limit)
@@ -187,6 +191,7 @@ def run_mbm_bench(options: MbmOptions) -> dict[str, Any]:
         "scenarios": list(options.scenarios),
         "finger_openings": sorted(openings),
         "clearance": options.clearance,
+        "broadphase": options.broadphase,
         "dense_resolution": DENSE_RESOLUTION,
         "mplib": "installed, not run (peer not wired in)" if mplib_available()
         else "not installed",
@@ -215,7 +220,8 @@ def format_table(report: dict[str, Any]) -> str:
                        enumerate(zip(r, widths, strict=True))) for r in rows]
     lines.append(f"finger opening(s): {report['finger_openings']} m per finger; time limit "
                  f"{report['time_limit']} s; dense re-check every {report['dense_resolution']}"
-                 f" rad; mplib: {report['mplib']}")
+                 f" rad; checker: {'two-tier' if report['broadphase'] else 'Coal only'}; "
+                 f"mplib: {report['mplib']}")
     for r in report["refused"]:
         lines.append(f"refused {r['scenario']} #{r['request']}: {r['reason']}")
     return "\n".join(lines)

@@ -109,7 +109,8 @@ def _run_mbm(args: argparse.Namespace) -> int:
     report = run_mbm_bench(MbmOptions(root=root, scenarios=tuple(args.scenarios),
                                       requests=requests, time_limit=args.time_limit,
                                       clearance=args.clearance, seed=args.seed,
-                                      progress=not args.no_progress))
+                                      progress=not args.no_progress,
+                                      broadphase=not args.no_broadphase))
     print(format_table(report))
     if args.json:
         write_report(report, args.json)
@@ -145,6 +146,8 @@ def _add_mbm(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="planner seed (default 0)")
     p.add_argument("--json", metavar="OUT", help="write the full report as JSON here")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-broadphase", action="store_true",
+                   help="Coal alone as the planners' collision checker (default: two-tier)")
     p.set_defaults(func=_run_mbm)
 
 
