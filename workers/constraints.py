@@ -28,6 +28,29 @@ from numpy.typing import NDArray
 
 from folifarm.shared.constraint import ManifoldConstraint
 from folifarm.shared.robot import Robot
+from folifarm.shared.sphere_kernel import chain_arrays
+from folifarm.workers import projection_kernel as _kernel
+
+
+def _compiled_args(robot: Robot, a: NDArray[np.float64], o: NDArray[np.float64],
+                   sliding: bool, h: float) -> tuple | None:
+    """Arguments of the compiled projection, or ``None`` when the model has a joint other
+    than a revolute one about a local axis (then Pinocchio's path is used)."""
+    model = robot.model
+    kin = chain_arrays(model)
+    if kin is None:
+        return None
+    nj = model.njoints
+    frame = model.frames[robot.tool_frame_id]
+    ancestors = np.zeros(nj, dtype=np.bool_)
+    j = int(frame.parentJoint)
+    while j > 0:
+        ancestors[j] = True
+        j = int(model.parents[j])
+    return (*kin, ancestors, int(frame.parentJoint),
+            np.ascontiguousarray(frame.placement.rotation),
+            np.ascontiguousarray(frame.placement.translation), np.ascontiguousarray(a),
+            np.ascontiguousarray(o), bool(sliding), float(h))
 
 
 @dataclass(frozen=True)
@@ -80,6 +103,7 @@ class ConstraintProjector:
         self._cos_tol = float(np.cos(constraint.tilt_tolerance))
         self._height_tol = float(constraint.height_tolerance)
         self.evaluations = 0  # residual evaluations (FK + Jacobian), for profiling
+        self._compiled = _compiled_args(robot, self._a, self._o, self._sliding, self._h)
 
     @property
     def n_rows(self) -> int:
@@ -125,11 +149,25 @@ class ConstraintProjector:
 
     def satisfied(self, q: NDArray[np.float64]) -> bool:
         """Whether ``q`` lies on the manifold within the constraint's tolerances."""
-        r, _ = self._evaluate(q, False)
+        if self._compiled is not None:
+            self.evaluations += 1
+            r = _kernel.residual(np.asarray(q, dtype=float), *self._compiled)
+        else:
+            r, _ = self._evaluate(q, False)
         # cos(tilt) = (R a)_z = r[2] + 1
         if r[2] + 1.0 < self._cos_tol:
             return False
         return not (self._sliding and abs(r[3]) > self._height_tol)
+
+    def all_satisfied(self, Q: NDArray[np.float64]) -> bool:
+        """Whether every row of ``Q`` ``[m, dof]`` satisfies :meth:`satisfied` (rows in the
+        given order, stopping at the first that does not; one compiled call)."""
+        if self._compiled is None:
+            return all(self.satisfied(q) for q in Q)
+        i = _kernel.first_unsatisfied(np.ascontiguousarray(Q, dtype=float), *self._compiled,
+                                      self._cos_tol, self._height_tol)
+        self.evaluations += len(Q) if i < 0 else i + 1
+        return bool(i < 0)
 
     def project(self, q: NDArray[np.float64]) -> tuple[NDArray[np.float64], bool]:
         """Project ``q`` (rad) onto the manifold; returns ``(q_projected, converged)``.
@@ -151,6 +189,12 @@ class ConstraintProjector:
         opts = self.options
         lower, upper = self._lower, self._upper
         q = np.asarray(q, dtype=float)
+        if self._compiled is not None:  # the same iteration, compiled (projection_kernel)
+            q, ok, J, n = _kernel.project(q, *self._compiled, lower, upper, opts.tolerance,
+                                          opts.max_iterations, self._lam2s, opts.max_step,
+                                          self._cos_tol, self._height_tol)
+            self.evaluations += n
+            return q, bool(ok), J if ok else None
         if (q < lower).any() or (q > upper).any():
             q = np.minimum(np.maximum(q, lower), upper)
         tol2 = opts.tolerance ** 2
