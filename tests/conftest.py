@@ -16,6 +16,17 @@ def _private_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _compiled_kernels(_private_cache: Path) -> None:
+    """Compile the numba kernels once, in this process, before any test spawns workers: on a
+    clean clone the first compilation takes seconds, and worker processes started together
+    would each compile them instead of loading numba's on-disk cache."""
+    from folifarm.shared.robot import load_panda
+    from folifarm.workers.warmup import warm_up
+
+    warm_up(load_panda())
+
+
 @pytest.fixture(scope="session")
 def built_problems(_private_cache: Path):
     """``built_problems(name)`` → the shipped problem built once per session (seed 0)."""

@@ -127,9 +127,13 @@ class Worker:
             flags = replace(flags, lease_ms=self.options.lease_ms)
         import zenoh
 
-        # the robot model first (seconds of C++ holding the GIL): loaded while holding a job,
-        # it would delay the heartbeats past a short heartbeat timeout
+        # the robot model and the compiled kernels first (seconds holding the GIL): loaded
+        # while holding a job, they would delay the heartbeats past a short heartbeat timeout
         self._job_planners()
+        from folifarm.shared.robot import load_panda
+        from folifarm.workers.warmup import warm_up
+
+        warm_up(load_panda())
         session = open_session(flags, wait_for_router=True)
         self._session = session
         try:

@@ -43,7 +43,7 @@ def test_exactly_once(farm, simple) -> None:
     # the workers' own counts (from their heartbeats) add up to one run per job
     wait_until(lambda: _jobs_done(farm) - done0 == len(jobs), 10, "worker job counts")
     assert _jobs_done(farm) - done0 == len(jobs)
-    assert all(w.jobs_done > 0 for w in after.workers)  # both workers pulled jobs
+    assert all(w.jobs_done > 0 for w in after.workers), after.workers  # both pulled jobs
 
 
 def test_failure_cancels_the_sequence(farm, simple) -> None:
