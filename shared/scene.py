@@ -1,7 +1,7 @@
 """Declarative scene description: obstacles, named supports and the manipulated object.
 
 One description builds both the Coal collision world (:mod:`folifarm.shared.collision`) and
-a SAPIEN physics scene (:mod:`folifarm.shared.sapien_scene`). Frames: every pose is
+a SAPIEN physics scene (:mod:`folifarm.workers.sim.scene`). Frames: every pose is
 ``X_WorldShape`` (the shape's centre in the world frame, which is the robot base frame);
 a box's ``size`` is its full extent (m); a cylinder's axis is its local z. The object's frame
 is at the centre of its base, z along its axis (up when it stands).

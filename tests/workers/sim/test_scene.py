@@ -1,4 +1,4 @@
-"""Real SAPIEN (physics-only, CPU) checks of :mod:`folifarm.shared.sapien_scene`.
+"""Real SAPIEN (physics-only, CPU) checks of :mod:`folifarm.workers.sim.scene`.
 
 Frames: the world is the Panda's base frame; the table top is at z = 0; the cup's frame is
 the centre of its base. Distances in m, angles in rad.
@@ -13,7 +13,7 @@ import pytest
 
 from folifarm.shared.ik import solve_ik
 from folifarm.shared.robot import HOME_Q, load_panda
-from folifarm.shared.sapien_scene import (
+from folifarm.workers.sim.scene import (
     SapienScene,
     SapienSceneOptions,
     build_sapien_scene,

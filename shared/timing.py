@@ -1,0 +1,102 @@
+"""Time-optimal parameterisation of a plan's joint paths under the Panda's limits (toppra).
+
+Each task's path (``[n, 7]`` rad, the joint order of :func:`folifarm.shared.robot.load_panda`)
+becomes a trajectory that starts and ends at rest, interpolated by a cubic spline through the
+waypoints (chord-length parameterised, so it stays close to the planned polyline) and timed
+by TOPP-RA (Pham & Pham 2018) under per-joint velocity (rad/s) and acceleration (rad/s^2)
+limits. A plan is the concatenation of its tasks' trajectories in execution order.
+
+``toppra`` is imported inside functions, so importing this module stays cheap.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from folifarm.shared.errors import FolifarmError
+
+# Franka Emika Panda joint limits (Franka control interface documentation): velocity from the
+# URDF, acceleration from the datasheet. rad/s and rad/s^2.
+PANDA_VELOCITY_LIMITS = np.array([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61])
+PANDA_ACCELERATION_LIMITS = np.array([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0])
+
+
+@dataclass(frozen=True)
+class TimingOptions:
+    """``velocity_scale``/``acceleration_scale``: fractions (0, 1] of the Panda's limits.
+    ``min_segment_rad``: consecutive waypoints closer than this (L2, rad) are merged."""
+
+    velocity_scale: float = 1.0
+    acceleration_scale: float = 1.0
+    min_segment_rad: float = 1e-6
+
+    def __post_init__(self) -> None:
+        for name in ("velocity_scale", "acceleration_scale"):
+            v = getattr(self, name)
+            if not 0.0 < v <= 1.0:
+                raise FolifarmError(f"{name} must be in (0, 1], got {v}")
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """One task's timed path: ``duration`` (s); :meth:`sample` gives q, qd, qdd at times t
+    (s, from the start of this task, clipped to [0, duration])."""
+
+    duration: float
+    _spline: object | None = field(repr=False)  # toppra trajectory, None for a still path
+    _q0: NDArray[np.float64] = field(repr=False)
+
+    def sample(self, t: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                            NDArray[np.float64]]:
+        t = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), 0.0, self.duration)
+        if self._spline is None:
+            q = np.repeat(self._q0[None], len(t), axis=0)
+            return q, np.zeros_like(q), np.zeros_like(q)
+        s = self._spline
+        return (np.asarray(s(t), dtype=float), np.asarray(s(t, 1), dtype=float),
+                np.asarray(s(t, 2), dtype=float))
+
+
+def time_parameterise(path: ArrayLike, options: TimingOptions | None = None) -> Trajectory:
+    """Time a joint path (``[n, 7]`` rad) from rest to rest under the scaled Panda limits."""
+    import toppra as ta
+    import toppra.algorithm as algo
+    import toppra.constraint as constraint
+
+    options = options or TimingOptions()
+    P = np.asarray(path, dtype=float)
+    if P.ndim != 2 or P.shape[1] != 7 or len(P) == 0 or not np.all(np.isfinite(P)):
+        raise FolifarmError(f"a path must be a finite [n, 7] array, got shape {P.shape}")
+    keep = [0]
+    for k in range(1, len(P)):
+        if np.linalg.norm(P[k] - P[keep[-1]]) > options.min_segment_rad:
+            keep.append(k)
+    P = P[keep]
+    if len(P) == 1:
+        return Trajectory(0.0, None, P[0].copy())
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
+    spline = ta.SplineInterpolator(s, P, bc_type="clamped")
+    vlim = PANDA_VELOCITY_LIMITS * options.velocity_scale
+    alim = PANDA_ACCELERATION_LIMITS * options.acceleration_scale
+    instance = algo.TOPPRA(
+        [constraint.JointVelocityConstraint(np.stack([-vlim, vlim], axis=1)),
+         constraint.JointAccelerationConstraint(np.stack([-alim, alim], axis=1))],
+        spline, parametrizer="ParametrizeConstAccel")
+    traj = instance.compute_trajectory(0.0, 0.0)
+    if traj is None:
+        raise FolifarmError("toppra found no time parameterisation of a path")
+    return Trajectory(float(traj.duration), traj, P[0].copy())
+
+
+def time_plan(paths: list[ArrayLike], options: TimingOptions | None = None
+              ) -> list[Trajectory]:
+    """One :class:`Trajectory` per task path, in order."""
+    return [time_parameterise(p, options) for p in paths]
+
+
+def task_start_times(trajectories: list[Trajectory]) -> NDArray[np.float64]:
+    """Start time (s) of every task in the concatenated plan, plus the total at the end."""
+    return np.concatenate([[0.0], np.cumsum([t.duration for t in trajectories])])

@@ -1,0 +1,312 @@
+"""Execution check: run a plan under physics in SAPIEN and measure how well it executes.
+
+The plan's scene is rebuilt from the problem's scene description (:mod:`.scene`); every
+task's joint path is timed from rest to rest by TOPP-RA under the Panda's velocity and
+acceleration limits (:mod:`folifarm.shared.timing`) and tracked by the joint drives (PD with
+velocity feed-forward) with gravity compensation. The cup stands free on its support during
+placement and intersection tasks; at the start of a grasp task it is attached to the tool at
+the plan's grasp (``X_ObjectHand``: the closing gripper centres it; how far the free cup was
+from there is reported as ``max_grasp_offset_m``) and released at the task's end. PhysX shapes cannot be
+detached, so a release rebuilds the scene with the arm's state and the cup where it was let go.
+
+Measured (frames: world = Panda base; units m, rad, deg, s): the largest joint tracking error,
+the cup's largest tilt from vertical while held, its final distance from the goal placement
+after ``settle_seconds``, and contacts of the arm or the cup with an obstacle other than the
+support the cup stands or slides on (with an impulse above ``contact_impulse`` N s).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from enum import StrEnum
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from folifarm.shared.plan_file import Plan, PlanStep, StepKind
+from folifarm.shared.problem import Problem
+from folifarm.shared.robot import TOOL_FRAME
+from folifarm.shared.timing import TimingOptions, task_start_times, time_plan
+from folifarm.shared.transforms import inverse
+from folifarm.workers.sim.scene import (
+    SapienScene,
+    SapienSceneOptions,
+    build_sapien_scene,
+)
+
+
+class Check(StrEnum):
+    """What an execution check can fail on (the report field it concerns)."""
+
+    TRACKING = "max_tracking_error_rad"
+    TILT = "max_object_tilt_deg"
+    FINAL_POSITION = "object_final_position_error_m"
+    CONTACTS = "unexpected_contacts"
+    GRASP = "max_grasp_offset_m"
+
+
+@dataclass(frozen=True)
+class ExecutionOptions:
+    """Tolerances and simulation settings of :func:`execute_plan`.
+
+    ``tilt_margin_deg``: allowed tilt beyond each grasp task's ``tilt_tolerance_rad``.
+    ``max_final_error_m``: cup's final distance from the goal placement. ``max_tracking_error_rad``:
+    per-joint |reference - actual|. ``max_grasp_offset_m``: distance of the cup from where the
+    plan grasps it when the grasp closes. ``settle_seconds``: simulated time after the last task.
+    ``contact_impulse``: a contact with a larger impulse (N s) in one step counts.
+    """
+
+    timing: TimingOptions = field(default_factory=TimingOptions)
+    scene: SapienSceneOptions = field(default_factory=SapienSceneOptions)
+    tilt_margin_deg: float = 2.0
+    max_final_error_m: float = 0.02
+    max_tracking_error_rad: float = 0.05
+    max_grasp_offset_m: float = 0.01
+    settle_seconds: float = 0.5
+    contact_impulse: float = 1e-5
+
+
+@dataclass(frozen=True)
+class ContactEvent:
+    """Unexpected contact of ``body`` (an arm link or the cup) with ``obstacle``: first seen in
+    task ``task`` at ``time`` (s from the plan's start), ``steps`` simulated steps in contact
+    during that task, ``max_impulse`` (N s) and ``max_penetration_m`` over them."""
+
+    task: int
+    time: float
+    body: str
+    obstacle: str
+    steps: int
+    max_impulse: float
+    max_penetration_m: float
+
+
+@dataclass(frozen=True)
+class Failure:
+    """One failed check: which ``check``, ``value`` against ``limit``, at task ``task`` and
+    ``time`` (s from the plan's start) where it was worst or first seen."""
+
+    check: Check
+    value: float
+    limit: float
+    task: int
+    time: float
+    message: str
+
+
+@dataclass(frozen=True)
+class ExecutionReport:
+    """Result of :func:`execute_plan` (field names as in the ``--json`` output)."""
+
+    executed: bool
+    max_tracking_error_rad: float
+    max_object_tilt_deg: float
+    object_final_position_error_m: float
+    unexpected_contacts: tuple[ContactEvent, ...]
+    trajectory_seconds: float
+    sim_seconds: float
+    wall_seconds: float
+    max_grasp_offset_m: float
+    failures: tuple[Failure, ...]
+    task_start_seconds: tuple[float, ...]
+
+    def to_json_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["unexpected_contacts"] = [asdict(c) for c in self.unexpected_contacts]
+        d["failures"] = [{**asdict(f), "check": f.check.value} for f in self.failures]
+        return d
+
+
+def _tilt_deg(X: NDArray[np.float64]) -> float:
+    return math.degrees(math.acos(float(np.clip(X[2, 2], -1.0, 1.0))))
+
+
+def _allowed_cup_contacts(problem: Problem, steps: tuple[PlanStep, ...], i: int) -> set[str]:
+    """Obstacles the cup may touch during step ``i``: its placement's support; while held,
+    the support it slides on and those of the placements before and after the grasp."""
+    fols = {f.name: f for f in problem.foliations}
+
+    def support_of(name: str) -> set[str]:
+        f = fols.get(name)
+        if f is None:
+            return set()
+        out = {f.support_obstacle} if f.support_obstacle else set()
+        if f.constraint is not None and f.constraint.slide_obstacle:
+            out.add(f.constraint.slide_obstacle)
+        return out
+
+    names = support_of(steps[i].foliation)
+    if steps[i].kind is StepKind.GRASP:
+        for j in (i - 1, i + 1):
+            if 0 <= j < len(steps):
+                names |= support_of(steps[j].foliation)
+    return names
+
+
+class _Run:
+    """State of one execution (the current SAPIEN scene and the running maxima)."""
+
+    def __init__(self, problem: Problem, plan: Plan, options: ExecutionOptions) -> None:
+        self.problem, self.plan, self.o = problem, plan, options
+        self.obstacles = {ob.name for ob in problem.scene.obstacles}
+        self.cup_name = problem.scene.object.name
+        self.track = (0.0, 0, 0.0)  # value, task, time
+        self.tilt = (0.0, 0, 0.0)
+        self.tilt_excess = (-math.inf, 0, 0.0, 0.0)  # tilt - limit, task, time, tilt
+        self.grasp = (0.0, 0, 0.0)
+        self.contacts: dict[tuple[int, str, str], list[float]] = {}
+        self.sim: SapienScene | None = None
+        self.steps_run = 0
+
+    # -- scene --------------------------------------------------------------------------
+    def build(self, q: NDArray[np.float64], X_WorldObject: NDArray[np.float64]) -> None:
+        self.sim = build_sapien_scene(self.problem.scene, X_WorldObject, self.o.scene)
+        self.sim.set_arm_qpos(q)
+
+    def _body_name(self, contact: Any, k: int) -> str | None:
+        """Name of side ``k`` of a contact: an obstacle, ``cup``, or an arm link."""
+        import sapien
+
+        entity = contact.bodies[k].entity
+        name = entity.name
+        if isinstance(contact.shapes[k], sapien.physx.PhysxCollisionShapeCylinder) and (
+                name == TOOL_FRAME or name == self.cup_name):
+            return self.cup_name
+        return name
+
+    def record_contacts(self, task: int, t: float, allowed_cup: set[str]) -> None:
+        assert self.sim is not None
+        for c in self.sim.scene.get_contacts():
+            a, b = self._body_name(c, 0), self._body_name(c, 1)
+            if a in self.obstacles:
+                a, b = b, a
+            if b not in self.obstacles or a in self.obstacles or a is None:
+                continue
+            if a == self.cup_name and b in allowed_cup:
+                continue
+            impulse = max(float(np.linalg.norm(p.impulse)) for p in c.points) if c.points else 0.0
+            if impulse <= self.o.contact_impulse:
+                continue
+            pen = max(0.0, -min(float(p.separation) for p in c.points))
+            rec = self.contacts.setdefault((task, a, b), [t, 0, 0.0, 0.0])
+            rec[1] += 1
+            rec[2] = max(rec[2], impulse)
+            rec[3] = max(rec[3], pen)
+
+    # -- one task -----------------------------------------------------------------------
+    def run_task(self, i: int, step: PlanStep, traj: Any, t0: float) -> None:
+        sim = self.sim
+        assert sim is not None
+        dt = self.o.scene.timestep
+        held = step.kind is StepKind.GRASP
+        limit = (math.degrees(step.tilt_tolerance_rad or 0.0) + self.o.tilt_margin_deg)
+        if held:
+            X_cup = sim.object_pose()
+            X_ToolObject = inverse(sim.tool_pose()) @ X_cup
+            planned = inverse(step.X_ObjectHand)
+            off = float(np.linalg.norm(X_ToolObject[:3, 3] - planned[:3, 3]))
+            if off > self.grasp[0]:
+                self.grasp = (off, i, t0)
+            sim.attach_object(planned)
+        allowed = _allowed_cup_contacts(self.problem, self.plan.steps, i)
+        n = max(int(math.ceil(traj.duration / dt)), 1)
+        ts = np.arange(1, n + 1) * dt
+        Q, QD, _ = traj.sample(ts)
+        for k in range(n):
+            sim.set_drive_target(Q[k], QD[k])
+            sim.step()
+            t = t0 + ts[k]
+            err = float(np.max(np.abs(Q[k] - sim.arm_qpos())))
+            if err > self.track[0]:
+                self.track = (err, i, t)
+            if held:
+                tilt = _tilt_deg(sim.object_pose())
+                if tilt > self.tilt[0]:
+                    self.tilt = (tilt, i, t)
+                if tilt - limit > self.tilt_excess[0]:
+                    self.tilt_excess = (tilt - limit, i, t, tilt)
+            self.record_contacts(i, t, allowed)
+        self.steps_run += n
+        if held:  # release: a fresh scene with the cup where it was let go
+            X_cup = sim.object_pose()
+            q, qd = sim.arm_qpos(), sim.arm_qvel()
+            self.build(q, X_cup)
+            self.sim.set_drive_target(Q[-1])
+            self.sim.robot.set_qvel(_full_qvel(self.sim, qd))
+
+    def settle(self, seconds: float, task: int, t0: float) -> None:
+        sim = self.sim
+        assert sim is not None
+        n = int(round(seconds / self.o.scene.timestep))
+        allowed = _allowed_cup_contacts(self.problem, self.plan.steps, task)
+        for k in range(n):
+            sim.step()
+            self.record_contacts(task, t0 + (k + 1) * self.o.scene.timestep, allowed)
+        self.steps_run += n
+
+
+def _full_qvel(sim: SapienScene, qd_arm: NDArray[np.float64]) -> NDArray[np.float32]:
+    full = np.zeros(len(sim.robot.get_qvel()), dtype=np.float32)
+    full[sim._arm_index] = qd_arm
+    return full
+
+
+def execute_plan(problem: Problem, plan: Plan, options: ExecutionOptions | None = None
+                 ) -> ExecutionReport:
+    """Execute ``plan`` (steps of ``problem``) under physics and check it (see module doc)."""
+    o = options or ExecutionOptions()
+    wall0 = time.perf_counter()
+    steps = plan.steps
+    trajs = time_plan([s.path for s in steps], o.timing)
+    starts = task_start_times(trajs)
+    first_cup = next(s.X_WorldObject for s in steps if s.X_WorldObject is not None)
+    run = _Run(problem, plan, o)
+    run.build(steps[0].path[0], first_cup)
+    for i, (step, traj) in enumerate(zip(steps, trajs, strict=True)):
+        run.run_task(i, step, traj, float(starts[i]))
+    run.settle(o.settle_seconds, len(steps) - 1, float(starts[-1]))
+    X_goal = problem.coparam(problem.goal.manifold)
+    X_final = run.sim.object_pose()
+    final_err = float(np.linalg.norm(X_final[:3, 3] - X_goal[:3, 3]))
+
+    events = tuple(ContactEvent(task, rec[0], body, obstacle, rec[1], rec[2], rec[3])
+                   for (task, body, obstacle), rec in sorted(run.contacts.items(),
+                                                             key=lambda kv: kv[1][0]))
+    failures: list[Failure] = []
+    if run.track[0] > o.max_tracking_error_rad:
+        v, i, t = run.track
+        failures.append(Failure(Check.TRACKING, v, o.max_tracking_error_rad, i, t,
+                                f"joint tracking error {v:.3f} rad > {o.max_tracking_error_rad} "
+                                f"rad in task {i} ({steps[i].manifold}) at t = {t:.2f} s"))
+    excess, i, t, v = run.tilt_excess
+    if excess > 0.0:
+        limit = v - excess
+        failures.append(Failure(Check.TILT, v, limit, i, t,
+                                f"cup tilted {v:.1f} deg > {limit:.1f} deg in task {i} "
+                                f"({steps[i].manifold}) at t = {t:.2f} s"))
+    if final_err > o.max_final_error_m:
+        failures.append(Failure(Check.FINAL_POSITION, final_err, o.max_final_error_m,
+                                len(steps) - 1, float(starts[-1]) + o.settle_seconds,
+                                f"cup ends {final_err * 100:.1f} cm from the goal placement "
+                                f"(limit {o.max_final_error_m * 100:.1f} cm)"))
+    if events:
+        e = events[0]
+        failures.append(Failure(Check.CONTACTS, float(len(events)), 0.0, e.task, e.time,
+                                f"{len(events)} unexpected contact(s); first: {e.body} against "
+                                f"{e.obstacle} in task {e.task} ({steps[e.task].manifold}) at "
+                                f"t = {e.time:.2f} s, impulse {e.max_impulse:.2g} N s"))
+    if run.grasp[0] > o.max_grasp_offset_m:
+        v, i, t = run.grasp
+        failures.append(Failure(Check.GRASP, v, o.max_grasp_offset_m, i, t,
+                                f"the cup was {v * 100:.1f} cm from the planned grasp when task "
+                                f"{i} ({steps[i].manifold}) closed the gripper at t = {t:.2f} s"))
+    return ExecutionReport(
+        executed=not failures, max_tracking_error_rad=run.track[0],
+        max_object_tilt_deg=run.tilt[0], object_final_position_error_m=final_err,
+        unexpected_contacts=events, trajectory_seconds=float(starts[-1]),
+        sim_seconds=run.steps_run * o.scene.timestep,
+        wall_seconds=time.perf_counter() - wall0, max_grasp_offset_m=run.grasp[0],
+        failures=tuple(failures), task_start_seconds=tuple(float(s) for s in starts[:-1]))
