@@ -15,7 +15,8 @@ from collections.abc import Sequence
 from folifarm import __version__
 from folifarm.shared.errors import FolifarmError
 
-COMMAND_MODULES = ("problems", "solve", "bench", "roadmap", "coordinator", "worker", "up", "client")
+COMMAND_MODULES = ("problems", "solve", "bench", "roadmap", "coordinator", "worker", "up", "client",
+                   "validate", "view")
 
 
 def build_parser() -> argparse.ArgumentParser:

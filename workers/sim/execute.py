@@ -6,8 +6,9 @@ acceleration limits (:mod:`folifarm.shared.timing`) and tracked by the joint dri
 velocity feed-forward) with gravity compensation. The cup stands free on its support during
 placement and intersection tasks; at the start of a grasp task it is attached to the tool at
 the plan's grasp (``X_ObjectHand``: the closing gripper centres it; how far the free cup was
-from there is reported as ``max_grasp_offset_m``) and released at the task's end. PhysX shapes cannot be
-detached, so a release rebuilds the scene with the arm's state and the cup where it was let go.
+from there is reported as ``max_grasp_offset_m``) and released at the task's end. PhysX
+shapes cannot be detached, so a release rebuilds the scene with the arm's state and the cup
+where it was let go.
 
 Measured (frames: world = Panda base; units m, rad, deg, s): the largest joint tracking error,
 the cup's largest tilt from vertical while held, its final distance from the goal placement

@@ -157,7 +157,11 @@ def _filter_self_collisions(builder: Any, pairs: list[tuple[str, str]]) -> None:
 
 
 def _make_scene(options: SapienSceneOptions) -> sapien.Scene:
-    import sapien
+    import warnings
+
+    with warnings.catch_warnings():  # "failed to find system libvulkan": irrelevant on CPU
+        warnings.simplefilter("ignore")
+        import sapien
 
     if options.render:
         # Render-capable scene; raises where there is no Vulkan device. Never retried in the

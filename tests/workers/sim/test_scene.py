@@ -13,6 +13,8 @@ import pytest
 
 from folifarm.shared.ik import solve_ik
 from folifarm.shared.robot import HOME_Q, load_panda
+from folifarm.shared.scene import Scene, scene_from_dict
+from folifarm.shared.transforms import make_pose
 from folifarm.workers.sim.scene import (
     SapienScene,
     SapienSceneOptions,
@@ -20,8 +22,6 @@ from folifarm.workers.sim.scene import (
     execute_path,
     place_object,
 )
-from folifarm.shared.scene import Scene, scene_from_dict
-from folifarm.shared.transforms import make_pose
 
 TABLE = {"name": "table", "box": [1.2, 1.6, 0.05], "xyz": [0.4, 0, -0.025]}
 # A vertical cylinder (axis = world z): top at z = 0.3 m, centre (0.5, 0.45).

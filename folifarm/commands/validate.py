@@ -1,0 +1,73 @@
+"""``folifarm validate PLAN.json``: execute a plan under physics (SAPIEN) and check it."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from folifarm.shared.errors import FolifarmError
+
+
+def _validate(args: argparse.Namespace) -> int:
+    from folifarm.coordinator.construction import load_problem
+    from folifarm.shared.plan_file import load_plan
+    from folifarm.shared.timing import TimingOptions
+    from folifarm.workers.sim.execute import ExecutionOptions, execute_plan
+
+    for name in ("tilt_margin", "max_final_error", "max_tracking_error", "max_grasp_offset"):
+        if not getattr(args, name) > 0:
+            raise FolifarmError(f"--{name.replace('_', '-')} must be positive")
+    plan = load_plan(args.plan)
+    problem = load_problem(args.problem or plan.problem,
+                           seed=plan.problem_seed if args.problem_seed is None
+                           else args.problem_seed)
+    options = ExecutionOptions(
+        timing=TimingOptions(args.velocity_scale, args.acceleration_scale),
+        tilt_margin_deg=args.tilt_margin, max_final_error_m=args.max_final_error,
+        max_tracking_error_rad=args.max_tracking_error, max_grasp_offset_m=args.max_grasp_offset)
+    report = execute_plan(problem, plan, options)
+    if args.json:
+        print(json.dumps(report.to_json_dict()))
+    else:
+        verdict = "executes" if report.executed else "FAILS"
+        print(f"{args.plan}: {verdict} under physics ({problem.name}, {len(plan.steps)} tasks, "
+              f"{report.trajectory_seconds:.2f} s of trajectory, {report.wall_seconds:.2f} s "
+              f"wall)")
+        print(f"  max tracking error   {report.max_tracking_error_rad:.4f} rad")
+        print(f"  max cup tilt (held)  {report.max_object_tilt_deg:.2f} deg")
+        print(f"  final cup error      {report.object_final_position_error_m * 100:.2f} cm")
+        print(f"  grasp offset         {report.max_grasp_offset_m * 100:.2f} cm")
+        print(f"  unexpected contacts  {len(report.unexpected_contacts)}")
+        for f in report.failures:
+            print(f"  FAILED {f.check.value}: {f.message}")
+    return 0 if report.executed else 1
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "validate", help="execute a plan under physics (SAPIEN, CPU) and check it",
+        description="Rebuild the plan's scene in SAPIEN, time every task's path with TOPP-RA "
+        "under the Panda's velocity/acceleration limits, track it with joint drives and "
+        "gravity compensation, hold the cup during grasp tasks, and check the tracking error, "
+        "the held cup's tilt, its final distance from the goal placement and contacts with the "
+        "environment. Exit code 0 when the plan executes within the tolerances, 1 when a check "
+        "fails (the failure names the field, task and time), 2 on bad input.")
+    p.add_argument("plan", metavar="PLAN.json", help="a plan written by `folifarm solve --out`")
+    p.add_argument("--json", action="store_true", help="print the report as one JSON object")
+    p.add_argument("--problem", default=None,
+                   help="problem name or file (default: the one the plan names)")
+    p.add_argument("--problem-seed", type=int, default=None,
+                   help="problem construction seed (default: the plan's, else 0)")
+    p.add_argument("--tilt-margin", type=float, default=2.0, metavar="DEG",
+                   help="allowed tilt beyond the plan's tolerance while held (default 2 deg)")
+    p.add_argument("--max-final-error", type=float, default=0.02, metavar="M",
+                   help="cup's final distance from the goal placement (default 0.02 m)")
+    p.add_argument("--max-tracking-error", type=float, default=0.05, metavar="RAD",
+                   help="largest joint tracking error (default 0.05 rad)")
+    p.add_argument("--max-grasp-offset", type=float, default=0.01, metavar="M",
+                   help="cup's distance from the planned grasp when grasped (default 0.01 m)")
+    p.add_argument("--velocity-scale", type=float, default=1.0,
+                   help="fraction of the Panda's joint velocity limits (default 1)")
+    p.add_argument("--acceleration-scale", type=float, default=1.0,
+                   help="fraction of the Panda's joint acceleration limits (default 1)")
+    p.set_defaults(func=_validate)

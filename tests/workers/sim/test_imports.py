@@ -1,0 +1,35 @@
+"""Importing the coordinator, the shared layer or a worker process does not import SAPIEN."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+
+@pytest.mark.parametrize("module", ["folifarm.shared", "folifarm.shared.problem",
+                                    "folifarm.shared.timing", "folifarm.shared.plan_file",
+                                    "folifarm.coordinator.loop", "folifarm.coordinator.service",
+                                    "folifarm.workers.process", "folifarm.cli"])
+def test_module_does_not_import_sapien(module: str) -> None:
+    code = (f"import sys, {module}\n"
+            "from folifarm.cli import build_parser\n"
+            "build_parser()\n"
+            "print('sapien' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120, check=True).stdout.strip().splitlines()[-1]
+    assert out == "False"
+
+
+def test_sim_package_does_import_sapien() -> None:
+    """The check above can fail: the physics package does import SAPIEN when it builds."""
+    code = ("import sys\n"
+            "from folifarm.workers.sim.scene import build_sapien_scene\n"
+            "from folifarm.shared.scene import scene_from_dict\n"
+            "build_sapien_scene(scene_from_dict({'obstacles': [], 'object': "
+            "{'radius': 0.03, 'height': 0.1}}))\n"
+            "print('sapien' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120, check=True).stdout.strip().splitlines()[-1]
+    assert out == "True"
