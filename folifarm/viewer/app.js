@@ -45,7 +45,7 @@
   scene.background = new THREE.Color(0xf4f5f7);
   const camera = new THREE.PerspectiveCamera(40, 1, 0.01, 50);
   camera.up.set(0, 0, 1);
-  camera.position.set(-0.75, -1.45, 1.35);
+  camera.position.set(-0.45, -1.55, 1.05);
   const controls = new OrbitControls(camera, renderer.domElement);
   controls.target.set(0.5, 0.0, 0.22);
   controls.update();
@@ -98,6 +98,19 @@
   cupGeo.translate(0, 0, D.cup.height / 2);
   const cup = new THREE.Mesh(cupGeo, new THREE.MeshStandardMaterial({ color: 0xd9552b, roughness: 0.5 }));
   scene.add(cup);
+  // Where the cup ends (the last placement), as a ghost, and the path of its base centre.
+  const ghost = new THREE.Mesh(cupGeo, new THREE.MeshStandardMaterial({ color: 0x2e9e5b,
+    transparent: true, opacity: 0.3, depthWrite: false }));
+  setPose(ghost, D.cup.goal, 0);
+  scene.add(ghost);
+  const trail = new Float32Array(D.n_frames * 3);
+  for (let k = 0; k < D.n_frames; k++) {
+    for (let a = 0; a < 3; a++) trail[3 * k + a] = cupPoses[7 * k + a];
+    trail[3 * k + 2] += D.cup.height / 2;
+  }
+  const trailGeo = new THREE.BufferGeometry();
+  trailGeo.setAttribute("position", new THREE.BufferAttribute(trail, 3));
+  scene.add(new THREE.Line(trailGeo, new THREE.LineBasicMaterial({ color: 0xd9552b })));
 
   // -- timeline ----------------------------------------------------------------------------
   const slider = document.getElementById("slider");

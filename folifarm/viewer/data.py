@@ -139,7 +139,9 @@ def view_data(plan: Plan, scene: Scene, options: ViewOptions | None = None) -> d
         "meshes": panda.meshes(),
         "robot_poses": _b64(panda.poses(Q), "<f4"),
         "cup": {"radius": scene.object.radius, "height": scene.object.height,
-                "poses": _b64(cup, "<f4")},
+                "poses": _b64(cup, "<f4"),
+                "goal": _pose7(next(s.X_WorldObject for s in reversed(steps)
+                                    if s.X_WorldObject is not None)).tolist()},
         "obstacles": [_obstacle(ob) for ob in scene.obstacles],
         "tasks": [{"kind": s.kind.value, "foliation": s.foliation, "manifold": s.manifold,
                    "coparam": _coparam_label(s), "start": float(starts[i]),
