@@ -2,7 +2,8 @@
 
 Each task's path (``[n, 7]`` rad, the joint order of :func:`folifarm.shared.robot.load_panda`)
 becomes a trajectory that starts and ends at rest, interpolated by a cubic spline through the
-waypoints (chord-length parameterised, so it stays close to the planned polyline) and timed
+waypoints (densified and chord-length parameterised, so it stays within a few mrad of the
+planned polyline) and timed
 by TOPP-RA (Pham & Pham 2018) under per-joint velocity (rad/s) and acceleration (rad/s^2)
 limits. A plan is the concatenation of its tasks' trajectories in execution order.
 
@@ -27,11 +28,20 @@ PANDA_ACCELERATION_LIMITS = np.array([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0])
 @dataclass(frozen=True)
 class TimingOptions:
     """``velocity_scale``/``acceleration_scale``: fractions (0, 1] of the Panda's limits.
-    ``min_segment_rad``: consecutive waypoints closer than this (L2, rad) are merged."""
+    ``min_segment_rad``: consecutive waypoints closer than this (L2, rad) are merged.
+    ``max_segment_rad``: longer segments get evenly spaced points on them before the spline
+    is fitted, so it stays within a few mrad of the planned (collision-checked) polyline
+    (through sparse corner waypoints a cubic spline swings out by centiradians).
+    ``check_rate_hz``: the timed trajectory's accelerations are sampled at this rate; where
+    they exceed a limit (TOPP-RA's grid misses the spline's curvature at sharp corners) the
+    acceleration bounds are scaled down and it is timed again, up to ``max_rescales`` times."""
 
     velocity_scale: float = 1.0
     acceleration_scale: float = 1.0
     min_segment_rad: float = 1e-6
+    max_segment_rad: float = 0.03
+    check_rate_hz: float = 1000.0
+    max_rescales: int = 6
 
     def __post_init__(self) -> None:
         for name in ("velocity_scale", "acceleration_scale"):
@@ -43,11 +53,13 @@ class TimingOptions:
 @dataclass(frozen=True)
 class Trajectory:
     """One task's timed path: ``duration`` (s); :meth:`sample` gives q, qd, qdd at times t
-    (s, from the start of this task, clipped to [0, duration])."""
+    (s, from the start of this task, clipped to [0, duration]). ``peak_acceleration_ratio``:
+    largest |qdd| / limit seen when checked (at most 1 unless the rescaling gave up)."""
 
     duration: float
     _spline: object | None = field(repr=False)  # toppra trajectory, None for a still path
     _q0: NDArray[np.float64] = field(repr=False)
+    peak_acceleration_ratio: float = 0.0
 
     def sample(self, t: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64],
                                             NDArray[np.float64]]:
@@ -58,6 +70,15 @@ class Trajectory:
         s = self._spline
         return (np.asarray(s(t), dtype=float), np.asarray(s(t, 1), dtype=float),
                 np.asarray(s(t, 2), dtype=float))
+
+
+def _densify(P: NDArray[np.float64], step: float) -> NDArray[np.float64]:
+    """``P`` with points inserted so that no segment is longer than ``step`` (L2, rad)."""
+    out = [P[:1]]
+    for a, b in zip(P[:-1], P[1:], strict=True):
+        n = max(int(np.ceil(np.linalg.norm(b - a) / step)), 1)
+        out.append(a + (b - a) * (np.arange(1, n + 1)[:, None] / n))
+    return np.concatenate(out)
 
 
 def time_parameterise(path: ArrayLike, options: TimingOptions | None = None) -> Trajectory:
@@ -74,21 +95,29 @@ def time_parameterise(path: ArrayLike, options: TimingOptions | None = None) -> 
     for k in range(1, len(P)):
         if np.linalg.norm(P[k] - P[keep[-1]]) > options.min_segment_rad:
             keep.append(k)
-    P = P[keep]
+    P = _densify(P[keep], options.max_segment_rad)
     if len(P) == 1:
         return Trajectory(0.0, None, P[0].copy())
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
     spline = ta.SplineInterpolator(s, P, bc_type="clamped")
     vlim = PANDA_VELOCITY_LIMITS * options.velocity_scale
     alim = PANDA_ACCELERATION_LIMITS * options.acceleration_scale
-    instance = algo.TOPPRA(
-        [constraint.JointVelocityConstraint(np.stack([-vlim, vlim], axis=1)),
-         constraint.JointAccelerationConstraint(np.stack([-alim, alim], axis=1))],
-        spline, parametrizer="ParametrizeConstAccel")
-    traj = instance.compute_trajectory(0.0, 0.0)
-    if traj is None:
-        raise FolifarmError("toppra found no time parameterisation of a path")
-    return Trajectory(float(traj.duration), traj, P[0].copy())
+    shrink = 1.0
+    for _ in range(options.max_rescales + 1):
+        instance = algo.TOPPRA(
+            [constraint.JointVelocityConstraint(np.stack([-vlim, vlim], axis=1)),
+             constraint.JointAccelerationConstraint(np.stack([-alim, alim], axis=1) * shrink)],
+            spline, parametrizer="ParametrizeConstAccel")
+        traj = instance.compute_trajectory(0.0, 0.0)
+        if traj is None:
+            raise FolifarmError("toppra found no time parameterisation of a path")
+        t = np.linspace(0.0, traj.duration,
+                        max(int(traj.duration * options.check_rate_hz), 2))
+        ratio = float(np.max(np.abs(np.asarray(traj(t, 2))) / alim))
+        if ratio <= 1.0:
+            break
+        shrink *= 0.98 / ratio
+    return Trajectory(float(traj.duration), traj, P[0].copy(), ratio)
 
 
 def time_plan(paths: list[ArrayLike], options: TimingOptions | None = None

@@ -64,8 +64,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="cup's final distance from the goal placement (default 0.02 m)")
     p.add_argument("--max-tracking-error", type=float, default=0.05, metavar="RAD",
                    help="largest joint tracking error (default 0.05 rad)")
-    p.add_argument("--max-grasp-offset", type=float, default=0.01, metavar="M",
-                   help="cup's distance from the planned grasp when grasped (default 0.01 m)")
+    p.add_argument("--max-grasp-offset", type=float, default=0.02, metavar="M",
+                   help="cup's distance from the planned grasp when grasped (default 0.02 m)")
     p.add_argument("--velocity-scale", type=float, default=1.0,
                    help="fraction of the Panda's joint velocity limits (default 1)")
     p.add_argument("--acceleration-scale", type=float, default=1.0,

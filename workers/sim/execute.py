@@ -56,7 +56,9 @@ class ExecutionOptions:
     ``tilt_margin_deg``: allowed tilt beyond each grasp task's ``tilt_tolerance_rad``.
     ``max_final_error_m``: cup's final distance from the goal placement. ``max_tracking_error_rad``:
     per-joint |reference - actual|. ``max_grasp_offset_m``: distance of the cup from where the
-    plan grasps it when the grasp closes. ``settle_seconds``: simulated time after the last task.
+    plan grasps it when the grasp closes (placements stand 5 mm above their support, and the
+    fingers brush the cup on the approach: seeded plans showed 4-10 mm).
+    ``settle_seconds``: simulated time after the last task.
     ``contact_impulse``: a contact with a larger impulse (N s) in one step counts.
     """
 
@@ -65,7 +67,7 @@ class ExecutionOptions:
     tilt_margin_deg: float = 2.0
     max_final_error_m: float = 0.02
     max_tracking_error_rad: float = 0.05
-    max_grasp_offset_m: float = 0.01
+    max_grasp_offset_m: float = 0.02
     settle_seconds: float = 0.5
     contact_impulse: float = 1e-5
 
@@ -192,7 +194,7 @@ class _Run:
             if impulse <= self.o.contact_impulse:
                 continue
             pen = max(0.0, -min(float(p.separation) for p in c.points))
-            rec = self.contacts.setdefault((task, a, b), [t, 0, 0.0, 0.0])
+            rec = self.contacts.setdefault((task, a, b), [float(t), 0, 0.0, 0.0])
             rec[1] += 1
             rec[2] = max(rec[2], impulse)
             rec[3] = max(rec[3], pen)
@@ -219,7 +221,7 @@ class _Run:
         for k in range(n):
             sim.set_drive_target(Q[k], QD[k])
             sim.step()
-            t = t0 + ts[k]
+            t = float(t0 + ts[k])
             err = float(np.max(np.abs(Q[k] - sim.arm_qpos())))
             if err > self.track[0]:
                 self.track = (err, i, t)
