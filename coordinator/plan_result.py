@@ -12,6 +12,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from folifarm.shared.plan_file import StepKind  # one enum for the plan's writer and readers
+
 PLAN_FORMAT_VERSION = 1
 
 
@@ -20,12 +22,6 @@ class PlanStatus(StrEnum):
     MAX_LOOPS = "max_loops"  # every loop tried, no sequence fully planned
     NO_SEQUENCE = "no_sequence"  # the task planner found no sequence
     TIME_LIMIT = "time_limit"  # the wall-clock limit of the whole solve ran out
-
-
-class StepKind(StrEnum):
-    GRASP = "grasp"
-    PLACEMENT = "placement"
-    INTERSECTION = "intersection"
 
 
 @dataclass(frozen=True)
