@@ -7,6 +7,8 @@ only where no browser is installed.
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -23,10 +25,13 @@ pytestmark = pytest.mark.skipif(
 
 @pytest.fixture(scope="module")
 def plan_file(tmp_path_factory: pytest.TempPathFactory, built_problems) -> Path:
+    """A seeded plan of ``simple``, solved in a child process: an in-process solve would
+    change this process's OMPL generator, which forked pools of later tests inherit."""
     built_problems("simple")
     path = tmp_path_factory.mktemp("view") / "simple.json"
-    assert main(["solve", "simple", "--local", "--seed", "1", "--max-loops", "40",
-                 "--out", str(path)]) == 0
+    subprocess.run([sys.executable, "-m", "folifarm.cli", "solve", "simple", "--local",
+                    "--seed", "1", "--max-loops", "40", "--out", str(path)], check=True,
+                   capture_output=True, timeout=300)
     return path
 
 
