@@ -25,8 +25,8 @@ pytestmark = pytest.mark.skipif(
 
 @pytest.fixture(scope="module")
 def plan_file(tmp_path_factory: pytest.TempPathFactory, built_problems) -> Path:
-    """A seeded plan of ``simple``, solved in a child process: an in-process solve would
-    change this process's OMPL generator, which forked pools of later tests inherit."""
+    """A seeded plan of ``simple``, solved in a child process (leaves the test process's
+    planner state as it was)."""
     built_problems("simple")
     path = tmp_path_factory.mktemp("view") / "simple.json"
     subprocess.run([sys.executable, "-m", "folifarm.cli", "solve", "simple", "--local",
