@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from folifarm.shared.errors import FolifarmError
+from folifarm.shared.plan_file import StepKind  # one enum for the plan's writer and readers
 
 PLAN_FORMAT_VERSION = 1
 
@@ -22,12 +23,6 @@ class PlanStatus(StrEnum):
     MAX_LOOPS = "max_loops"  # every loop tried, no sequence fully planned
     NO_SEQUENCE = "no_sequence"  # the task planner found no sequence
     TIME_LIMIT = "time_limit"  # the wall-clock limit of the whole solve ran out
-
-
-class StepKind(StrEnum):
-    GRASP = "grasp"
-    PLACEMENT = "placement"
-    INTERSECTION = "intersection"
 
 
 @dataclass(frozen=True)
