@@ -43,7 +43,10 @@ def test_exactly_once(farm, simple) -> None:
     # the workers' own counts (from their heartbeats) add up to one run per job
     wait_until(lambda: _jobs_done(farm) - done0 == len(jobs), 10, "worker job counts")
     assert _jobs_done(farm) - done0 == len(jobs)
-    assert all(w.jobs_done > 0 for w in after.workers), after.workers  # both pulled jobs
+    # both workers pulled jobs (their counts arrive with heartbeats: read them after the wait,
+    # not from the snapshot taken when the last result came in)
+    workers = farm.coordinator.status().workers
+    assert all(w.jobs_done > 0 for w in workers), workers
 
 
 def test_failure_cancels_the_sequence(farm, simple) -> None:
