@@ -157,7 +157,9 @@ class WorkerStatus(WireMessage):
 
     ``host``/``pid``: ``None`` until its first heartbeat (a worker known only from its job
     requests or its token). ``current_job``: ``None`` when it holds no job.
-    ``seconds_since_heartbeat``: −1 if none was received yet.
+    ``seconds_since_heartbeat``: −1 if none was received yet. ``results_refused``:
+    its solved results that failed the coordinator's verification (``last_refusal``: why,
+    the latest); ``quarantined``: it gets no more jobs (too many refused results).
     """
 
     worker_id: str
@@ -168,6 +170,9 @@ class WorkerStatus(WireMessage):
     load: float
     current_job: str | None
     seconds_since_heartbeat: float
+    results_refused: int = 0
+    quarantined: bool = False
+    last_refusal: str = ""
 
 
 @dataclass(frozen=True)
@@ -193,6 +198,7 @@ class FarmStatus(WireMessage):
     jobs_accepted: int
     results_ignored: int
     requeued: int
+    results_refused: int = 0
 
     @property
     def alive_workers(self) -> tuple[WorkerStatus, ...]:

@@ -2,10 +2,11 @@
 
 Frames and units: configurations in rad (the robot's joint order); ``means`` ``[k, dof]`` and
 ``choleskys`` ``[k, dof, dof]`` (lower-triangular ``L`` with ``Σ = L Lᵀ``) are the task's
-distribution list (paper Sec. IV-A); ``time_limit`` in s. The worker finds the manifold's
-scene, object state and constraint in the problem named by ``problem_key``
-(:attr:`Problem.cache_key`). On the wire (:mod:`folifarm.shared.wire`) ``manifold`` is the
-pair ``[foliation index, co-parameter index]``.
+distribution list (paper Sec. IV-A); ``time_limit`` in s; ``step_size`` (rad, L2) bounds
+every step of the path (the coordinator checks it, :mod:`folifarm.coordinator.dispatch.verify`).
+The worker finds the manifold's scene, object state and constraint in the problem named
+by ``problem_key`` (:attr:`Problem.cache_key`). On the wire (:mod:`folifarm.shared.wire`)
+``manifold`` is the pair ``[foliation index, co-parameter index]``.
 """
 
 from __future__ import annotations
@@ -22,6 +23,10 @@ from folifarm.shared.wire import WireMessage, array, custom
 
 SEED_MAX = 2**63 - 1
 """Largest seed on the wire (seeds are non-negative 64-bit signed integers)."""
+
+DEFAULT_STEP_SIZE = 0.1
+"""Largest joint-space step (rad, L2) between two waypoints of a job's path, by default."""
+MAX_STEP_SIZE = 10.0
 
 
 def _manifold_out(m: ManifoldRef) -> list[int]:
@@ -48,6 +53,7 @@ class MotionJob(WireMessage):
     time_limit: float = 2.0
     seed: int = 0
     attempt: int = 0
+    step_size: float = DEFAULT_STEP_SIZE
 
     @property
     def n_gaussians(self) -> int:
@@ -78,5 +84,8 @@ class MotionJob(WireMessage):
             raise MessageError(f"motion job: time limit {self.time_limit} must be positive")
         if not 0 <= self.seed <= SEED_MAX:
             raise MessageError(f"motion job: seed {self.seed} outside [0, 2**63 - 1]")
+        if not 0.0 < self.step_size <= MAX_STEP_SIZE:
+            raise MessageError(f"motion job: step size {self.step_size} outside (0, "
+                               f"{MAX_STEP_SIZE:g}] rad")
         if self.attempt < 0:
             raise MessageError(f"motion job: attempt {self.attempt} is negative")

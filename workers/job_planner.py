@@ -2,7 +2,7 @@
 conversion used by the farm worker and by ``folifarm solve --local``.
 
 A job's planner options are the caller's base :class:`PlannerOptions` with the job's
-``rho``, ``time_limit`` and ``seed``; its distribution list is its means with the
+``rho``, ``time_limit``, ``seed`` and ``step_size``; its distribution list is its means with the
 covariances ``L Lᵀ`` of its Cholesky factors, symmetrised exactly. :class:`JobPlanners`
 keeps one :class:`MotionPlanner` per (problem, manifold), so a planning world is built once
 and reused (reset to each job's options and seed: a cached planner plans a job exactly as
@@ -27,8 +27,10 @@ from folifarm.workers.sample_log import SampleLog
 
 
 def job_options(job: MotionJob, base: PlannerOptions) -> PlannerOptions:
-    """``base`` with the job's ``rho``, ``time_limit`` and ``seed``."""
-    return replace(base, rho=job.rho, time_limit=job.time_limit, seed=job.seed)
+    """``base`` with the job's ``rho``, ``time_limit``, ``seed`` and ``step_size`` (the
+    coordinator refuses a path with a longer step)."""
+    return replace(base, rho=job.rho, time_limit=job.time_limit, seed=job.seed,
+                   step_size=job.step_size)
 
 
 def job_gaussians(job: MotionJob) -> list[tuple[NDArray[np.float64], NDArray[np.float64]]]:

@@ -41,6 +41,7 @@ from folifarm.coordinator.dispatch.events import (
     Withdrawn,
 )
 from folifarm.coordinator.dispatch.store import ProblemStore
+from folifarm.coordinator.dispatch.verify import ResultVerifier, VerifyOptions
 from folifarm.coordinator.motion_backend import FeedbackCallback, JobOutcome
 from folifarm.shared.errors import FolifarmError, MessageError
 from folifarm.shared.keys import Keys, valid_chunk
@@ -71,7 +72,8 @@ class ZenohBackend:
     only when ``owns_session``)."""
 
     def __init__(self, session: Any, keys: Keys | None = None,
-                 options: DispatchOptions | None = None, *, owns_session: bool = False) -> None:
+                 options: DispatchOptions | None = None, *, owns_session: bool = False,
+                 verify: VerifyOptions | None = None) -> None:
         import zenoh
 
         self.session = session
@@ -81,6 +83,8 @@ class ZenohBackend:
         self.coordinator_id = f"coord-{secrets.token_hex(4)}"
         self.book = JobBook(self.options, self.coordinator_id)
         self.store = ProblemStore(self.options.problems_kept)
+        self.verifier = ResultVerifier(verify)
+        self._problems: dict[str, tuple[Problem, int]] = {}  # pinned problems, by key
         self.malformed = 0
         self._lock = threading.Lock()
         self._calls: dict[int, queue.Queue[CallEvent]] = {}
@@ -113,6 +117,8 @@ class ZenohBackend:
         events: queue.Queue[CallEvent] = queue.Queue()
         with self._lock:
             self.store.pin(key)
+            held = self._problems.get(key)
+            self._problems[key] = (problem, 1 if held is None else held[1] + 1)
             call_id, effects = self.book.open_call(key, jobs, time.monotonic())
             self._calls[call_id] = events
             effects = self._deliver(effects)
@@ -140,6 +146,11 @@ class ZenohBackend:
                 effects = self.book.close_call(call_id)
                 del self._calls[call_id]
                 self.store.unpin(key)
+                p, n = self._problems[key]
+                if n == 1:
+                    del self._problems[key]
+                else:
+                    self._problems[key] = (p, n - 1)
             with contextlib.suppress(Exception):  # interrupted call: stop its workers
                 self._carry_out(effects)
         return [o if o is not None else JobOutcome(j, None)
@@ -229,7 +240,18 @@ class ZenohBackend:
         except MessageError as exc:
             self._malformed("result", exc, query)
             return
-        taken = self._step(lambda now: self.book.result(msg, now))
+        verdict = None
+        if msg.result.solved:  # checked outside the lock (milliseconds)
+            with self._lock:
+                found = self.book.job_of_result(msg)
+                problem = None if found is None else self._problems.get(found[0])
+            if found is not None and problem is not None:
+                verdict = self.verifier.verify(found[0], problem[0], found[1], msg.result)
+        if verdict is not None and not verdict.ok:
+            reason = verdict.reason
+            taken = self._step(lambda now: self.book.reject(msg, reason, now))
+        else:
+            taken = self._step(lambda now: self.book.result(msg, now))
         reply_ok(query, self.keys.job_result,
                  ResultAck(msg.job_id, msg.attempt, taken).encode())
 

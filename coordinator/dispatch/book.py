@@ -76,7 +76,12 @@ class DispatchOptions:
     empty. ``heartbeat_timeout``: silence (s) after which a worker counts as hung.
     ``cancel_grace``: how long a cancelled job's result is awaited (s).
     ``could_not_run_retries``: requeues of a job whose worker could not run it.
-    ``problems_kept``: problems served at most."""
+    ``problems_kept``: problems served at most. ``rejected_retries``: requeues of a job
+    whose solved result failed the coordinator's verification (each time to a worker
+    whose result for it was not refused); after that it is delivered as ``COULD_NOT_RUN``.
+    ``quarantine_after``: refused results after which a worker gets no more jobs.
+    ``forget_workers_after``: a gone worker silent this long (s) leaves the status.
+    ``max_workers``: workers tracked at most (requests of more are refused)."""
 
     hold_seconds: float = 1.0
     heartbeat_timeout: float = 3.0
@@ -84,13 +89,18 @@ class DispatchOptions:
     cancel_on_failure: bool = True
     problems_kept: int = 32
     could_not_run_retries: int = 2
+    rejected_retries: int = 2
+    quarantine_after: int = 3
+    forget_workers_after: float = 60.0
+    max_workers: int = 1024
 
 
 class _Job:
     """Mutable state of one job (book-internal)."""
 
     __slots__ = ("uid", "job", "index", "call", "attempt", "phase", "owner", "next_seq",
-                 "delivered", "cancelled", "cancel_deadline", "could_not_run")
+                 "delivered", "cancelled", "cancel_deadline", "could_not_run",
+                 "refused_by")
 
     def __init__(self, uid: str, job: MotionJob, index: int, call: _Call) -> None:
         self.uid, self.job, self.index, self.call = uid, job, index, call
@@ -102,6 +112,7 @@ class _Job:
         self.cancelled = False
         self.cancel_deadline = 0.0
         self.could_not_run = 0
+        self.refused_by: set[str] = set()
 
     def wire(self) -> MotionJob:
         """The job as sent to a worker: a requeued attempt gets a seed derived from the
@@ -132,7 +143,7 @@ class JobBook:
     def __init__(self, options: DispatchOptions, coordinator_id: str = "coord") -> None:
         self.options = options
         self.coordinator_id = coordinator_id
-        self.registry = WorkerRegistry(options.heartbeat_timeout)
+        self.registry = WorkerRegistry(options.heartbeat_timeout, options.max_workers)
         self._counter = 0
         self._calls: dict[int, _Call] = {}
         self._jobs: dict[str, _Job] = {}
@@ -144,6 +155,7 @@ class JobBook:
         self.results_ignored = 0
         self.batches_dropped = 0
         self.requeued = 0
+        self.results_rejected = 0
 
     # -- calls ----------------------------------------------------------------------------
     def open_call(self, problem_key: str, jobs: Sequence[MotionJob], now: float
@@ -176,8 +188,12 @@ class JobBook:
 
     # -- worker messages ------------------------------------------------------------------
     def job_request(self, token: Any, worker_id: str, now: float) -> list[Effect]:
-        """An idle worker asks for a job (``token``: its query, answered by an offer)."""
-        w = self.registry.get(worker_id)
+        """An idle worker asks for a job (``token``: its query, answered by an offer).
+        A worker that never heartbeats is answered with no job once its heartbeats count
+        as missed; with the registry full, an unknown worker too."""
+        w = self.registry.get(worker_id, now)
+        if w is None or self.registry.heartbeats_missed(w, now):
+            return [SendOffer(token, None)]
         self.registry.mark_alive(w, "job request")
         out: list[Effect] = []
         if w.owned is not None:  # it is idle, so the job it holds was lost
@@ -185,12 +201,24 @@ class JobBook:
         self._waiting.append((token, worker_id, now))
         return out + self._match()
 
-    def result(self, msg: JobResultMessage, now: float) -> tuple[bool, list[Effect]]:
-        """A worker's result; returns whether it was taken, and the effects."""
+    def _acceptable(self, msg: JobResultMessage) -> _Job | None:
         st = self._jobs.get(msg.job_id)
         if (st is None or st.phase is not JobPhase.RUNNING or st.attempt != msg.attempt
                 or st.owner != msg.worker_id
                 or msg.result.samples.shape[1:] != st.job.start.shape):
+            return None
+        return st
+
+    def job_of_result(self, msg: JobResultMessage) -> tuple[str, MotionJob] | None:
+        """(problem key, the job as sent to its worker) of a result the book would take
+        now; ``None`` for one it would ignore (the adapter verifies the former)."""
+        st = self._acceptable(msg)
+        return None if st is None else (st.call.problem_key, st.wire())
+
+    def result(self, msg: JobResultMessage, now: float) -> tuple[bool, list[Effect]]:
+        """A worker's result; returns whether it was taken, and the effects."""
+        st = self._acceptable(msg)
+        if st is None:
             self.results_ignored += 1
             log.info("result of %s attempt %d from %s ignored", msg.job_id, msg.attempt,
                      msg.worker_id)
@@ -199,7 +227,8 @@ class JobBook:
         if (msg.result.status is MotionStatus.COULD_NOT_RUN and not st.cancelled
                 and st.could_not_run < self.options.could_not_run_retries):
             st.could_not_run += 1
-            w = self.registry.get(msg.worker_id)
+            w = self.registry.find(msg.worker_id)
+            assert w is not None
             return True, out + self._requeue_owned(w, msg.result.message) + self._match()
         st.phase = JobPhase.DONE
         self._release(st)
@@ -209,6 +238,44 @@ class JobBook:
         if not msg.result.solved and self.options.cancel_on_failure:
             out += self._cancel_call(st.call, now)
         return True, out
+
+    def reject(self, msg: JobResultMessage, reason: str, now: float
+               ) -> tuple[bool, list[Effect]]:
+        """A solved result that failed the coordinator's verification (``reason``): its
+        worker is flagged (quarantined after ``quarantine_after`` refusals), the job is
+        requeued to another worker, or after ``rejected_retries`` refusals delivered as
+        ``COULD_NOT_RUN`` (never a path). Its samples are not delivered. Always returns
+        ``False`` (the result is not taken), and the effects."""
+        st = self._acceptable(msg)
+        if st is None:
+            self.results_ignored += 1
+            return False, []
+        self.results_rejected += 1
+        w = self.registry.find(msg.worker_id)
+        assert w is not None  # the owner is registered
+        w.results_rejected += 1
+        w.last_refusal = reason[:120]
+        if w.results_rejected >= self.options.quarantine_after and not w.quarantined:
+            w.quarantined = True
+            log.warning("worker %s quarantined after %d refused results", w.worker_id,
+                        w.results_rejected)
+        log.warning("result of %s attempt %d from %s refused: %s", st.uid, st.attempt,
+                    w.worker_id, reason)
+        st.refused_by.add(w.worker_id)
+        if len(st.refused_by) <= self.options.rejected_retries and not st.cancelled:
+            return False, self._requeue_owned(w, f"result refused: {reason}") + self._match()
+        st.phase = JobPhase.DONE
+        self._release(st)
+        dof = len(st.job.start)
+        failed = MotionResult(MotionStatus.COULD_NOT_RUN, np.zeros((0, dof)), 0.0,
+                              msg.result.iterations, msg.result.planning_seconds,
+                              np.zeros((0, dof)), np.zeros(0, np.uint8),
+                              f"result refused by the coordinator: {reason}"[:200])
+        out: list[Effect] = [Deliver(st.call.call_id,
+                                     Finished(st.index, st.as_attempt(), failed))]
+        if self.options.cancel_on_failure:
+            out += self._cancel_call(st.call, now)
+        return False, out
 
     def feedback(self, batch: FeedbackBatch, now: float) -> list[Effect]:
         st = self._jobs.get(batch.job_id)
@@ -226,6 +293,8 @@ class JobBook:
     def token(self, worker_id: str, present: bool, now: float) -> list[Effect]:
         """A worker's liveliness token appeared (``present``) or vanished."""
         w = self.registry.token(worker_id, present, now)
+        if w is None:  # registry full
+            return []
         out = [] if present else self._requeue_owned(w, "liveliness token gone")
         return out + self._match()
 
@@ -239,6 +308,7 @@ class JobBook:
             out.append(SendOffer(token, None))
         for w in self.registry.sweep_hung(now):
             out += self._requeue_owned(w, "missed heartbeats")
+        self.registry.expire(now, self.options.forget_workers_after)
         for st in list(self._jobs.values()):
             if st.cancelled and st.phase is JobPhase.RUNNING and now > st.cancel_deadline:
                 self._release(st)
@@ -258,7 +328,7 @@ class JobBook:
         running = sum(1 for j in self._jobs.values() if j.phase is JobPhase.RUNNING)
         return FarmStatus(self.coordinator_id, self.registry.status(now), len(self._queue),
                           running, tuple(problems_in_flight), self.jobs_accepted,
-                          self.results_ignored, self.requeued)
+                          self.results_ignored, self.requeued, self.results_rejected)
 
     def feedback_ledger(self) -> list[LedgerEntry]:
         """Every attempt that had feedback or a result accepted (see module doc)."""
@@ -328,18 +398,28 @@ class JobBook:
         return []
 
     def _match(self) -> list[Effect]:
-        """Pair held job requests with queued jobs."""
+        """Pair held job requests with queued jobs (in order; a job never goes to a
+        worker whose result for it was refused: that worker's request stays held)."""
         out: list[Effect] = []
+        held: list[tuple[Any, str, float]] = []
         while self._queue and self._waiting:
-            token, wid, _ = self._waiting.popleft()
+            token, wid, t = self._waiting.popleft()
             if not self.registry.can_take_job(wid):
                 out.append(SendOffer(token, None))
                 continue
-            st = self._jobs[self._queue.popleft()]
+            uid = next((u for u in self._queue if wid not in self._jobs[u].refused_by), None)
+            if uid is None:
+                held.append((token, wid, t))
+                continue
+            self._queue.remove(uid)
+            st = self._jobs[uid]
             st.phase = JobPhase.RUNNING
             st.owner = wid
-            self.registry.get(wid).owned = st.uid
+            owner = self.registry.find(wid)
+            assert owner is not None  # can_take_job
+            owner.owned = st.uid
             out.append(SendOffer(token, st.wire()))
+        self._waiting.extendleft(reversed(held))
         return out
 
     def _cancel_call(self, call: _Call, now: float) -> list[Effect]:

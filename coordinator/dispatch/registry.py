@@ -2,11 +2,16 @@
 
 No Zenoh, no threads: every method takes the current time ``now`` (s, monotonic) from the
 caller, so the rules are tested with a fake clock. A worker counts as **gone** when its
-liveliness token disappears, or when it has sent heartbeats and then none for
-``heartbeat_timeout`` s (a hung process keeps its token until its transport lease
-expires). It counts as **alive** again on a heartbeat or a job request; a re-declared
-token alone does not revive a worker whose heartbeats stopped (a resumed worker's session
-re-declares it on reconnection, before its first heartbeat).
+liveliness token disappears, or when no heartbeat came for ``heartbeat_timeout`` s
+(counted from its last heartbeat, or from when it was first seen if it never sent one: a
+worker that never heartbeats loses its job too; a hung process keeps its token until its
+transport lease expires). It counts as **alive** again on a heartbeat or a job
+request; a re-declared token alone does not revive a worker whose heartbeats stopped (a
+resumed worker's session re-declares it on reconnection, before its first heartbeat).
+
+At most ``max_workers`` are tracked (a new id beyond is not registered); a gone worker
+holding no job and silent for ``forget_after`` s is forgotten (:meth:`expire`), so that
+status stays bounded.
 """
 
 from __future__ import annotations
@@ -32,21 +37,36 @@ class WorkerInfo:
     load: float = 0.0
     last_heartbeat: float | None = None
     owned: str | None = None
+    first_seen: float = 0.0
+    last_seen: float = 0.0
+    results_rejected: int = 0
+    last_refusal: str = ""
+    quarantined: bool = False
 
 
 class WorkerRegistry:
     """Every worker ever seen (gone ones too), by id."""
 
-    def __init__(self, heartbeat_timeout: float) -> None:
+    def __init__(self, heartbeat_timeout: float, max_workers: int = 1024) -> None:
         self.heartbeat_timeout = heartbeat_timeout
+        self.max_workers = max_workers
         self._workers: dict[str, WorkerInfo] = {}
 
-    def get(self, worker_id: str) -> WorkerInfo:
-        """The worker's record, created on first sight."""
+    def get(self, worker_id: str, now: float) -> WorkerInfo | None:
+        """The worker's record, created on first sight (``None``: the registry is full);
+        its ``last_seen`` set to ``now``."""
         w = self._workers.get(worker_id)
         if w is None:
-            w = self._workers[worker_id] = WorkerInfo(worker_id)
+            if len(self._workers) >= self.max_workers:
+                log.warning("worker registry full (%d): %s not registered",
+                            self.max_workers, worker_id[:40])
+                return None
+            w = self._workers[worker_id] = WorkerInfo(worker_id, first_seen=now)
+        w.last_seen = now
         return w
+
+    def __len__(self) -> int:
+        return len(self._workers)
 
     def find(self, worker_id: str) -> WorkerInfo | None:
         return self._workers.get(worker_id)
@@ -57,16 +77,20 @@ class WorkerRegistry:
             log.info("worker %s is back (%s)", w.worker_id, why)
         w.alive = True
 
-    def heartbeat(self, hb: WorkerHeartbeat, now: float) -> WorkerInfo:
-        w = self.get(hb.worker_id)
+    def heartbeat(self, hb: WorkerHeartbeat, now: float) -> WorkerInfo | None:
+        w = self.get(hb.worker_id, now)
+        if w is None:
+            return None
         w.host, w.pid, w.load, w.jobs_done = hb.host, hb.pid, hb.load, hb.jobs_done
         w.last_heartbeat = now
         self.mark_alive(w, "heartbeat")
         return w
 
-    def token(self, worker_id: str, present: bool, now: float) -> WorkerInfo:
+    def token(self, worker_id: str, present: bool, now: float) -> WorkerInfo | None:
         """A liveliness token appeared (``present``) or vanished."""
-        w = self.get(worker_id)
+        w = self.get(worker_id, now) if present else self.find(worker_id)
+        if w is None:
+            return None
         if not present:
             w.alive = False
         elif not self.heartbeats_missed(w, now):
@@ -74,8 +98,10 @@ class WorkerRegistry:
         return w
 
     def heartbeats_missed(self, w: WorkerInfo, now: float) -> bool:
-        """Whether the worker has sent heartbeats and none for ``heartbeat_timeout`` s."""
-        return w.last_heartbeat is not None and now - w.last_heartbeat > self.heartbeat_timeout
+        """Whether no heartbeat came for ``heartbeat_timeout`` s (since the last one, or
+        since the worker was first seen)."""
+        last = w.first_seen if w.last_heartbeat is None else w.last_heartbeat
+        return now - last > self.heartbeat_timeout
 
     def sweep_hung(self, now: float) -> list[WorkerInfo]:
         """Count the alive workers whose heartbeats stopped as gone; returns them."""
@@ -88,11 +114,20 @@ class WorkerRegistry:
 
     def can_take_job(self, worker_id: str) -> bool:
         w = self._workers.get(worker_id)
-        return w is not None and w.alive and w.owned is None
+        return w is not None and w.alive and w.owned is None and not w.quarantined
+
+    def expire(self, now: float, forget_after: float) -> list[str]:
+        """Forget the gone workers holding no job, unseen for ``forget_after`` s."""
+        old = [wid for wid, w in self._workers.items()
+               if not w.alive and w.owned is None and now - w.last_seen > forget_after]
+        for wid in old:
+            del self._workers[wid]
+        return old
 
     def status(self, now: float) -> tuple[WorkerStatus, ...]:
         """Every worker, sorted by id (``current_job`` ``None`` when idle)."""
         return tuple(
             WorkerStatus(w.worker_id, w.host, w.pid, w.alive, w.jobs_done, w.load, w.owned,
-                         -1.0 if w.last_heartbeat is None else now - w.last_heartbeat)
+                         -1.0 if w.last_heartbeat is None else now - w.last_heartbeat,
+                         w.results_rejected, w.quarantined, w.last_refusal)
             for w in sorted(self._workers.values(), key=lambda w: w.worker_id))

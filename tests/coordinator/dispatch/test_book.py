@@ -58,24 +58,30 @@ def events(effects) -> list:
 
 
 class Farm:
-    """A book, a fake clock and helpers: ``ask(wid)`` returns the job offered (or None)."""
+    """A book, a fake clock and helpers: ``ask(wid)`` returns the job offered (or None).
+    Every worker that asked heartbeats at each :meth:`tick`, except those in ``silent``."""
 
     def __init__(self, options: DispatchOptions = OPTS) -> None:
         self.book = JobBook(options, "c")
         self.now = 0.0
         self.delivered: list = []
+        self.beating: set[str] = set()
+        self.silent: set[str] = set()
 
     def run(self, effects) -> list:
         self.delivered += events(effects)
         return effects
 
     def ask(self, wid: str) -> MotionJob | None:
+        self.beating.add(wid)
         eff = self.run(self.book.job_request(wid, wid, self.now))
         got = [o.job for o in offers(eff) if o.token == wid]
         return got[0] if got else None
 
     def tick(self, dt: float) -> list:
         self.now += dt
+        for w in sorted(self.beating - self.silent):
+            self.run(self.book.heartbeat(hb(w), self.now))
         return self.run(self.book.tick(self.now))
 
     def finish(self, j: MotionJob, wid: str, res: MotionResult) -> bool:
@@ -136,6 +142,7 @@ def test_a_hung_worker_is_requeued_by_its_heartbeats_and_its_token_does_not_revi
     f = Farm()
     f.run(f.book.heartbeat(hb("w1"), f.now))
     f.ask("w1")
+    f.silent.add("w1")
     _, eff = f.book.open_call("pk", [job("long")], f.now)
     uid = offers(eff)[0].job.job_id
     f.tick(2.9)
@@ -267,3 +274,81 @@ def test_status_of_a_worker_known_only_from_its_requests_has_no_host_or_pid(pres
     (w,) = f.book.status(f.now).workers
     assert (w.host, w.pid, w.current_job, w.seconds_since_heartbeat) == (None, None, None, -1)
     assert w.alive is present
+
+
+def test_an_owner_that_never_heartbeats_loses_its_job() -> None:
+    f = Farm()
+    f.ask("w1")
+    f.silent.add("w1")  # a worker with no heartbeat (and no token) at all
+    _, eff = f.book.open_call("pk", [job("a")], f.now)
+    uid = offers(eff)[0].job.job_id
+    f.tick(2.9)
+    assert f.book.attempt_of(uid) == 0
+    f.tick(0.2)
+    assert f.book.phase_of(uid) is JobPhase.QUEUED and f.book.requeued == 1
+    assert f.ask("w1") is None  # it gets nothing more until it heartbeats
+    again = f.ask("w2")
+    assert again.job_id == uid and again.attempt == 1
+
+
+def refuse(f: Farm, j: MotionJob, wid: str, why: str = "bad path") -> list:
+    taken, eff = f.book.reject(JobResultMessage(j.job_id, j.attempt, wid,
+                                                result(MotionStatus.SOLVED, 3), 0), why, f.now)
+    assert not taken
+    return f.run(eff)
+
+
+def test_a_refused_result_flags_its_worker_and_requeues_the_job_elsewhere() -> None:
+    f = Farm(DispatchOptions(rejected_retries=1, quarantine_after=2))
+    f.ask("liar")
+    _, eff = f.book.open_call("pk", [job("a"), job("b")], f.now)
+    (a,) = (o.job for o in offers(eff))
+    refuse(f, a, "liar")
+    assert f.book.attempt_of(a.job_id) == 1 and f.delivered == []
+    # the liar asks again: it gets b, never a; an honest worker gets a
+    b = f.ask("liar")
+    assert b.job_id != a.job_id
+    again = f.ask("honest")
+    assert again.job_id == a.job_id and again.attempt == 1
+    refuse(f, b, "liar")  # second refusal: quarantined, b requeued
+    st = f.book.status(f.now)
+    liar = next(w for w in st.workers if w.worker_id == "liar")
+    assert liar.results_refused == 2 and liar.quarantined and liar.last_refusal == "bad path"
+    assert st.results_refused == 2
+    assert f.ask("liar") is None
+    # the honest worker's refused result spends a's last retry: delivered, never a path
+    refuse(f, again, "honest", "waypoint 3 is in collision")
+    (done,) = [e for e in f.delivered if isinstance(e, Finished)]
+    assert done.result.status is MotionStatus.COULD_NOT_RUN and len(done.result.path) == 0
+    assert "waypoint 3" in done.result.message
+    assert not [e for e in f.delivered if isinstance(e, Feedback)]  # its samples neither
+
+
+def test_a_stale_refusal_is_ignored() -> None:
+    f = Farm()
+    f.ask("w1")
+    _, eff = f.book.open_call("pk", [job("a")], f.now)
+    (a,) = (o.job for o in offers(eff))
+    refuse(f, replace_attempt(a, 5), "w1")
+    assert f.book.results_rejected == 0 and f.book.results_ignored == 1
+
+
+def replace_attempt(j: MotionJob, attempt: int) -> MotionJob:
+    from dataclasses import replace
+
+    return replace(j, attempt=attempt)
+
+
+def test_gone_workers_expire_and_the_registry_is_bounded() -> None:
+    f = Farm(DispatchOptions(forget_workers_after=10.0, max_workers=2))
+    f.ask("w1")
+    f.ask("w2")
+    assert f.ask("w3") is None and len(f.book.status(f.now).workers) == 2
+    f.run(f.book.token("w1", False, f.now))
+    f.silent |= {"w1", "w3"}
+    f.tick(5.0)
+    assert len(f.book.status(f.now).workers) == 2  # gone, not yet forgotten
+    f.tick(5.5)
+    assert [w.worker_id for w in f.book.status(f.now).workers] == ["w2"]
+    f.ask("w3")
+    assert [w.worker_id for w in f.book.status(f.now).workers] == ["w2", "w3"]

@@ -1,0 +1,74 @@
+"""Item 2 of issue 12 on a real (plain, unauthenticated) farm: a fake worker written with a
+raw Zenoh session takes a job and returns the forged path ``[start, [1.2345]*7, goal]``;
+the coordinator refuses it, flags the worker in status and a real worker plans the job."""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import replace
+
+import numpy as np
+
+from folifarm.shared.messages import (
+    JobOffer,
+    JobRequest,
+    JobResultMessage,
+    ResultAck,
+    WorkerHeartbeat,
+    WorkerState,
+)
+from folifarm.shared.motion_result import MotionResult, MotionStatus, path_length
+from folifarm.shared.zenoh_config import ZenohFlags, ZenohMode, open_session
+from folifarm.workers.process import WorkerOptions, start_workers, stop_workers
+
+from .conftest import make_farm, quick_jobs
+
+
+def test_a_forged_path_is_refused_and_the_job_planned_elsewhere(simple) -> None:
+    farm = make_farm(0)
+    keys = farm.coordinator.keys
+    fake = open_session(ZenohFlags(connect=(farm.endpoint,), mode=ZenohMode.CLIENT))
+    procs = []
+    try:
+        fake.put(keys.heartbeat("liar"), WorkerHeartbeat(
+            "liar", "nowhere", 1, 0.0, 0, WorkerState.IDLE).encode())
+        outcomes: list = []
+        jobs = quick_jobs(simple, 1)
+        t = threading.Thread(target=lambda: outcomes.extend(
+            farm.backend.solve_jobs(simple, jobs, lambda *a: None)))
+        t.start()
+        job = None
+        while job is None:  # the fake worker asks until the job is queued
+            (reply,) = fake.get(keys.job_next, payload=JobRequest("liar").encode(), timeout=5)
+            job = JobOffer.decode(reply.ok.payload.to_bytes()).job
+        path = np.array([job.start, [1.2345] * 7, job.goal])
+        res = MotionResult(MotionStatus.SOLVED, path, path_length(path), 1, 0.01,
+                           np.zeros((0, 7)), np.zeros(0, np.uint8))
+        (reply,) = fake.get(keys.job_result, payload=JobResultMessage(
+            job.job_id, job.attempt, "liar", res, 0).encode(), timeout=5)
+        assert not ResultAck.decode(reply.ok.payload.to_bytes()).accepted
+        st = farm.coordinator.status()
+        (liar,) = [w for w in st.workers if w.worker_id == "liar"]
+        assert liar.results_refused == 1 and "step" in liar.last_refusal
+        assert st.results_refused == 1 and st.queue_length == 1 and st.jobs_accepted == 0
+        # the liar asking again gets nothing (its request is held, then answered empty)
+        fake.put(keys.heartbeat("liar"), WorkerHeartbeat(
+            "liar", "nowhere", 1, 0.0, 0, WorkerState.IDLE).encode())
+        (reply,) = fake.get(keys.job_next, payload=JobRequest("liar").encode(), timeout=5)
+        assert JobOffer.decode(reply.ok.payload.to_bytes()).job is None
+        # a real worker plans it
+        wopts = WorkerOptions(flags=replace(ZenohFlags(), prefix=keys.prefix,
+                                            connect=(farm.endpoint,)),
+                              heartbeat_period=0.2)
+        procs = start_workers(wopts, 1)
+        t.join(timeout=60)
+        assert not t.is_alive()
+        (out,) = outcomes
+        assert out.result is not None and out.result.solved
+        assert out.job.attempt == 1
+        assert not np.any(np.all(np.isclose(out.result.path, 1.2345), axis=1))
+        assert farm.backend.verifier.checked == 2 and farm.backend.verifier.refused == 1
+    finally:
+        stop_workers(procs)
+        fake.close()
+        farm.close()
