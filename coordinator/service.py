@@ -155,6 +155,9 @@ class Coordinator:
         return self._loads.get("roadmap", load_default_roadmap)
 
     def _on_status(self, query: Any) -> None:
+        if payload_of(query):
+            reply_error(query, ErrorCode.MALFORMED, "a status query takes no payload")
+            return
         reply_ok(query, self.keys.status, self.status().encode())
 
     def _on_plan(self, query: Any) -> None:

@@ -12,9 +12,11 @@ from typing import Any
 import msgpack
 import numpy as np
 
-from folifarm.shared.errors import MessageError
+from folifarm.shared.errors import MessageError, clip
 
 SCHEMA_VERSION = 1
+MAX_MESSAGE_BYTES = 64 * 2**20
+"""Largest payload decoded at all (bytes); a larger one is refused unread."""
 _ALLOWED_DTYPES = {"<f8", "<f4", "<i8", "<i4", "|u1", "<u4", "|b1", "<u8"}
 
 
@@ -34,12 +36,12 @@ def _hook(obj: dict[Any, Any]) -> Any:
         try:
             dtype, shape, raw = obj["__nd__"]
             if dtype not in _ALLOWED_DTYPES:
-                raise MessageError(f"array dtype {dtype!r} not allowed")
+                raise MessageError(f"array dtype {clip(repr(dtype))} not allowed")
             return np.frombuffer(raw, dtype=np.dtype(dtype)).reshape(shape).copy()
         except MessageError:
             raise
         except Exception as exc:
-            raise MessageError(f"malformed array: {exc}") from exc
+            raise MessageError(f"malformed array: {clip(str(exc))}") from exc
     return obj
 
 
@@ -48,12 +50,15 @@ def encode(value: Any) -> bytes:
 
 
 def decode(payload: bytes) -> Any:
+    if len(payload) > MAX_MESSAGE_BYTES:
+        raise MessageError(f"payload of {len(payload)} bytes is larger than the "
+                           f"{MAX_MESSAGE_BYTES} bytes allowed")
     try:
         return msgpack.unpackb(payload, object_hook=_hook, raw=False, strict_map_key=False)
     except MessageError:
         raise
     except Exception as exc:
-        raise MessageError(f"payload is not valid msgpack: {exc}") from exc
+        raise MessageError(f"payload is not valid msgpack: {clip(str(exc))}") from exc
 
 
 def pack(kind: str, body: Any) -> bytes:
@@ -65,7 +70,8 @@ def unpack(payload: bytes, kind: str) -> Any:
     if not isinstance(msg, dict):
         raise MessageError("message is not a mapping")
     if msg.get("schema") != SCHEMA_VERSION:
-        raise MessageError(f"schema version {msg.get('schema')!r}, expected {SCHEMA_VERSION}")
+        raise MessageError(f"schema version {clip(repr(msg.get('schema')))}, expected "
+                           f"{SCHEMA_VERSION}")
     if msg.get("type") != kind:
-        raise MessageError(f"message type {msg.get('type')!r}, expected {kind!r}")
+        raise MessageError(f"message type {clip(repr(msg.get('type')))}, expected {kind!r}")
     return msg.get("body")

@@ -7,6 +7,12 @@ it into one line on stderr and exit code 2.
 from __future__ import annotations
 
 
+def clip(text: str, n: int = 60) -> str:
+    """At most ``n`` characters of ``text`` (an input echoed in an error message), with
+    ``…(+k chars)`` saying how much was cut."""
+    return text if len(text) <= n else f"{text[:n]}…(+{len(text) - n} chars)"
+
+
 class FolifarmError(Exception):
     """Base of every error folifarm raises on purpose."""
 
@@ -42,4 +48,4 @@ class UnknownNameError(FolifarmError):
         self.kind = kind
         self.name = name
         self.known = known
-        super().__init__(f"unknown {kind} {name!r}; known: {', '.join(known)}")
+        super().__init__(f"unknown {kind} {clip(repr(name))}; known: {', '.join(known)}")

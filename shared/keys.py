@@ -28,12 +28,15 @@ import re
 from dataclasses import dataclass
 
 DEFAULT_PREFIX = "folifarm"
-_CHUNK = re.compile(r"^[A-Za-z0-9_.\-]+$")
+_CHUNK = re.compile(r"^[A-Za-z0-9_.\-]{1,64}$")
+MAX_CHUNK = 64
+"""Longest identifier used as a key chunk (worker ids, problem keys), characters."""
 
 
 def valid_chunk(text: str) -> bool:
-    """Whether ``text`` may be used as one key-expression chunk (no ``/ * $ # ?``)."""
-    return bool(_CHUNK.match(text))
+    """Whether ``text`` may be used as one key-expression chunk: 1 to :data:`MAX_CHUNK`
+    letters, digits, ``_ - .`` (no ``/ * $ # ?``)."""
+    return isinstance(text, str) and bool(_CHUNK.match(text))
 
 
 @dataclass(frozen=True)

@@ -20,10 +20,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from folifarm.shared.errors import MessageError
+from folifarm.shared.keys import MAX_CHUNK
 from folifarm.shared.motion_job import SEED_MAX, MotionJob
 from folifarm.shared.motion_result import MotionResult
 from folifarm.shared.tags import SampleTag
-from folifarm.shared.wire import WireMessage, array
+from folifarm.shared.wire import WireMessage, array, bounded
+
+MAX_PROBLEM_BYTES = 16 * 2**20
+"""Largest serialised problem a plan request may carry (bytes; ``crossing`` is ~1.5 MB)."""
+MAX_MESSAGE_CHARS = 1000
+"""Longest human-readable message (error replies, result messages), characters."""
+ID = bounded(MAX_CHUNK)
 
 
 class ErrorCode(StrEnum):
@@ -42,7 +49,7 @@ class ErrorReply(WireMessage):
 
     KIND: ClassVar[str] = "error"
     code: ErrorCode
-    message: str
+    message: str = field(metadata=bounded(MAX_MESSAGE_CHARS))
 
 
 # -- dispatch -----------------------------------------------------------------------------
@@ -51,7 +58,7 @@ class JobRequest(WireMessage):
     """An idle worker asks for its next job (payload of a ``get`` on ``jobs/next``)."""
 
     KIND: ClassVar[str] = "job_request"
-    worker_id: str
+    worker_id: str = field(metadata=ID)
 
 
 @dataclass(frozen=True)
@@ -79,10 +86,10 @@ class FeedbackBatch(WireMessage):
     """
 
     KIND: ClassVar[str] = "feedback"
-    job_id: str
+    job_id: str = field(metadata=ID)
     attempt: int
     seq: int
-    worker_id: str
+    worker_id: str = field(metadata=ID)
     samples: NDArray[np.float64] = field(repr=False, metadata=array(np.float64, 2))
     tags: NDArray[np.uint8] = field(repr=False, metadata=array(np.uint8, 1))
 
@@ -102,9 +109,9 @@ class JobResultMessage(WireMessage):
     """
 
     KIND: ClassVar[str] = "job_result"
-    job_id: str
+    job_id: str = field(metadata=ID)
     attempt: int
-    worker_id: str
+    worker_id: str = field(metadata=ID)
     result: MotionResult
     n_batches: int
 
@@ -114,7 +121,7 @@ class ResultAck(WireMessage):
     """The coordinator's answer to a result: ``accepted`` false for a stale attempt."""
 
     KIND: ClassVar[str] = "result_ack"
-    job_id: str
+    job_id: str = field(metadata=ID)
     attempt: int
     accepted: bool
 
@@ -124,7 +131,7 @@ class CancelMessage(WireMessage):
     """Stop planning these jobs (any attempt); workers answer with a ``CANCELLED`` result."""
 
     KIND: ClassVar[str] = "cancel"
-    job_ids: tuple[str, ...]
+    job_ids: tuple[str, ...] = field(metadata=ID)
 
 
 # -- workers ------------------------------------------------------------------------------
@@ -142,7 +149,7 @@ class WorkerHeartbeat(WireMessage):
     """
 
     KIND: ClassVar[str] = "heartbeat"
-    worker_id: str
+    worker_id: str = field(metadata=ID)
     host: str
     pid: int
     load: float
@@ -162,7 +169,7 @@ class WorkerStatus(WireMessage):
     the latest); ``quarantined``: it gets no more jobs (too many refused results).
     """
 
-    worker_id: str
+    worker_id: str = field(metadata=ID)
     host: str | None
     pid: int | None
     alive: bool
@@ -214,7 +221,8 @@ class PlanRequest(WireMessage):
 
     KIND: ClassVar[str] = "plan_request"
     problem_name: str | None = None
-    problem_bytes: bytes | None = field(default=None, repr=False)
+    problem_bytes: bytes | None = field(default=None, repr=False,
+                                        metadata=bounded(MAX_PROBLEM_BYTES))
     planner: str = "mtg-repmap"
     max_loops: int = 100
     time_limit: float = 2.0

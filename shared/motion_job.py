@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from folifarm.shared.errors import MessageError
 from folifarm.shared.problem import ManifoldRef
-from folifarm.shared.wire import WireMessage, array, custom
+from folifarm.shared.wire import WireMessage, array, bounded, custom
 
 SEED_MAX = 2**63 - 1
 """Largest seed on the wire (seeds are non-negative 64-bit signed integers)."""
@@ -42,8 +42,8 @@ def _manifold_in(v: Any) -> ManifoldRef:
 
 @dataclass(frozen=True)
 class MotionJob(WireMessage):
-    job_id: str
-    problem_key: str
+    job_id: str = field(metadata=bounded(64))
+    problem_key: str = field(metadata=bounded(64))
     manifold: ManifoldRef = field(metadata=custom(_manifold_out, _manifold_in))
     start: NDArray[np.float64] = field(repr=False, metadata=array(np.float64, 1))
     goal: NDArray[np.float64] = field(repr=False, metadata=array(np.float64, 1))

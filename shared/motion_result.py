@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from folifarm.shared.errors import MessageError
 from folifarm.shared.tags import SampleTag
-from folifarm.shared.wire import WireMessage, array
+from folifarm.shared.wire import WireMessage, array, bounded
 
 
 class MotionStatus(StrEnum):
@@ -59,7 +59,7 @@ class MotionResult(WireMessage):
     planning_seconds: float
     samples: NDArray[np.float64] = field(repr=False, metadata=array(np.float64, 2))
     tags: NDArray[np.uint8] = field(repr=False, metadata=array(np.uint8, 1))
-    message: str = ""
+    message: str = field(default="", metadata=bounded(1000))
 
     @property
     def solved(self) -> bool:

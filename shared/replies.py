@@ -13,7 +13,7 @@ import contextlib
 import logging
 from typing import Any
 
-from folifarm.shared.errors import MessageError
+from folifarm.shared.errors import MessageError, clip
 from folifarm.shared.messages import ErrorCode, ErrorReply
 
 log = logging.getLogger("folifarm.replies")
@@ -36,10 +36,15 @@ def reply_ok(query: Any, key: str, payload: bytes) -> None:
             query.drop()
 
 
+MAX_ERROR_CHARS = 300
+"""Longest message of an error reply (longer ones are cut: never echo a whole input)."""
+
+
 def reply_error(query: Any, code: ErrorCode, message: str) -> None:
-    """Answer ``query`` with an :class:`ErrorReply` and drop it."""
+    """Answer ``query`` with an :class:`ErrorReply` (its message cut to
+    :data:`MAX_ERROR_CHARS`) and drop it."""
     try:
-        query.reply_err(ErrorReply(code, message).encode())
+        query.reply_err(ErrorReply(code, clip(message, MAX_ERROR_CHARS)).encode())
     except Exception as exc:
         log.debug("error reply failed: %s", exc)
     finally:

@@ -12,6 +12,10 @@ Supported annotations: ``str``, ``int``, ``float`` (finite), ``bool``, ``bytes``
 ``StrEnum`` (its value), an ``NDArray`` (with :func:`array` metadata: dtype and rank), a
 nested ``WireMessage``, ``tuple[X, ...]`` (a list), ``dict[str, Any]`` (a map, unchecked),
 ``X | None`` (nil), and fields with their own ``codec=(encode, decode)`` metadata.
+
+Every ``str`` field holds at most :data:`MAX_STR` characters and every ``bytes`` field at
+most :data:`MAX_BYTES` bytes unless its metadata says otherwise (:func:`bounded`); error
+messages echo at most a short prefix of what arrived (:func:`~folifarm.shared.errors.clip`).
 """
 
 from __future__ import annotations
@@ -28,9 +32,20 @@ from typing import Any, ClassVar, Self
 import numpy as np
 
 from folifarm.shared import codec
-from folifarm.shared.errors import MessageError
+from folifarm.shared.errors import MessageError, clip
 
 Decoder = Callable[[Any, str], Any]
+
+MAX_STR = 256
+"""Longest ``str`` field by default (characters)."""
+MAX_BYTES = 32 * 2**20
+"""Longest ``bytes`` field by default (bytes)."""
+
+
+def bounded(max_len: int) -> dict[str, Any]:
+    """Field metadata of a ``str``/``bytes`` field holding at most ``max_len``
+    characters/bytes (instead of :data:`MAX_STR` / :data:`MAX_BYTES`)."""
+    return {"max_len": int(max_len)}
 
 
 def array(dtype: type, ndim: int) -> dict[str, Any]:
@@ -65,12 +80,25 @@ def _float(v: Any, name: str) -> float:
     return float(v)
 
 
+def _sized(kind: type, max_len: int) -> Decoder:
+    base = _scalar(kind)
+
+    def dec(v: Any, name: str) -> Any:
+        base(v, name)
+        if len(v) > max_len:
+            unit = "characters" if kind is str else "bytes"
+            raise MessageError(f"field {name!r} holds {len(v)} {unit}, more than the "
+                               f"{max_len} allowed")
+        return v
+    return dec
+
+
 def _enum(kind: type[Enum]) -> Decoder:
     def dec(v: Any, name: str) -> Any:
         try:
-            return kind(_scalar(str)(v, name))
+            return kind(_sized(str, MAX_STR)(v, name))
         except ValueError:
-            raise MessageError(f"field {name!r}: unknown value {v!r}") from None
+            raise MessageError(f"field {name!r}: unknown value {clip(repr(v))}") from None
     return dec
 
 
@@ -100,7 +128,7 @@ def _decoder(tp: Any, meta: typing.Mapping[str, Any]) -> Decoder:
         dec = _decoder(inner[0], meta)
         return lambda v, name: None if v is None else dec(v, name)
     if origin is tuple:
-        item = _decoder(args[0], {})
+        item = _decoder(args[0], {k: v for k, v in meta.items() if k == "max_len"})
 
         def dec_tuple(v: Any, name: str) -> tuple[Any, ...]:
             if not isinstance(v, list | tuple):
@@ -121,7 +149,11 @@ def _decoder(tp: Any, meta: typing.Mapping[str, Any]) -> Decoder:
                 raise _type_error(name, v)
             return tp.from_wire(v)
         return dec_nested
-    if tp in (str, int, bool, bytes):
+    if tp is str:
+        return _sized(str, meta.get("max_len", MAX_STR))
+    if tp is bytes:
+        return _sized(bytes, meta.get("max_len", MAX_BYTES))
+    if tp in (int, bool):
         return _scalar(tp)
     raise TypeError(f"no wire decoder for {tp!r}")
 
@@ -139,7 +171,7 @@ def _schema(cls: type) -> tuple[tuple[str, Decoder, Callable[[Any], Any] | None]
                 try:
                     return _d(v)
                 except (ValueError, TypeError, IndexError, KeyError) as exc:
-                    raise MessageError(f"field {name!r}: {exc}") from exc
+                    raise MessageError(f"field {name!r}: {clip(str(exc), 200)}") from exc
             out.append((f.name, dec, enc))
         else:
             out.append((f.name, _decoder(hints[f.name], f.metadata), None))
@@ -181,7 +213,7 @@ class WireMessage:
         except MessageError:
             raise
         except (ValueError, TypeError) as exc:
-            raise MessageError(f"{cls.__name__}: {exc}") from exc
+            raise MessageError(f"{cls.__name__}: {clip(str(exc), 200)}") from exc
         msg.wire_check()
         return msg
 
@@ -199,4 +231,5 @@ class WireMessage:
         except MessageError:
             raise
         except Exception as exc:  # a receiver must keep serving whatever arrived
-            raise MessageError(f"malformed {cls.KIND}: {type(exc).__name__}: {exc}") from exc
+            raise MessageError(f"malformed {cls.KIND}: {type(exc).__name__}: "
+                               f"{clip(str(exc), 200)}") from exc

@@ -43,7 +43,7 @@ from folifarm.coordinator.dispatch.events import (
 from folifarm.coordinator.dispatch.store import ProblemStore
 from folifarm.coordinator.dispatch.verify import ResultVerifier, VerifyOptions
 from folifarm.coordinator.motion_backend import FeedbackCallback, JobOutcome
-from folifarm.shared.errors import FolifarmError, MessageError
+from folifarm.shared.errors import FolifarmError, MessageError, clip
 from folifarm.shared.keys import Keys, valid_chunk
 from folifarm.shared.messages import (
     CancelMessage,
@@ -205,6 +205,13 @@ class ZenohBackend:
     def _on_problem(self, query: Any) -> None:
         ke = str(query.key_expr)
         key = ke.rsplit("/", 1)[-1]
+        if payload_of(query):
+            reply_error(query, ErrorCode.MALFORMED, "a problem query takes no payload")
+            return
+        if not valid_chunk(key):
+            reply_error(query, ErrorCode.MALFORMED, f"problem key {clip(repr(key))} is "
+                        "not a valid key chunk")
+            return
         with self._lock:
             raw = self.store.get(key)
         if raw is None:
@@ -225,7 +232,8 @@ class ZenohBackend:
         try:
             req = JobRequest.decode(payload_of(query))
             if not valid_chunk(req.worker_id):
-                raise MessageError(f"worker id {req.worker_id!r} is not a valid key chunk")
+                raise MessageError(f"worker id {clip(repr(req.worker_id))} is not a valid "
+                                   "key chunk")
         except MessageError as exc:
             self._malformed("job request", exc, query)
             return

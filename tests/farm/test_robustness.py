@@ -54,10 +54,16 @@ def test_malformed_payloads_everywhere(farm, simple) -> None:
                 assert [e.code for e in errs] == [ErrorCode.MALFORMED], (key, payload)
             for key in (keys.feedback, keys.cancel, keys.heartbeat("intruder")):
                 s.put(key, payload)
-            # status and problems ignore the payload; an unknown problem is an error
-            assert len(list(s.get(keys.status, payload=payload, timeout=5))) == 1
-            errs = _errors(s.get(keys.problem("nope"), payload=payload, timeout=5))
-            assert [e.code for e in errs] == [ErrorCode.UNKNOWN_PROBLEM]
+            # status and problems take no payload; an unknown problem is an error
+            if not payload:
+                (ok,) = s.get(keys.status, timeout=5)
+                assert ok.ok is not None
+                errs = _errors(s.get(keys.problem("nope"), timeout=5))
+                assert [e.code for e in errs] == [ErrorCode.UNKNOWN_PROBLEM]
+                continue
+            for key in (keys.status, keys.problem("nope")):
+                errs = _errors(s.get(key, payload=payload, timeout=5))
+                assert [e.code for e in errs] == [ErrorCode.MALFORMED], (key, payload)
         # well-formed but wrong: stale result, unknown planner/problem, spoofed heartbeat
         res = JobResultMessage("coord-x.1", 0, "w", done[0].result, 1)
         replies = list(s.get(keys.job_result, payload=res.encode(), timeout=5))
