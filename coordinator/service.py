@@ -12,6 +12,10 @@ and serves
   request that needs it, while the others wait for it; ``status`` never waits for a load.
 * ``<p>/status`` — a :class:`FarmStatus` (workers, queue length, problems in flight).
 * the liveliness token ``<p>/alive/coordinator``.
+
+With ``state_dir`` (``folifarm coordinator --state DIR``) the plans in flight are kept on
+disk (:class:`~folifarm.coordinator.plan_ledger.PlanLedger`): after a crash, a client
+sending the same request again gets the error ``interrupted`` once (not resumed).
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ from dataclasses import replace
 from typing import Any
 
 from folifarm.coordinator.dispatch import DispatchOptions, ZenohBackend
+from folifarm.coordinator.plan_ledger import PlanLedger, fingerprint
 from folifarm.coordinator.planners import uses_roadmap
 from folifarm.shared.errors import FolifarmError, MessageError, UnknownNameError
 from folifarm.shared.keys import Keys
@@ -67,11 +72,13 @@ class Coordinator:
 
     def __init__(self, session: Any, keys: Keys | None = None,
                  options: DispatchOptions | None = None, *, owns_session: bool = False,
-                 max_plans: int = 8) -> None:
+                 max_plans: int = 8, state_dir: str | None = None) -> None:
         self.session = session
         self.keys = keys or Keys()
         self.owns_session = owns_session
         self.backend = ZenohBackend(session, self.keys, options)
+        self.ledger = (None if state_dir is None
+                       else PlanLedger(state_dir, self.backend.coordinator_id))
         self._lock = threading.Lock()  # the in-flight table only: never held long
         self._inflight: dict[str, tuple[str, str, float]] = {}
         self._loads = LoadOnce()  # shipped problems and the roadmap
@@ -161,20 +168,39 @@ class Coordinator:
         reply_ok(query, self.keys.status, self.status().encode())
 
     def _on_plan(self, query: Any) -> None:
+        raw = payload_of(query)
         try:
-            request = PlanRequest.decode(payload_of(query))
+            request = PlanRequest.decode(raw)
         except MessageError as exc:
             reply_error(query, ErrorCode.MALFORMED, str(exc))
             return
         if self._closed.is_set():
             reply_error(query, ErrorCode.SHUTTING_DOWN, "the coordinator is stopping")
             return
+        fp = fingerprint(raw)
+        if self.ledger is not None:
+            gone = self.ledger.interrupted(fp)
+            if gone is not None:
+                reply_error(query, ErrorCode.INTERRUPTED, (
+                    f"this request ({gone.problem}, {gone.planner}) was in flight when "
+                    f"coordinator {gone.coordinator_id} stopped; it was not resumed: send "
+                    "it again to plan it anew"))
+                return
         try:
-            self._pool.submit(self._serve_plan, query, request)
+            self._pool.submit(self._serve_plan, query, request, fp)
         except RuntimeError:  # the pool shut down meanwhile
             reply_error(query, ErrorCode.SHUTTING_DOWN, "the coordinator is stopping")
 
-    def _serve_plan(self, query: Any, request: PlanRequest) -> None:
+    def _serve_plan(self, query: Any, request: PlanRequest, fp: str = "") -> None:
+        if self.ledger is not None:
+            self.ledger.begin(fp, request.problem_name or "(sent in full)", request.planner)
+        try:
+            self._serve(query, request)
+        finally:
+            if self.ledger is not None:
+                self.ledger.end(fp)
+
+    def _serve(self, query: Any, request: PlanRequest) -> None:
         try:
             reply = self.plan(request)
         except UnknownNameError as exc:

@@ -61,8 +61,9 @@ def _json_error(code: str, message: str) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run one command; returns the exit code (0 ok, 1 not solved, 2 bad input, 130
-    interrupted). With ``--json``, errors are also one JSON object on stdout."""
+    """Run one command; returns the exit code (0 ok, 1 not solved, 2 bad input or a
+    refusal, 3 no coordinator answered or it went away, 130 interrupted). With ``--json``,
+    errors are also one JSON object on stdout."""
     argv = list(sys.argv[1:] if argv is None else argv)
     as_json = "--json" in argv
     parser = build_parser()
@@ -81,7 +82,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if as_json:
             code = getattr(exc, "code", "bad_input")  # a farm's refusal: its ErrorCode
             _json_error(str(getattr(code, "value", code or "no_answer")), str(exc))
-        return 2
+        return int(getattr(exc, "exit_code", 2))
     except KeyboardInterrupt:
         print("folifarm: interrupted", file=sys.stderr)
         if as_json:

@@ -29,6 +29,13 @@ class FarmError(FolifarmError):
         super().__init__(message)
 
 
+class FarmUnreachableError(FarmError):
+    """No coordinator answered: none was there, or it went away before replying
+    (``code`` ``"coordinator_gone"`` or ``"no_answer"``; the CLI exits with 3)."""
+
+    exit_code = 3
+
+
 class FarmClient:
     """A client session to a farm (``session`` is closed by :meth:`close` if owned)."""
 
@@ -45,7 +52,11 @@ class FarmClient:
         flags = flags.with_defaults(mode=ZenohMode.CLIENT, connect=tuple(endpoints))
         if not flags.connect and not flags.config_file:
             raise FolifarmError("give the farm's endpoint, e.g. --connect tcp/127.0.0.1:7447")
-        return cls(open_session(flags), Keys(flags.prefix), owns_session=True)
+        try:
+            session = open_session(flags)
+        except FolifarmError as exc:  # nothing listens there (or the config is wrong)
+            raise FarmUnreachableError(str(exc), "no_answer") from exc
+        return cls(session, Keys(flags.prefix), owns_session=True)
 
     def __enter__(self) -> Self:
         return self
@@ -58,13 +69,22 @@ class FarmClient:
             self.session.close()
 
     def _ask(self, key: str, payload: bytes | None, timeout: float) -> bytes:
+        t0 = time.monotonic()
         replies = self.session.get(key, payload=payload, timeout=timeout)
         for reply in replies:
             if reply.ok is not None:
                 return payload_of(reply.ok)
             err = error_of(reply)
             raise FarmError(f"{key}: {err.code.value}: {err.message}", err.code)
-        raise FarmError(f"no coordinator answered on {key} within {timeout:g} s")
+        waited = time.monotonic() - t0
+        if waited < 0.9 * timeout:  # the query ended early: its queryable went away
+            raise FarmUnreachableError(
+                f"the coordinator went away after {waited:.1f} s without answering on "
+                f"{key} (it stopped or crashed; a coordinator restarted with --state "
+                "reports the request as interrupted if you send it again)",
+                "coordinator_gone")
+        raise FarmUnreachableError(f"no coordinator answered on {key} within {timeout:g} s",
+                              "no_answer")
 
     def status(self, timeout: float = 5.0) -> FarmStatus:
         """The farm's :class:`FarmStatus`."""

@@ -16,6 +16,7 @@ import socket
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
@@ -33,6 +34,7 @@ from folifarm.shared.zenoh_config import (
     ZenohMode,
     open_session,
 )
+from folifarm.supervise import Supervisor
 from folifarm.workers.process import WorkerOptions, start_workers, stop_workers
 
 
@@ -55,16 +57,18 @@ class Farm:
 
     def __init__(self, flags: ZenohFlags, workers: int,
                  dispatch: DispatchOptions | None = None,
-                 worker: WorkerOptions | None = None) -> None:
+                 worker: WorkerOptions | None = None, state_dir: str | None = None) -> None:
         flags = flags.with_defaults(mode=ZenohMode.ROUTER,
                                     listen=() if flags.connect else (DEFAULT_ENDPOINT,))
         self.flags = flags
         self.endpoint = flags.listen[0] if flags.listen else flags.connect[0]
         session = open_session(flags)
-        self.coordinator = Coordinator(session, Keys(flags.prefix), dispatch, owns_session=True)
+        self.coordinator = Coordinator(session, Keys(flags.prefix), dispatch, owns_session=True,
+                                       state_dir=state_dir)
         wopts = worker or WorkerOptions()
         wopts = replace(wopts, flags=replace(wopts.flags, prefix=flags.prefix,
                                              connect=(connect_endpoint(self.endpoint),)))
+        self.worker_options = wopts
         self.processes = start_workers(wopts, workers) if workers > 0 else []
 
     @property
@@ -103,7 +107,8 @@ def solve_embedded(problem: Problem, planner: TaskPlanner, options: LoopOptions,
         return solve_problem(problem, planner, farm.backend, options, progress)
 
 
-def _wait_for_signal() -> None:
+def _wait_for_signal(every: Callable[[], None] | None = None) -> None:
+    """Block until SIGTERM/SIGINT, calling ``every()`` each 0.5 s (in this thread)."""
     stop = threading.Event()
 
     def _stop(signum: int, frame: Any) -> None:
@@ -112,7 +117,8 @@ def _wait_for_signal() -> None:
     previous = {sig: signal.signal(sig, _stop) for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
         while not stop.wait(0.5):
-            pass
+            if every is not None:
+                every()
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
@@ -123,14 +129,20 @@ def run_up(flags: ZenohFlags, workers: int, dispatch: DispatchOptions | None = N
     with Farm(flags, workers, dispatch) as farm:
         print(f"folifarm farm up: endpoint {farm.endpoint} (prefix {flags.prefix}), "
               f"{workers} local workers; Ctrl-C stops", flush=True)
-        _wait_for_signal()
+        sup = Supervisor(lambda: start_workers(farm.worker_options, 1)[0], farm.processes)
+        try:
+            _wait_for_signal(sup.poll)
+        finally:
+            farm.processes = sup.processes  # stopped by farm.close()
         print("folifarm farm: stopping", file=sys.stderr, flush=True)
     return 0
 
 
-def run_coordinator(flags: ZenohFlags, dispatch: DispatchOptions | None = None) -> int:
-    """``folifarm coordinator``: the coordinator alone (workers join from anywhere)."""
-    with Farm(flags, 0, dispatch) as farm:
+def run_coordinator(flags: ZenohFlags, dispatch: DispatchOptions | None = None,
+                    state_dir: str | None = None) -> int:
+    """``folifarm coordinator``: the coordinator alone (workers join from anywhere);
+    ``state_dir``: keep the plans in flight there (see :mod:`coordinator.plan_ledger`)."""
+    with Farm(flags, 0, dispatch, state_dir=state_dir) as farm:
         print(f"folifarm coordinator up: endpoint {farm.endpoint} (prefix {flags.prefix}); "
               "Ctrl-C stops", flush=True)
         _wait_for_signal()
@@ -141,11 +153,12 @@ def run_workers(flags: ZenohFlags, count: int) -> int:
     """``folifarm worker --count N``: N worker processes until Ctrl-C (they wait for the
     coordinator and survive its restarts)."""
     flags = flags.with_defaults(mode=ZenohMode.CLIENT, connect=(DEFAULT_ENDPOINT,))
-    procs = start_workers(WorkerOptions(flags=flags), count)
+    options = WorkerOptions(flags=flags)
+    sup = Supervisor(lambda: start_workers(options, 1)[0], start_workers(options, count))
     print(f"folifarm: {count} workers connecting to {', '.join(flags.connect)} "
-          f"(prefix {flags.prefix}); Ctrl-C stops", flush=True)
+          f"(prefix {flags.prefix}); restarted when they die; Ctrl-C stops", flush=True)
     try:
-        _wait_for_signal()
+        _wait_for_signal(sup.poll)
     finally:
-        stop_workers(procs)
+        stop_workers(sup.processes)
     return 0

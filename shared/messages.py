@@ -41,6 +41,9 @@ class ErrorCode(StrEnum):
     UNKNOWN_PLANNER = "unknown_planner"
     PLAN_FAILED = "plan_failed"
     SHUTTING_DOWN = "shutting_down"
+    INTERRUPTED = "interrupted"
+    """The same request was in flight when a previous coordinator process stopped
+    (``--state``): it was not resumed; send it again to plan it anew."""
 
 
 @dataclass(frozen=True)

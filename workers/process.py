@@ -87,11 +87,13 @@ class WorkerOptions:
     ``poll_timeout``: seconds a job request waits for an answer. ``planner_cache``: planning
     worlds kept (one per manifold). ``lease_ms``: transport lease of the worker's session,
     so that a hung worker is dropped by the router within about that time.
+    ``exit_with_parent``: stop when the spawning process dies (:mod:`.lifeline`).
     """
 
     flags: ZenohFlags = field(default_factory=ZenohFlags)
     worker_id: str | None = None
     heartbeat_period: float = 0.5
+    exit_with_parent: bool = True
     feedback_period: float = 0.2
     feedback_samples: int = 5000
     poll_timeout: float = 10.0
@@ -320,6 +322,10 @@ def worker_main(options: WorkerOptions) -> None:
 
     signal.signal(signal.SIGTERM, _stop)
     signal.signal(signal.SIGINT, _stop)
+    if options.exit_with_parent:
+        from folifarm.workers.lifeline import watch_parent
+
+        watch_parent(lambda: worker.request_stop(stop))
     worker.run(stop)
 
 

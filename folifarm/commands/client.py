@@ -72,7 +72,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                       description="Send a shipped problem by name (or a problem file, built "
                       "here and sent in full: the farm never reads a path you name) to "
                       "<prefix>/plan and print the result. Exit code 0 when solved, 1 when "
-                      "not, 2 on bad input or a refusal (with --json: a JSON error object on "
+                      "not, 2 on bad input or a refusal, 3 when no coordinator answered or "
+                      "it went away before answering (with --json: a JSON error object on "
                       "stdout).")
     sp.add_argument("problem", metavar="PROBLEM", help="shipped problem name or problem file")
     sp.add_argument("--planner", default="mtg-repmap", help="task planner (default mtg-repmap)")

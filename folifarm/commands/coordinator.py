@@ -26,7 +26,7 @@ def add_dispatch_arguments(p: argparse.ArgumentParser) -> None:
 def _run(args: argparse.Namespace) -> int:
     from folifarm.farm import run_coordinator
 
-    return run_coordinator(flags_from_args(args), dispatch_options(args))
+    return run_coordinator(flags_from_args(args), dispatch_options(args), args.state)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -36,5 +36,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         f"<prefix>/status). Default: router mode, --listen {DEFAULT_ENDPOINT}. Workers join "
         "with 'folifarm worker --connect ENDPOINT'. Ctrl-C stops.")
     add_dispatch_arguments(p)
+    p.add_argument("--state", metavar="DIR", default=None,
+                   help="keep the plans in flight in DIR: after a crash and restart with the "
+                   "same DIR, a client sending the same request again is told (error "
+                   "'interrupted') that it was not resumed; sending it once more plans it")
     add_zenoh_arguments(p)
     p.set_defaults(func=_run)
