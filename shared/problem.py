@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from folifarm.shared import codec
 from folifarm.shared.collision import ObjectState
 from folifarm.shared.constraint import ManifoldConstraint
-from folifarm.shared.errors import MessageError
+from folifarm.shared.errors import MessageError, clip
 from folifarm.shared.scene import Scene, scene_from_dict
 from folifarm.shared.transforms import inverse
 
@@ -211,19 +211,26 @@ class Problem:
                                                    strict=True))
             s, g = body["start"], body["goal"]
             problem = Problem(
-                name=body["name"], robot=body["robot"], scene=scene_from_dict(body["scene"]),
+                name=_text(body["name"], "name"), robot=_text(body["robot"], "robot"),
+                scene=scene_from_dict(body["scene"]),
                 foliations=tuple(fols), intersections=its,
                 start=Endpoint(ManifoldRef(int(s[0]), int(s[1])), np.asarray(s[2], float)),
                 goal=Endpoint(ManifoldRef(int(g[0]), int(g[1])), np.asarray(g[2], float)),
                 seed=int(body["seed"]), build_seconds=float(body["build_seconds"]),
-                cache_key=str(body["cache_key"]))
+                cache_key=_text(body["cache_key"], "cache_key"))
         except MessageError:
             raise
         except KeyError as exc:
             raise MessageError(f"malformed problem: missing field {exc}") from exc
         except Exception as exc:
             raise MessageError(f"malformed problem: {type(exc).__name__}: {exc}") from exc
-        _check(problem)
+        try:
+            _check(problem)
+        except MessageError:
+            raise
+        except Exception as exc:  # a receiver must keep serving whatever arrived
+            raise MessageError(f"malformed problem: {type(exc).__name__}: "
+                               f"{clip(str(exc), 200)}") from exc
         return problem
 
     def to_bytes(self) -> bytes:
@@ -237,6 +244,14 @@ class Problem:
 
 
 ROBOT_DOF = {"panda": 7}
+
+
+def _text(v: Any, field_: str, max_len: int = 256) -> str:
+    if not isinstance(v, str):
+        raise MessageError(f"problem.{field_}: expected a string, got {type(v).__name__}")
+    if len(v) > max_len:
+        raise MessageError(f"problem.{field_}: {len(v)} characters, more than {max_len}")
+    return v
 
 
 def _refuse_files(body: Any) -> None:
