@@ -57,7 +57,8 @@ class Farm:
 
     def __init__(self, flags: ZenohFlags, workers: int,
                  dispatch: DispatchOptions | None = None,
-                 worker: WorkerOptions | None = None, state_dir: str | None = None) -> None:
+                 worker: WorkerOptions | None = None, state_dir: str | None = None,
+                 worker_config: str | None = None) -> None:
         flags = flags.with_defaults(mode=ZenohMode.ROUTER,
                                     listen=() if flags.connect else (DEFAULT_ENDPOINT,))
         self.flags = flags
@@ -66,8 +67,9 @@ class Farm:
         self.coordinator = Coordinator(session, Keys(flags.prefix), dispatch, owns_session=True,
                                        state_dir=state_dir)
         wopts = worker or WorkerOptions()
-        wopts = replace(wopts, flags=replace(wopts.flags, prefix=flags.prefix,
-                                             connect=(connect_endpoint(self.endpoint),)))
+        wopts = replace(wopts, flags=replace(
+            wopts.flags, prefix=flags.prefix, connect=(connect_endpoint(self.endpoint),),
+            config_file=worker_config or wopts.flags.config_file))
         self.worker_options = wopts
         self.processes = start_workers(wopts, workers) if workers > 0 else []
 
@@ -124,11 +126,37 @@ def _wait_for_signal(every: Callable[[], None] | None = None) -> None:
             signal.signal(sig, handler)
 
 
-def run_up(flags: ZenohFlags, workers: int, dispatch: DispatchOptions | None = None) -> int:
-    """``folifarm up``: coordinator (router) + ``workers`` local workers until Ctrl-C."""
-    with Farm(flags, workers, dispatch) as farm:
+def secure_flags(flags: ZenohFlags, directory: str) -> tuple[ZenohFlags, str]:
+    """``folifarm up --secure DIR``: the router's flags and the workers' config file,
+    making the set-up (:mod:`folifarm.secure`) when ``DIR`` holds none."""
+    from folifarm import secure
+
+    if not secure.is_secure_dir(directory):
+        listen = flags.listen[0] if flags.listen else "tls/127.0.0.1:7447"
+        secure.make_secure_dir(directory, listen, prefix=flags.prefix)
+        print(f"folifarm: made a secure set-up in {directory} (CA, certificate, passwords, "
+              "configs); clients use --config "
+              f"{os.path.join(directory, 'client.json5')}", flush=True)
+    listen = secure.listen_endpoint(directory)
+    if flags.listen and flags.listen[0] != listen:
+        raise FolifarmError(f"{directory} was made for {listen}, not {flags.listen[0]}: "
+                            "drop --listen or use another directory")
+    return (replace(flags, listen=(listen,), config_file=os.path.join(directory,
+                                                                      "router.json5")),
+            os.path.join(directory, "worker.json5"))
+
+
+def run_up(flags: ZenohFlags, workers: int, dispatch: DispatchOptions | None = None,
+           secure_dir: str | None = None) -> int:
+    """``folifarm up``: coordinator (router) + ``workers`` local workers until Ctrl-C;
+    ``secure_dir``: TLS, authentication and access control (:func:`secure_flags`)."""
+    worker_config = None
+    if secure_dir is not None:
+        flags, worker_config = secure_flags(flags, secure_dir)
+    with Farm(flags, workers, dispatch, worker_config=worker_config) as farm:
         print(f"folifarm farm up: endpoint {farm.endpoint} (prefix {flags.prefix}), "
-              f"{workers} local workers; Ctrl-C stops", flush=True)
+              f"{workers} local workers{', secure' if secure_dir else ''}; Ctrl-C stops",
+              flush=True)
         sup = Supervisor(lambda: start_workers(farm.worker_options, 1)[0], farm.processes)
         try:
             _wait_for_signal(sup.poll)

@@ -16,7 +16,7 @@ def _run(args: argparse.Namespace) -> int:
 
     if args.workers < 0:
         raise FolifarmError("--workers must not be negative")
-    return run_up(flags_from_args(args), args.workers, dispatch_options(args))
+    return run_up(flags_from_args(args), args.workers, dispatch_options(args), args.secure)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -27,6 +27,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         "until Ctrl-C. Clients: 'folifarm client solve PROBLEM --connect ENDPOINT'.")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                    help="local worker processes (default: one per core)")
+    p.add_argument("--secure", metavar="DIR", default=None,
+                   help="TLS + user/password authentication + access control per role, "
+                   "from the set-up in DIR (made there when DIR is empty: CA, certificate, "
+                   "passwords, router/worker/client configs; default endpoint "
+                   "tls/127.0.0.1:7447). Clients: --config DIR/client.json5. See "
+                   "deploy/README.md")
     add_dispatch_arguments(p)
     add_zenoh_arguments(p)
     p.set_defaults(func=_run)

@@ -1,0 +1,206 @@
+"""A secure farm set-up in one directory: TLS certificates, passwords, Zenoh configs with an
+access-control list per role (``folifarm up --secure DIR`` makes it when ``DIR`` is empty;
+``deploy/README.md`` walks through it).
+
+:func:`make_secure_dir` writes, into ``DIR``:
+
+* ``ca.pem`` / ``ca.key`` — a local certificate authority (``cryptography``; ECDSA P-256),
+  and ``router.pem`` / ``router.key`` — the coordinator's TLS certificate for ``hosts``
+  (DNS names or IP addresses; ``localhost`` and ``127.0.0.1`` always). Keys are 0600.
+* ``users.txt`` — the router's user/password dictionary (``worker:…``, ``client:…``,
+  random passwords).
+* ``router.json5`` — the coordinator: router mode, listening on ``tls/<host>:<port>`` only
+  (``transport/link/protocols = ["tls"]``), user/password authentication required, and the
+  access-control list (``default_permission: deny``):
+
+  ======== ================================================================================
+  role     allowed (ingress from the session unless said otherwise)
+  ======== ================================================================================
+  client   query ``<p>/plan``, ``<p>/status``; replies to it on those keys (egress)
+  worker   query ``<p>/jobs/next``, ``<p>/jobs/result``, ``<p>/problem/*`` (+ replies);
+           put ``<p>/jobs/feedback``, ``<p>/workers/heartbeat/*``; the liveliness token
+           ``<p>/alive/worker/*``; subscribe to ``<p>/jobs/cancel`` (+ its puts, egress)
+  ======== ================================================================================
+
+  Nothing else: no session may declare a queryable (``<p>/plan`` and the rest are the
+  coordinator's, in the router process), publish a cancel, or query as another role.
+* ``worker.json5`` / ``client.json5`` — client-mode configs connecting over TLS (the CA
+  verifies the router's certificate) with their role's user and password.
+
+Anyone holding ``worker.json5`` acts as a worker (its results are still verified by the
+coordinator); keep it and ``client.json5`` private (0600).
+"""
+
+from __future__ import annotations
+
+import datetime
+import ipaddress
+import json
+import os
+import secrets
+from pathlib import Path
+
+from folifarm.shared.errors import FolifarmError
+from folifarm.shared.keys import Keys
+
+ROLES = ("worker", "client")
+
+
+def _write(path: Path, data: bytes | str, private: bool = False) -> None:
+    raw = data.encode() if isinstance(data, str) else data
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600 if private else 0o644)
+    with os.fdopen(fd, "wb") as f:
+        f.write(raw)
+
+
+def make_certificates(directory: Path, hosts: tuple[str, ...]) -> None:
+    """A CA and the router's certificate (see the module docstring)."""
+    from cryptography import x509
+    from cryptography.hazmat.primitives import hashes, serialization
+    from cryptography.hazmat.primitives.asymmetric import ec
+    from cryptography.x509.oid import NameOID
+
+    now = datetime.datetime.now(datetime.UTC)
+    later = now + datetime.timedelta(days=825)
+
+    def pem_key(k) -> bytes:
+        return k.private_bytes(serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
+                               serialization.NoEncryption())
+
+    ca_key = ec.generate_private_key(ec.SECP256R1())
+    ca_name = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, "folifarm local CA")])
+    ca = (x509.CertificateBuilder().subject_name(ca_name).issuer_name(ca_name)
+          .public_key(ca_key.public_key()).serial_number(x509.random_serial_number())
+          .not_valid_before(now).not_valid_after(later)
+          .add_extension(x509.BasicConstraints(ca=True, path_length=0), critical=True)
+          .add_extension(x509.KeyUsage(False, False, False, False, False, True, True, False,
+                                       False), critical=True)
+          .sign(ca_key, hashes.SHA256()))
+    names: list[x509.GeneralName] = []
+    for h in dict.fromkeys(("localhost", "127.0.0.1", *hosts)):
+        try:
+            names.append(x509.IPAddress(ipaddress.ip_address(h)))
+        except ValueError:
+            names.append(x509.DNSName(h))
+    key = ec.generate_private_key(ec.SECP256R1())
+    cert = (x509.CertificateBuilder()
+            .subject_name(x509.Name([x509.NameAttribute(NameOID.COMMON_NAME,
+                                                        "folifarm-coordinator")]))
+            .issuer_name(ca_name).public_key(key.public_key())
+            .serial_number(x509.random_serial_number())
+            .not_valid_before(now).not_valid_after(later)
+            .add_extension(x509.SubjectAlternativeName(names), critical=False)
+            .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
+            .add_extension(x509.ExtendedKeyUsage([x509.oid.ExtendedKeyUsageOID.SERVER_AUTH]),
+                           critical=False)
+            .sign(ca_key, hashes.SHA256()))
+    _write(directory / "ca.key", pem_key(ca_key), private=True)
+    _write(directory / "ca.pem", ca.public_bytes(serialization.Encoding.PEM))
+    _write(directory / "router.key", pem_key(key), private=True)
+    _write(directory / "router.pem", cert.public_bytes(serialization.Encoding.PEM))
+
+
+def access_control(keys: Keys) -> dict:
+    """The router's ``access_control`` section (see the module docstring)."""
+    p = keys.prefix
+    rules = [
+        {"id": "client-queries", "permission": "allow", "flows": ["ingress"],
+         "messages": ["query"], "key_exprs": [keys.plan, keys.status]},
+        {"id": "client-replies", "permission": "allow", "flows": ["egress"],
+         "messages": ["reply"], "key_exprs": [keys.plan, keys.status]},
+        {"id": "worker-queries", "permission": "allow", "flows": ["ingress"],
+         "messages": ["query"], "key_exprs": [keys.job_next, keys.job_result, f"{p}/problem/*"]},
+        {"id": "worker-replies", "permission": "allow", "flows": ["egress"],
+         "messages": ["reply"], "key_exprs": [keys.job_next, keys.job_result, f"{p}/problem/*"]},
+        {"id": "worker-puts", "permission": "allow", "flows": ["ingress"],
+         "messages": ["put"], "key_exprs": [keys.feedback, keys.heartbeat_any]},
+        {"id": "worker-token", "permission": "allow", "flows": ["ingress"],
+         "messages": ["liveliness_token"], "key_exprs": [keys.worker_alive_any]},
+        {"id": "worker-cancel-subscription", "permission": "allow", "flows": ["ingress"],
+         "messages": ["declare_subscriber"], "key_exprs": [keys.cancel]},
+        {"id": "worker-cancels", "permission": "allow", "flows": ["egress"],
+         "messages": ["put"], "key_exprs": [keys.cancel]},
+    ]
+    return {
+        "enabled": True, "default_permission": "deny", "rules": rules,
+        "subjects": [{"id": "clients", "usernames": ["client"]},
+                     {"id": "workers", "usernames": ["worker"]}],
+        "policies": [
+            {"id": "client-policy", "subjects": ["clients"],
+             "rules": ["client-queries", "client-replies"]},
+            {"id": "worker-policy", "subjects": ["workers"],
+             "rules": ["worker-queries", "worker-replies", "worker-puts", "worker-token",
+                       "worker-cancel-subscription", "worker-cancels"]},
+        ],
+    }
+
+
+def router_config(directory: Path, listen: str, keys: Keys) -> dict:
+    d = directory.resolve()
+    return {
+        "mode": "router",
+        "listen": {"endpoints": [listen]},
+        "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
+        "transport": {
+            "link": {"protocols": ["tls"],
+                     "tls": {"listen_private_key": str(d / "router.key"),
+                             "listen_certificate": str(d / "router.pem"),
+                             "root_ca_certificate": str(d / "ca.pem")},
+                     "tx": {"lease": 2000, "keep_alive": 4}},
+            "auth": {"usrpwd": {"dictionary_file": str(d / "users.txt")}},
+        },
+        "access_control": access_control(keys),
+    }
+
+
+def session_config(directory: Path, connect: str, role: str, password: str) -> dict:
+    d = directory.resolve()
+    return {
+        "mode": "client",
+        "connect": {"endpoints": [connect], **({"timeout_ms": -1} if role == "worker" else {})},
+        "scouting": {"multicast": {"enabled": False}},
+        "transport": {
+            "link": {"protocols": ["tls"],
+                     "tls": {"root_ca_certificate": str(d / "ca.pem")},
+                     "tx": {"lease": 2000, "keep_alive": 4}},
+            "auth": {"usrpwd": {"user": role, "password": password}},
+        },
+    }
+
+
+def make_secure_dir(directory: str | os.PathLike[str], listen: str, *,
+                    prefix: str = "folifarm", hosts: tuple[str, ...] = ()) -> Path:
+    """Write the whole set-up for a router listening on ``listen`` (``tls/HOST:PORT``)."""
+    d = Path(directory)
+    if not listen.startswith("tls/"):
+        raise FolifarmError(f"a secure farm listens on a tls/ endpoint, not {listen!r}")
+    d.mkdir(parents=True, exist_ok=True)
+    host = listen[4:].rsplit(":", 1)[0].strip("[]")
+    connect_host = {"0.0.0.0": "127.0.0.1", "::": "::1"}.get(host, host)
+    port = listen.rsplit(":", 1)[1]
+    keys = Keys(prefix)
+    make_certificates(d, (*hosts, host, connect_host))
+    passwords = {r: secrets.token_urlsafe(18) for r in ROLES}
+    _write(d / "users.txt", "".join(f"{r}:{passwords[r]}\n" for r in ROLES), private=True)
+    _write(d / "router.json5", json.dumps(router_config(d, listen, keys), indent=2),
+           private=True)
+    connect = f"tls/{connect_host if ':' not in connect_host else f'[{connect_host}]'}:{port}"
+    for r in ROLES:
+        _write(d / f"{r}.json5", json.dumps(session_config(d, connect, r, passwords[r]),
+                                            indent=2), private=True)
+    return d
+
+
+def listen_endpoint(directory: str | os.PathLike[str]) -> str:
+    """The endpoint ``DIR/router.json5`` listens on."""
+    try:
+        return json.loads((Path(directory) / "router.json5").read_text())["listen"][
+            "endpoints"][0]
+    except (OSError, ValueError, KeyError, IndexError) as exc:
+        raise FolifarmError(f"{directory}/router.json5: no listen endpoint ({exc})") from exc
+
+
+def is_secure_dir(directory: str | os.PathLike[str]) -> bool:
+    d = Path(directory)
+    return all((d / f).is_file() for f in ("router.json5", "worker.json5", "client.json5",
+                                           "ca.pem", "router.pem", "router.key", "users.txt"))
