@@ -204,3 +204,34 @@ def is_secure_dir(directory: str | os.PathLike[str]) -> bool:
     d = Path(directory)
     return all((d / f).is_file() for f in ("router.json5", "worker.json5", "client.json5",
                                            "ca.pem", "router.pem", "router.key", "users.txt"))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m folifarm.secure DIR --listen tls/0.0.0.0:7447 --host coord.example``."""
+    import argparse
+
+    p = argparse.ArgumentParser(prog="python -m folifarm.secure",
+                                description="Make a secure farm set-up in DIR: local CA, the "
+                                "coordinator's TLS certificate, passwords, and router/worker/"
+                                "client Zenoh configs with access control (deploy/README.md).")
+    p.add_argument("directory", metavar="DIR")
+    p.add_argument("--listen", default="tls/127.0.0.1:7447",
+                   help="the coordinator's endpoint (tls/HOST:PORT; default %(default)s)")
+    p.add_argument("--host", action="append", default=[],
+                   help="a name or address workers and clients use to reach the coordinator "
+                   "(in its certificate; repeatable)")
+    p.add_argument("--prefix", default="folifarm", help="the farm's key prefix")
+    a = p.parse_args(argv)
+    if is_secure_dir(a.directory):
+        raise SystemExit(f"{a.directory} already holds a set-up; use another directory")
+    try:
+        d = make_secure_dir(a.directory, a.listen, prefix=a.prefix, hosts=tuple(a.host))
+    except FolifarmError as exc:
+        raise SystemExit(f"error: {exc}") from None
+    print(f"secure set-up in {d}: router.json5 (coordinator), worker.json5, client.json5, "
+          "ca.pem; keep the .key, users.txt and *.json5 files private")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

@@ -17,7 +17,8 @@ from folifarm.shared.zenoh_config import ZenohFlags, ZenohMode, build_config
 DEPLOY = Path(__file__).resolve().parents[2] / "deploy"
 
 
-@pytest.mark.parametrize("name", ["router.json5", "worker.json5"])
+@pytest.mark.parametrize("name", ["router.json5", "worker.json5", "secure/router.json5",
+                                  "secure/worker.json5", "secure/client.json5"])
 def test_deploy_configs_load(name: str) -> None:
     cfg = zenoh.Config.from_file(str(DEPLOY / name))
     assert json.loads(cfg.get_json("scouting/multicast/enabled")) is False
@@ -26,6 +27,18 @@ def test_deploy_configs_load(name: str) -> None:
     merged = build_config(flags, wait_for_router=True)
     assert json.loads(merged.get_json("connect/endpoints")) == ["tcp/127.0.0.1:1"]
     assert json.loads(merged.get_json("mode")) == "client"
+
+
+def test_secure_templates_are_in_step_with_folifarm_secure() -> None:
+    from folifarm.secure import access_control
+    from folifarm.shared.keys import Keys
+
+    text = (DEPLOY / "secure" / "router.json5").read_text()
+    body = json.loads(text[text.index("{"):])
+    assert body["access_control"] == access_control(Keys())
+    assert body["transport"]["link"]["protocols"] == ["tls"]
+    assert body["transport"]["auth"]["usrpwd"]["dictionary_file"].endswith("users.txt")
+    assert body["scouting"]["gossip"]["enabled"] is False
 
 
 def test_default_config_has_multicast_off() -> None:
