@@ -79,6 +79,8 @@ class DispatchOptions:
     ``problems_kept``: problems served at most. ``rejected_retries``: requeues of a job
     whose solved result failed the coordinator's verification (each time to a worker
     whose result for it was not refused); after that it is delivered as ``COULD_NOT_RUN``.
+    ``refused_wait``: how long (s) a requeued job waits when no worker whose result for it
+    was not refused is alive, before it is delivered as ``COULD_NOT_RUN``.
     ``quarantine_after``: refused results after which a worker gets no more jobs.
     ``forget_workers_after``: a gone worker silent this long (s) leaves the status.
     ``max_workers``: workers tracked at most (requests of more are refused)."""
@@ -90,6 +92,7 @@ class DispatchOptions:
     problems_kept: int = 32
     could_not_run_retries: int = 2
     rejected_retries: int = 2
+    refused_wait: float = 30.0
     quarantine_after: int = 3
     forget_workers_after: float = 60.0
     max_workers: int = 1024
@@ -100,7 +103,7 @@ class _Job:
 
     __slots__ = ("uid", "job", "index", "call", "attempt", "phase", "owner", "next_seq",
                  "delivered", "cancelled", "cancel_deadline", "could_not_run",
-                 "refused_by")
+                 "refused_by", "stuck_since")
 
     def __init__(self, uid: str, job: MotionJob, index: int, call: _Call) -> None:
         self.uid, self.job, self.index, self.call = uid, job, index, call
@@ -113,6 +116,7 @@ class _Job:
         self.cancel_deadline = 0.0
         self.could_not_run = 0
         self.refused_by: set[str] = set()
+        self.stuck_since: float | None = None
 
     def wire(self) -> MotionJob:
         """The job as sent to a worker: a requeued attempt gets a seed derived from the
@@ -264,18 +268,30 @@ class JobBook:
         st.refused_by.add(w.worker_id)
         if len(st.refused_by) <= self.options.rejected_retries and not st.cancelled:
             return False, self._requeue_owned(w, f"result refused: {reason}") + self._match()
-        st.phase = JobPhase.DONE
         self._release(st)
+        return False, self._fail_refused(st, reason, msg.result.iterations,
+                                         msg.result.planning_seconds, now)
+
+    def _eligible(self, st: _Job) -> bool:
+        """Whether an alive, unquarantined worker whose result for ``st`` was not refused
+        exists (else a requeued job would wait forever)."""
+        return any(w.alive and not w.quarantined and w.worker_id not in st.refused_by
+                   for w in self.registry.workers())
+
+    def _fail_refused(self, st: _Job, reason: str, iterations: int, seconds: float,
+                      now: float) -> list[Effect]:
+        """Deliver a job whose results were refused as ``COULD_NOT_RUN`` (never a path)."""
+        st.phase = JobPhase.DONE
+        st.owner = None
         dof = len(st.job.start)
         failed = MotionResult(MotionStatus.COULD_NOT_RUN, np.zeros((0, dof)), 0.0,
-                              msg.result.iterations, msg.result.planning_seconds,
-                              np.zeros((0, dof)), np.zeros(0, np.uint8),
+                              iterations, seconds, np.zeros((0, dof)), np.zeros(0, np.uint8),
                               f"result refused by the coordinator: {reason}"[:200])
         out: list[Effect] = [Deliver(st.call.call_id,
                                      Finished(st.index, st.as_attempt(), failed))]
         if self.options.cancel_on_failure:
             out += self._cancel_call(st.call, now)
-        return False, out
+        return out
 
     def feedback(self, batch: FeedbackBatch, now: float) -> list[Effect]:
         st = self._jobs.get(batch.job_id)
@@ -309,6 +325,15 @@ class JobBook:
         for w in self.registry.sweep_hung(now):
             out += self._requeue_owned(w, "missed heartbeats")
         self.registry.expire(now, self.options.forget_workers_after)
+        for uid in [u for u in self._queue if self._jobs[u].refused_by]:
+            st = self._jobs[uid]
+            if self._eligible(st):
+                st.stuck_since = None
+            elif st.stuck_since is None:
+                st.stuck_since = now
+            elif now - st.stuck_since > self.options.refused_wait:
+                self._queue.remove(uid)  # every worker that could plan it refused or left
+                out += self._fail_refused(st, "no other worker to plan it", 0, 0.0, now)
         for st in list(self._jobs.values()):
             if st.cancelled and st.phase is JobPhase.RUNNING and now > st.cancel_deadline:
                 self._release(st)

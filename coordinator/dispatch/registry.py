@@ -65,6 +65,9 @@ class WorkerRegistry:
         w.last_seen = now
         return w
 
+    def workers(self) -> list[WorkerInfo]:
+        return list(self._workers.values())
+
     def __len__(self) -> int:
         return len(self._workers)
 

@@ -3,8 +3,8 @@
 A worker is not trusted: a ``SOLVED`` result reaches the task planner (and the client's
 plan) only if, against the job as the coordinator sent it and its own copy of the problem,
 
-1. the path is ``[n, dof]`` (``n ≥ 2``) of finite numbers, every waypoint within the
-   robot's joint limits;
+1. the path is ``[n, dof]`` (``n ≥ 2``; 1 when start = goal) of finite numbers, every
+   waypoint within the robot's joint limits;
 2. its first waypoint is the job's ``start`` and its last the job's ``goal`` (within
    ``endpoint_tolerance`` rad, L2);
 3. no step between consecutive waypoints is longer than the job's ``step_size`` (rad, L2,
@@ -142,8 +142,10 @@ class ResultVerifier:
         o = self.options
         path = result.path
         dof = len(job.start)
-        if path.ndim != 2 or path.shape[1] != dof or len(path) < 2:
-            return Verdict(False, f"path shape {path.shape}, expected [n >= 2, {dof}]")
+        # one waypoint only when start and goal coincide
+        n_min = 1 if np.linalg.norm(job.goal - job.start) <= o.endpoint_tolerance else 2
+        if path.ndim != 2 or path.shape[1] != dof or len(path) < n_min:
+            return Verdict(False, f"path shape {path.shape}, expected [n >= {n_min}, {dof}]")
         if not np.all(np.isfinite(path)):
             return Verdict(False, "path holds NaN or inf")
         m = job.manifold
@@ -155,7 +157,7 @@ class ResultVerifier:
         if np.linalg.norm(path[-1] - job.goal) > o.endpoint_tolerance:
             return Verdict(False, "path does not end at the job's goal")
         steps = np.linalg.norm(np.diff(path, axis=0), axis=1)
-        if steps.max() > job.step_size + 1e-9:
+        if len(steps) and steps.max() > job.step_size + 1e-9:
             i = int(steps.argmax())
             return Verdict(False, f"step {i} is {steps[i]:.4g} rad, longer than the job's "
                            f"step size {job.step_size:g}")

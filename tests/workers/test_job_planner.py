@@ -4,6 +4,7 @@ planner planning exactly as a fresh one, samples streamed through a sink."""
 from __future__ import annotations
 
 import threading
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -29,8 +30,8 @@ def _job(problem, seed: int, rho: float = 0.0, k: int = 0) -> MotionJob:
 
 
 def test_options_and_gaussians_come_from_the_job(simple) -> None:
-    job = _job(simple, 5, rho=0.5, k=2)
-    base = PlannerOptions(step_size=0.05, resolution=0.02)
+    job = replace(_job(simple, 5, rho=0.5, k=2), step_size=0.05)
+    base = PlannerOptions(step_size=0.2, resolution=0.02)
     opts = job_options(job, base)
     assert (opts.rho, opts.seed, opts.time_limit, opts.step_size) == (0.5, 5, 2.0, 0.05)
     (m0, c0), _ = job_gaussians(job)

@@ -300,6 +300,7 @@ def refuse(f: Farm, j: MotionJob, wid: str, why: str = "bad path") -> list:
 
 def test_a_refused_result_flags_its_worker_and_requeues_the_job_elsewhere() -> None:
     f = Farm(DispatchOptions(rejected_retries=1, quarantine_after=2))
+    f.run(f.book.heartbeat(hb("honest"), f.now))  # known, not asking yet
     f.ask("liar")
     _, eff = f.book.open_call("pk", [job("a"), job("b")], f.now)
     (a,) = (o.job for o in offers(eff))
@@ -352,3 +353,19 @@ def test_gone_workers_expire_and_the_registry_is_bounded() -> None:
     assert [w.worker_id for w in f.book.status(f.now).workers] == ["w2"]
     f.ask("w3")
     assert [w.worker_id for w in f.book.status(f.now).workers] == ["w2", "w3"]
+
+
+def test_a_refused_job_with_no_other_worker_is_delivered_not_stuck() -> None:
+    f = Farm(DispatchOptions(refused_wait=5.0))
+    f.ask("only")
+    _, eff = f.book.open_call("pk", [job("a")], f.now)
+    (a,) = (o.job for o in offers(eff))
+    refuse(f, a, "only")
+    for _ in range(50):  # it waits refused_wait s for another worker
+        f.tick(0.1)
+    assert f.book.phase_of(a.job_id) is JobPhase.QUEUED and f.delivered == []
+    for _ in range(11):
+        f.tick(0.1)
+    (done,) = [e for e in f.delivered if isinstance(e, Finished)]
+    assert done.result.status is MotionStatus.COULD_NOT_RUN
+    assert "no other worker" in done.result.message
