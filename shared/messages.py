@@ -20,10 +20,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from folifarm.shared.errors import MessageError
+from folifarm.shared.keys import MAX_CHUNK
 from folifarm.shared.motion_job import SEED_MAX, MotionJob
 from folifarm.shared.motion_result import MotionResult
 from folifarm.shared.tags import SampleTag
-from folifarm.shared.wire import WireMessage, array
+from folifarm.shared.wire import WireMessage, array, bounded
+
+MAX_PROBLEM_BYTES = 16 * 2**20
+"""Largest serialised problem a plan request may carry (bytes; ``crossing`` is ~1.5 MB)."""
+MAX_MESSAGE_CHARS = 1000
+"""Longest human-readable message (error replies, result messages), characters."""
+ID = bounded(MAX_CHUNK)
 
 
 class ErrorCode(StrEnum):
@@ -34,6 +41,9 @@ class ErrorCode(StrEnum):
     UNKNOWN_PLANNER = "unknown_planner"
     PLAN_FAILED = "plan_failed"
     SHUTTING_DOWN = "shutting_down"
+    INTERRUPTED = "interrupted"
+    """The same request was in flight when a previous coordinator process stopped
+    (``--state``): it was not resumed; send it again to plan it anew."""
 
 
 @dataclass(frozen=True)
@@ -42,7 +52,7 @@ class ErrorReply(WireMessage):
 
     KIND: ClassVar[str] = "error"
     code: ErrorCode
-    message: str
+    message: str = field(metadata=bounded(MAX_MESSAGE_CHARS))
 
 
 # -- dispatch -----------------------------------------------------------------------------
@@ -51,7 +61,7 @@ class JobRequest(WireMessage):
     """An idle worker asks for its next job (payload of a ``get`` on ``jobs/next``)."""
 
     KIND: ClassVar[str] = "job_request"
-    worker_id: str
+    worker_id: str = field(metadata=ID)
 
 
 @dataclass(frozen=True)
@@ -79,10 +89,10 @@ class FeedbackBatch(WireMessage):
     """
 
     KIND: ClassVar[str] = "feedback"
-    job_id: str
+    job_id: str = field(metadata=ID)
     attempt: int
     seq: int
-    worker_id: str
+    worker_id: str = field(metadata=ID)
     samples: NDArray[np.float64] = field(repr=False, metadata=array(np.float64, 2))
     tags: NDArray[np.uint8] = field(repr=False, metadata=array(np.uint8, 1))
 
@@ -102,9 +112,9 @@ class JobResultMessage(WireMessage):
     """
 
     KIND: ClassVar[str] = "job_result"
-    job_id: str
+    job_id: str = field(metadata=ID)
     attempt: int
-    worker_id: str
+    worker_id: str = field(metadata=ID)
     result: MotionResult
     n_batches: int
 
@@ -114,7 +124,7 @@ class ResultAck(WireMessage):
     """The coordinator's answer to a result: ``accepted`` false for a stale attempt."""
 
     KIND: ClassVar[str] = "result_ack"
-    job_id: str
+    job_id: str = field(metadata=ID)
     attempt: int
     accepted: bool
 
@@ -124,7 +134,7 @@ class CancelMessage(WireMessage):
     """Stop planning these jobs (any attempt); workers answer with a ``CANCELLED`` result."""
 
     KIND: ClassVar[str] = "cancel"
-    job_ids: tuple[str, ...]
+    job_ids: tuple[str, ...] = field(metadata=ID)
 
 
 # -- workers ------------------------------------------------------------------------------
@@ -142,7 +152,7 @@ class WorkerHeartbeat(WireMessage):
     """
 
     KIND: ClassVar[str] = "heartbeat"
-    worker_id: str
+    worker_id: str = field(metadata=ID)
     host: str
     pid: int
     load: float
@@ -157,10 +167,12 @@ class WorkerStatus(WireMessage):
 
     ``host``/``pid``: ``None`` until its first heartbeat (a worker known only from its job
     requests or its token). ``current_job``: ``None`` when it holds no job.
-    ``seconds_since_heartbeat``: −1 if none was received yet.
+    ``seconds_since_heartbeat``: −1 if none was received yet. ``results_refused``:
+    its solved results that failed the coordinator's verification (``last_refusal``: why,
+    the latest); ``quarantined``: it gets no more jobs (too many refused results).
     """
 
-    worker_id: str
+    worker_id: str = field(metadata=ID)
     host: str | None
     pid: int | None
     alive: bool
@@ -168,6 +180,9 @@ class WorkerStatus(WireMessage):
     load: float
     current_job: str | None
     seconds_since_heartbeat: float
+    results_refused: int = 0
+    quarantined: bool = False
+    last_refusal: str = ""
 
 
 @dataclass(frozen=True)
@@ -193,6 +208,7 @@ class FarmStatus(WireMessage):
     jobs_accepted: int
     results_ignored: int
     requeued: int
+    results_refused: int = 0
 
     @property
     def alive_workers(self) -> tuple[WorkerStatus, ...]:
@@ -208,7 +224,8 @@ class PlanRequest(WireMessage):
 
     KIND: ClassVar[str] = "plan_request"
     problem_name: str | None = None
-    problem_bytes: bytes | None = field(default=None, repr=False)
+    problem_bytes: bytes | None = field(default=None, repr=False,
+                                        metadata=bounded(MAX_PROBLEM_BYTES))
     planner: str = "mtg-repmap"
     max_loops: int = 100
     time_limit: float = 2.0
