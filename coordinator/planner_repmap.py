@@ -6,13 +6,28 @@ every tagged sample of every task, as the samples stream in) and search one spar
 (:class:`RepMapGraph`):
 
 * MTG: node scores ``S @ (v⁻ C_valid + v⁺ (C_obj + C_const)) + v⁺ C_robot``, edge weight
-  ``s_m + s_n`` (plus ``hop_cost`` so that untouched regions prefer fewer hops; intersection
-  edges cost ``hop_cost`` only), Dijkstra from the start node to the goal node.
-* MDP: ``s⁺``/``s⁻`` → edge probabilities (intersection edges: 1), value iteration
-  ``V(n) = γ (max_v p(n,v) (1 + V(v)) − 1)`` with ``V(goal) = reward`` (vectorised over the
-  CSR's entries with ``np.maximum.reduceat``; at least as many sweeps as the start is hops
-  from the goal, so the reward reaches it), greedy policy by ``p (1 + V)`` with exact ties
-  broken toward fewer hops to the goal; a loop in the policy means no sequence this round.
+  ``s_m + s_n + hop_cost``; an intersection edge costs ``task_cost`` (one more task in the
+  sequence), so a detour through other manifolds must be paid for by the counts.
+  Dijkstra from the start node to the goal node.
+* MDP: ``s⁺``/``s⁻`` → edge probabilities ``p`` (intersection edges:
+  ``regrasp_probability``). A step succeeds with ``p`` and then continues, fails with
+  ``1 − p`` (value 0), and is discounted by ``γ``; ``V(goal) = reward``::
+
+      V(n) = max_v γ · p(n, v) · V(v)
+
+  i.e. ``V(n) = reward · max over paths of Π γ p``. Its fixed point is computed exactly, not
+  by sweeps: ``−log V`` is the shortest-path distance to the goal under edge costs
+  ``−log(γ p) > 0`` (one C Dijkstra run over the CSR graph), and the greedy policy is
+  the shortest-path tree. Along it ``V`` strictly increases, so the policy can never loop,
+  and it reaches the goal whenever the graph holds any start → goal path.
+
+  Departure from SPEC §5 (``V(n) = γ (max_v p (1 + V(v)) − 1)``, greedy by ``p (1 + V)``):
+  there every successful step earns ``+1`` against a step cost of ``−1``, so bouncing
+  across any edge with ``p = 1`` (every intersection edge, and intra edges whose counts are
+  nearly all valid) is worth ``V = γ·(1·(1 + 0) − 1) = 0`` for ever, while a real route to
+  the goal over ``k`` edges at ``p ≈ ½`` is worth about ``100·2⁻ᵏ − 1 < 0`` for ``k ≳ 7``:
+  the looping policy was the *optimum* of that MDP, so more sweeps could not fix it (and
+  the extra forced sweeps made ``plan()`` take seconds).
 """
 
 from __future__ import annotations
@@ -21,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.sparse.csgraph import dijkstra, shortest_path
+from scipy.sparse.csgraph import dijkstra
 
 from folifarm.coordinator.foliated_repmap import FoliatedRepMap
 from folifarm.coordinator.repmap_graph import RepMapGraph
@@ -32,6 +47,7 @@ from folifarm.coordinator.repmap_scores import (
     mdp_edge_probabilities,
     mdp_node_scores,
     mtg_node_scores,
+    similarity_sum,
 )
 from folifarm.coordinator.tasks import (
     EndKind,
@@ -44,20 +60,35 @@ from folifarm.coordinator.tasks import (
 
 @dataclass(frozen=True)
 class MTGRepMapOptions:
+    """``v_minus``/``v_plus``: SPEC §5 score weights; ``hop_cost``: added to every edge
+    (untouched regions prefer fewer hops); ``task_cost``: weight of an inter-manifold edge,
+    i.e. of one more task (re-grasp) in the sequence, in units of one invalid sample
+    (``v_plus``): a detour through another manifold must save more than that (informed
+    initialisation seeds scores of a few units; one failed task adds hundreds)."""
+
     v_minus: float = V_MINUS
     v_plus: float = V_PLUS
     hop_cost: float = 1e-3
+    task_cost: float = 10.0
 
 
 @dataclass(frozen=True)
 class MDPRepMapOptions:
+    """``gamma``: discount per edge (SPEC: 0.99); ``goal_reward``: ``V(goal)`` (SPEC: 100);
+    ``regrasp_probability``: success probability of an inter-manifold edge, i.e. of one
+    more task in the sequence (the authors' code: 0.5); ``failure_weight``: failure
+    evidence per sample of a failed task (into ``s⁻``)."""
+
     gamma: float = 0.99
-    tolerance: float = 1e-3
-    sweeps: int = 100
     goal_reward: float = 100.0
-    dead_end: float = -1.0
-    extra_rounds: int = 1  # more sweep rounds when the greedy policy loops
+    regrasp_probability: float = 0.5
     failure_weight: float = 2.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.gamma < 1.0:
+            raise ValueError("gamma must be in (0, 1)")
+        if not 0.0 < self.regrasp_probability <= 1.0:
+            raise ValueError("regrasp_probability must be in (0, 1]")
 
 
 class _RepMapPlanner:
@@ -106,7 +137,7 @@ class MTGRepMapPlanner(_RepMapPlanner):
                              for i in range(r.n_foliations)])
         e = self.graph.edges
         w = scores[e[:, 0]] + scores[e[:, 1]]
-        w[self.graph.is_inter] = 0.0
+        w[self.graph.is_inter] = self.options.task_cost
         return w + self.options.hop_cost
 
     def plan(self) -> TaskSequence:
@@ -123,7 +154,7 @@ class MTGRepMapPlanner(_RepMapPlanner):
 
 
 class MDPRepMapPlanner(_RepMapPlanner):
-    """``mdp-repmap``: value iteration over count-based edge probabilities."""
+    """``mdp-repmap``: the values of the count-based MDP, solved exactly (see module doc)."""
 
     name = "mdp-repmap"
 
@@ -131,15 +162,11 @@ class MDPRepMapPlanner(_RepMapPlanner):
                  ) -> None:
         super().__init__(repmap)
         self.options = options
+        #: ``V(n)`` of every node after the last :meth:`plan` (0: the goal is unreachable)
         self.values = np.zeros(repmap.n_nodes)
         #: failed-task evidence per foliation, ``[n_coparams, K]`` (added to ``s⁻``)
         self.c_fail = tuple(np.zeros_like(c, dtype=float) for c in repmap.c_valid)
         self._pending: dict[tuple, NDArray[np.float64]] = {}
-        ones = np.ones(len(self.graph.edges))
-        #: hops from every node to the goal: ties of the greedy policy go toward the goal,
-        #: and value iteration runs at least as many sweeps as the start is hops away
-        self.hops = shortest_path(self.graph.matrix(ones), unweighted=True,
-                                  indices=repmap.goal_node)
 
     def _observed(self, task: Task, components: NDArray[np.int64]) -> None:
         K = self.repmap.n_components
@@ -157,70 +184,53 @@ class MDPRepMapPlanner(_RepMapPlanner):
             self.c_fail[m.foliation][m.coparam] += self.options.failure_weight * seen
         super().update(task, feedback)
 
-    def edge_probabilities(self) -> NDArray[np.float64]:
+    def _node_scores(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Flat ``(s⁺, s⁻)`` of every node, ``s⁻`` with the failure evidence."""
         r = self.repmap
         sp, sm = [], []
         for i in range(r.n_foliations):
             a, b = mdp_node_scores(r.similarity[i], r.c_valid[i], r.c_obj[i], r.c_const[i],
                                    r.c_robot)
             sp.append(a)
-            sm.append(b + r.similarity[i] @ self.c_fail[i])
-        p = mdp_edge_probabilities(self._flat(sp), self._flat(sm), self.graph.edges)
-        p[self.graph.is_inter] = 1.0
+            sm.append(b + similarity_sum(r.similarity[i], self.c_fail[i]))
+        return self._flat(sp), self._flat(sm)
+
+    def edge_probabilities(self) -> NDArray[np.float64]:
+        """Success probability of every undirected edge (intersection edges:
+        ``regrasp_probability``)."""
+        s_plus, s_minus = self._node_scores()
+        p = mdp_edge_probabilities(s_plus, s_minus, self.graph.edges)
+        p[self.graph.is_inter] = self.options.regrasp_probability
         return p
 
-    def _value_iteration(self, p_entry: NDArray[np.float64], force: bool = False
-                         ) -> NDArray[np.float64]:
+    def edge_costs(self) -> NDArray[np.float64]:
+        """``−log(γ·p)`` of every undirected edge (> 0: every step costs at least ``−log γ``);
+        the same numbers as ``-log(gamma * edge_probabilities())``, in fewer passes."""
         g, o = self.graph, self.options
-        goal = self.repmap.goal_node
-        has_out = np.diff(g.indptr) > 0
-        starts = g.indptr[:-1][has_out]
-        V = self.values.copy()
-        V[goal] = o.goal_reward
-        hops = self.hops[self.repmap.start_node]
-        # warm-started from the previous values, but always enough sweeps for the reward to
-        # travel from the goal to the start
-        min_sweeps = int(hops) + 1 if np.isfinite(hops) else 0
-        for sweep in range(max(o.sweeps, min_sweeps)):
-            q = p_entry * (1.0 + V[g.indices])
-            best = np.full(g.n_nodes, np.nan)
-            best[has_out] = np.maximum.reduceat(q, starts)
-            new = np.where(has_out, o.gamma * (np.nan_to_num(best) - 1.0), o.dead_end)
-            new[goal] = o.goal_reward
-            delta = float(np.abs(new - V).max())
-            V = new
-            if delta < o.tolerance and sweep >= min_sweeps and not force:
-                break
-        self.values = V
-        return V
+        s_plus, s_minus = self._node_scores()
+        plus = np.take(s_plus, g.edge_u) + np.take(s_plus, g.edge_v)
+        total = np.take(s_minus, g.edge_v) + plus
+        total += np.take(s_minus, g.edge_u)
+        untouched = total == 0.0
+        cost = np.log1p(total)
+        cost -= np.log1p(plus)
+        cost -= np.log(o.gamma)
+        cost[untouched] = -np.log(0.5 * o.gamma)  # SPEC: 0.5 where all four sums are 0
+        cost[g.n_intra:] = -np.log(o.regrasp_probability * o.gamma)
+        return cost
 
     def plan(self) -> TaskSequence:
+        """The greedy policy of the exact values: the shortest path to the goal under
+        :meth:`edge_costs`, from one Dijkstra run rooted at the goal (the graph is
+        symmetric); ``V = goal_reward · exp(−distance)``."""
         g = self.graph
-        p_entry = self.edge_probabilities()[g.entry_edge]
-        V = self._value_iteration(p_entry)
-        for _ in range(self.options.extra_rounds):
-            try:
-                return g.sequence(self._greedy(p_entry, V))
-            except NoTaskSequenceError:
-                # not converged along the policy yet: sweep on, ignoring the tolerance
-                V = self._value_iteration(p_entry, force=True)
-        return g.sequence(self._greedy(p_entry, V))
-
-    def _greedy(self, p_entry: NDArray[np.float64], V: NDArray[np.float64]) -> list[int]:
-        g = self.graph
-        hops = np.where(np.isfinite(self.hops), self.hops, 1e9)
-        q = p_entry * (1.0 + V[g.indices]) - 1e-9 * hops[g.indices]
         start, goal = self.repmap.start_node, self.repmap.goal_node
-        path, seen = [start], {start}
+        dist, pred = dijkstra(g.matrix(self.edge_costs()), directed=True, indices=goal,
+                              return_predecessors=True)
+        self.values = self.options.goal_reward * np.exp(-dist)  # exp(−inf) = 0: unreachable
+        if start != goal and pred[start] < 0:
+            raise NoTaskSequenceError("the goal node is not reachable from the start node")
+        path = [start]
         while path[-1] != goal:
-            n = path[-1]
-            lo, hi = g.indptr[n], g.indptr[n + 1]
-            if lo == hi:
-                raise NoTaskSequenceError("the greedy policy reached a dead end")
-            nxt = int(g.indices[lo + int(np.argmax(q[lo:hi]))])
-            if nxt in seen:
-                raise NoTaskSequenceError("the greedy policy loops (values have not reached "
-                                          "the start; more sweeps may help)")
-            seen.add(nxt)
-            path.append(nxt)
-        return path
+            path.append(int(pred[path[-1]]))
+        return g.sequence(path)

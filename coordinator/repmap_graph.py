@@ -52,6 +52,11 @@ class RepMapGraph:
         self.indices = cols[order].astype(np.int32)
         self.rows = rows[order]
         self.indptr = np.searchsorted(self.rows, np.arange(repmap.n_nodes + 1)).astype(np.int32)
+        #: the two node ids of every undirected edge, contiguous (fast gathers)
+        self.edge_u = np.ascontiguousarray(self.edges[:, 0])
+        self.edge_v = np.ascontiguousarray(self.edges[:, 1])
+        self._matrix = csr_matrix((np.ones(len(self.indices)), self.indices, self.indptr),
+                                  shape=(repmap.n_nodes, repmap.n_nodes))
         # inter edge lookup: (min node, max node) -> distinct pair index
         self._pair_index = {(int(a), int(b)): k for k, (a, b) in enumerate(inter)}
         self._rotation = np.zeros(len(inter), dtype=np.int64)
@@ -61,9 +66,11 @@ class RepMapGraph:
         return self.repmap.n_nodes
 
     def matrix(self, edge_values: NDArray[np.float64]) -> csr_matrix:
-        """CSR matrix whose entry for every directed edge is its undirected edge's value."""
-        return csr_matrix((edge_values[self.entry_edge], self.indices, self.indptr),
-                          shape=(self.n_nodes, self.n_nodes))
+        """CSR matrix whose entry for every directed edge is its undirected edge's value.
+        The structure is built once: the matrix returned is the same object each call, its
+        ``data`` replaced (valid until the next call)."""
+        self._matrix.data = np.take(np.asarray(edge_values, dtype=np.float64), self.entry_edge)
+        return self._matrix
 
     def pair_of(self, a: int, b: int) -> int:
         return self._pair_index[(min(a, b), max(a, b))]

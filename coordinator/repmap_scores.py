@@ -20,6 +20,14 @@ V_MINUS = 0.01
 V_PLUS = 1.0
 
 
+def similarity_sum(similarity: NDArray[np.float64], counts: NDArray) -> NDArray[np.float64]:
+    """``similarity @ counts`` (``[n, n] @ [n, K]``) without BLAS: these products are small
+    (≤ a few million multiply-adds), and a multi-threaded BLAS on a busy 2-core machine
+    took 28 ms for one 99 × 99 @ 99 × 329 product that takes 0.6 ms here (0.1 ms
+    single-threaded BLAS), which made ``plan()`` of the RepMap planners 5–10× slower."""
+    return np.einsum("ij,jk->ik", similarity, np.asarray(counts, dtype=float))
+
+
 @dataclass(frozen=True)
 class MTGScoreOptions:
     """Penalties of the MTG node score: ``v_minus`` per valid sample (small, so that
@@ -35,7 +43,8 @@ def mtg_node_scores(similarity: NDArray[np.float64], c_valid: NDArray[np.int64],
                     options: MTGScoreOptions = MTGScoreOptions()) -> NDArray[np.float64]:
     """MTG scores ``[n_coparams, K]`` of every node of one foliation."""
     local = options.v_minus * c_valid + options.v_plus * (c_obj + c_const)
-    return options.v_plus * np.asarray(c_robot, float)[None, :] + similarity @ local
+    return options.v_plus * np.asarray(c_robot, float)[None, :] + similarity_sum(
+        similarity, local)
 
 
 def mdp_node_scores(similarity: NDArray[np.float64], c_valid: NDArray[np.int64],
@@ -43,8 +52,8 @@ def mdp_node_scores(similarity: NDArray[np.float64], c_valid: NDArray[np.int64],
                     c_robot: NDArray[np.int64]
                     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """``(s⁺, s⁻)``, each ``[n_coparams, K]``, of every node of one foliation."""
-    s_plus = similarity @ np.asarray(c_valid, float)
-    s_minus = np.asarray(c_robot, float)[None, :] + similarity @ (c_obj + c_const)
+    s_plus = similarity_sum(similarity, c_valid)
+    s_minus = np.asarray(c_robot, float)[None, :] + similarity_sum(similarity, c_obj + c_const)
     return s_plus, s_minus
 
 

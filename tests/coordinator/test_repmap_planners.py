@@ -200,3 +200,113 @@ def test_mdp_failure_with_valid_samples_still_lowers_the_probability() -> None:
     p = planner.edge_probabilities()
     assert intra_value(planner, p, g, 2, 3) < 0.5
     assert planner.plan().tasks[1].manifold.coparam != g
+
+
+# -- mdp-repmap: no loops, no detours (issue 10) -------------------------------------------
+LONG_K = 14
+LONG_MEANS = np.stack([home_configuration() + np.eye(7)[0] * (0.2 * k - 1.3)
+                       for k in range(LONG_K)])
+
+
+def long_problem(also_meet_p0_at: tuple[int, ...] = ()) -> tuple[Problem, Roadmap]:
+    """A 14-component chain roadmap; start P0 at component 0, the grasps meet P0 at
+    component 1 (and ``also_meet_p0_at``) and the goal placement P1 at component 12, goal
+    at 13: 12 uncertain intra-manifold hops (p = ½ each) between start and goal."""
+    K, d = LONG_K, 7
+    cov = np.stack([np.eye(d) * 0.005] * K)
+    P = precision_cholesky_of(cov)
+    comps = GaussianComponents(LONG_MEANS.copy(), cov, P, np.full(K, 1 / K),
+                               np.sum(np.log(np.diagonal(P, axis1=1, axis2=2)), axis=1),
+                               np.zeros(K))
+    edges = np.stack([np.arange(K - 1), np.arange(1, K)], axis=1).astype(np.int32)
+    graph = ComponentGraph(K, edges, np.ones(len(edges), np.int32))
+    robot = load_panda()
+    meta = RoadmapMetadata("panda", tuple(robot.joint_names), tuple(robot.lower),
+                           tuple(robot.upper), 1, K, 0, 0, 1, K, K, True, 1, {})
+    roadmap = Roadmap(comps, graph, np.arange(K), np.array([0, K]), meta)
+    base = problem()
+    its = []
+    for g in range(3):
+        its.append(Intersection(ManifoldRef(0, 0), ManifoldRef(1, g), LONG_MEANS[[1, 1]]))
+        its.append(Intersection(ManifoldRef(2, 0), ManifoldRef(1, g), LONG_MEANS[[K - 2] * 2]))
+        its += [Intersection(ManifoldRef(0, 0), ManifoldRef(1, g), LONG_MEANS[[j, j]])
+                for j in also_meet_p0_at]
+    prob = Problem("long", "panda", base.scene, base.foliations, tuple(its),
+                   Endpoint(ManifoldRef(0, 0), LONG_MEANS[0]),
+                   Endpoint(ManifoldRef(2, 0), LONG_MEANS[K - 1]), cache_key="long")
+    return prob, roadmap
+
+
+def spec_greedy_path(planner: MDPRepMapPlanner) -> list[int]:
+    """SPEC §5's backup ``V = γ (max p (1 + V) − 1)`` (intersection edges p = 1), iterated
+    to convergence, and its greedy policy from the start until a node repeats."""
+    g, r = planner.graph, planner.repmap
+    p = planner.edge_probabilities()
+    p[g.is_inter] = 1.0
+    p_entry = p[g.entry_edge]
+    starts = g.indptr[:-1]
+    V = np.zeros(g.n_nodes)
+    for _ in range(5000):
+        new = 0.99 * (np.maximum.reduceat(p_entry * (1.0 + V[g.indices]), starts) - 1.0)
+        new[r.goal_node] = 100.0
+        V = new
+    q = p_entry * (1.0 + V[g.indices])
+    path = [r.start_node]
+    while path[-1] != r.goal_node and path.count(path[-1]) == 1:
+        lo, hi = g.indptr[path[-1]], g.indptr[path[-1] + 1]
+        path.append(int(g.indices[lo + int(np.argmax(q[lo:hi]))]))
+    return path
+
+
+def test_mdp_finds_the_sequence_where_the_spec_greedy_policy_looped() -> None:
+    prob, roadmap = long_problem()
+    planner = MDPRepMapPlanner(FoliatedRepMap(prob, roadmap))
+    old = spec_greedy_path(planner)
+    assert old[-1] != planner.repmap.goal_node and len(old) > len(set(old))  # it looped
+    seq = planner.plan()
+    check_sequence(seq, prob)
+    assert [t.manifold.foliation for t in seq.tasks] == [0, 1, 2]
+    assert planner.values[planner.repmap.start_node] > 0.0
+    # the values strictly increase along the policy (so it cannot loop)
+    np.testing.assert_array_equal(seq.tasks[1].components, np.arange(1, LONG_K - 1))
+
+
+def test_mdp_after_a_million_counted_samples_still_returns_a_sequence() -> None:
+    """Behaviour only (the timing is in the report / bench): 1 M synthetic samples, mostly
+    valid, counted in one grasp manifold made SPEC's values loop there (p → 1)."""
+    prob, roadmap = long_problem()
+    planner = MDPRepMapPlanner(FoliatedRepMap(prob, roadmap))
+    rng = np.random.default_rng(0)
+    n = 1_000_000
+    tags = rng.choice([SampleTag.VALID, SampleTag.OBJECT_COLLISION], n, p=[0.9, 0.1])
+    planner.repmap.add_counts(ManifoldRef(1, 0), rng.integers(0, LONG_K, n),
+                              tags.astype(np.uint8))
+    seq = planner.plan()
+    check_sequence(seq, prob)
+    assert len(seq) == 3  # one grasp, no detour through other manifolds
+    assert seq.tasks[1].manifold in (ManifoldRef(1, 0), ManifoldRef(1, 1))  # well explored
+
+
+@pytest.mark.parametrize("cls", [MTGRepMapPlanner, MDPRepMapPlanner])
+def test_no_detour_back_through_the_start_placement_unless_the_counts_say_so(cls) -> None:
+    """The grasps also meet the start placement at components 6 and 10: a route back
+    through P0 between them avoids the grasps' components 7–9 (P0's components 2–5 are
+    known to be bad, so the grasp is taken at component 1). A few object collisions
+    counted at 7–9 are not worth two more tasks; many are."""
+    prob, roadmap = long_problem(also_meet_p0_at=(6, 10))
+    planner = cls(FoliatedRepMap(prob, roadmap))
+    planner.repmap.add_counts(ManifoldRef(0, 0), np.repeat([2, 3, 4, 5], 100),
+                              np.full(400, SampleTag.OBJECT_COLLISION, np.uint8))
+
+    def count(n: int) -> None:
+        for g in range(3):
+            planner.repmap.add_counts(ManifoldRef(1, g), np.repeat([7, 8, 9], n),
+                                      np.full(3 * n, SampleTag.OBJECT_COLLISION, np.uint8))
+
+    assert [t.manifold.foliation for t in planner.plan().tasks] == [0, 1, 2]
+    count(1)
+    assert [t.manifold.foliation for t in planner.plan().tasks] == [0, 1, 2]
+    count(50)
+    detour = planner.plan()
+    check_sequence(detour, prob)
+    assert [t.manifold.foliation for t in detour.tasks] == [0, 1, 0, 1, 2]
