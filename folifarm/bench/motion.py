@@ -46,7 +46,7 @@ from folifarm.workers.planner import MotionPlanner, PlannerOptions
 from folifarm.workers.sampler import Gaussian
 
 PLANNERS = ("folifarm", "folifarm-biased", "ompl-rrtconnect-projected")
-PROBLEMS = ("simple", "simple-obstacles", "crossing")
+PROBLEMS = ("simple", "simple-obstacles", "crossing-small")
 DENSE_RESOLUTION = 0.005
 TRAINING_PER_FAMILY = 3
 

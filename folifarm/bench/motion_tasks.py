@@ -6,7 +6,7 @@
   branch** (sign of joint 2, see :func:`shoulder_branch`); a placement pair without such a
   pair of IK solutions gives no task.
 * ``slide-obstacle``: the same in ``simple-obstacles`` (a pillar between start and goal) and
-  in ``crossing`` between two cells whose straight cup path crosses a wall.
+  in ``crossing-small`` between two cells whose straight cup path crosses a wall.
 * ``placement``: unconstrained, inside a placement manifold (the cup standing as an
   obstacle), between the pre-grasp configurations of two intersections.
 
@@ -118,7 +118,7 @@ def candidate_tasks(problem: Problem, family: str, rng: np.random.Generator,
                 if a.placement == b.placement:
                     continue
                 pa, pb = problem.coparam(a.placement), problem.coparam(b.placement)
-                if problem.name == "crossing" and not _crosses_wall(problem, pa, pb):
+                if problem.name == "crossing-small" and not _crosses_wall(problem, pa, pb):
                     continue
                 # Of the IK solutions at these two placements, the closest pair in the same
                 # shoulder branch: ends in different branches are not connected in practice.
@@ -147,8 +147,8 @@ def build_tasks(problems: dict[str, Problem], n: int, seed: int, clearance: floa
     ``training_per_family`` further tasks of each family (disjoint from them), all valid at
     both ends in a planning world of ``clearance`` (m)."""
     rng = np.random.default_rng(seed)
-    sources = {"slide": ["simple"], "slide-obstacle": ["simple-obstacles", "crossing"],
-               "placement": ["simple-obstacles", "crossing"]}
+    sources = {"slide": ["simple"], "slide-obstacle": ["simple-obstacles", "crossing-small"],
+               "placement": ["simple-obstacles", "crossing-small"]}
     counts = {f: int(round(SHARES[f] * n)) for f in FAMILIES}
     counts["slide"] += n - sum(counts.values())
     tasks: list[MotionTask] = []

@@ -1,15 +1,26 @@
-# Crossing foliated structure (paper Sec. V, SPEC §2): a maze of low walls (4 cm high, 6 cm
-# thick) on the table; placements on a grid of free cells 0.10 m apart; sliding grasps; the
-# start and goal cells lie on opposite sides of a wall, so the cup slides around the walls
-# and may be re-grasped on any free cell.
+# Crossing foliated structure at the authors' scale (paper Sec. V, SPEC §2), the benchmark
+# version. What makes it hard:
+# * 6 x 8 grid of cells 0.10 m apart (x 0.25..0.75, y -0.35..0.35); the cells under the two
+#   walls are dropped, every other cell is a placement manifold, intersected with every one
+#   of the 100 sliding grasps (25 approach yaws all around the cup x 2 heights x 2 pitches).
+# * The walls are 0.12 m tall (the hand holds the cup 6.5-8 cm above the table, so it cannot
+#   pass over them) and form an S-shaped maze: start and goal are 0.7 m apart on opposite
+#   sides, the cup must go round the far end of wall_a and the near end of wall_b (two
+#   U-turns) and the hand must stay clear of the walls on the way.
+# * The middle corridor is 0.24 m wide between the wall faces, little more than the Panda
+#   hand is wide, so many slides through it fail motion planning within the budget.
+# Measured (issue 10, mtg --local, 2 s per task): seeds 0-3 took 1, 1, 8 and 11 loops. The
+# cup's yaw is free while it slides, so one grasp can sometimes go all the way in a single
+# slide; the difficulty is that the long slides fail often, and learning which cells and
+# grasps give short feasible slides (re-grasping) is what pays.
 name: crossing
-description: Slide the cup through a maze of low walls, re-grasping on free grid cells.
+description: Slide the cup through an S-shaped maze of tall walls, re-grasping on free grid cells.
 robot: panda
 scene:
   obstacles:
     - {name: table, box: [1.2, 1.6, 0.05], xyz: [0.4, 0.0, -0.025]}
-    - {name: wall_a, box: [0.36, 0.06, 0.04], xyz: [0.43, 0.0, 0.02]}
-    - {name: wall_b, box: [0.06, 0.24, 0.04], xyz: [0.50, -0.25, 0.02]}
+    - {name: wall_a, box: [0.40, 0.06, 0.12], xyz: [0.40, -0.15, 0.06]}
+    - {name: wall_b, box: [0.40, 0.06, 0.12], xyz: [0.60, 0.15, 0.06]}
   supports:
     - {name: table_top, top_of: table}
   object: {name: cup, radius: 0.035, height: 0.10}
@@ -17,14 +28,14 @@ foliations:
   - name: cells
     kind: placement
     support: table_top
-    grid: {x: [0.35, 0.65], y: [-0.3, 0.3], spacing: 0.10}
+    grid: {x: [0.25, 0.75], y: [-0.35, 0.35], spacing: 0.10}
   - name: slide
     kind: grasp
-    grasps: {count: 100, heights: [0.065, 0.08], pitches_deg: [0.0, 30.0], yaw_range_deg: [60.0, 300.0]}
+    grasps: {count: 100, heights: [0.065, 0.08], pitches_deg: [0.0, 30.0], yaw_range_deg: [0.0, 360.0]}
     constraint: {tilt_tolerance: 0.1, slide_on: table_top, height_tolerance: 0.005}
     min_placements: 2
 intersect:
   - [cells, slide]
-start: {foliation: cells, xy: [0.35, -0.2], q: home}
-goal: {foliation: cells, xy: [0.35, 0.2], q: home}
-construction: {ik_tries: 6, max_solutions: 2, pregrasp_distance: 0.09, approach_step: 0.01}
+start: {foliation: cells, xy: [0.35, -0.35], q: home}
+goal: {foliation: cells, xy: [0.35, 0.35], q: home}
+construction: {ik_tries: 10, max_solutions: 2, pregrasp_distance: 0.09, approach_step: 0.01}

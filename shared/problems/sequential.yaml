@@ -1,17 +1,27 @@
-# Sequential foliated structure (paper Sec. V, SPEC §2): a shelf with boards 0.35 m apart.
-# Drag the cup 0.2 m out along the lower board (sliding grasps), re-grasp it on the
-# intermediate placement, deliver it upright to the board above (orientation-only grasps).
+# Sequential foliated structure (paper Sec. V, SPEC §2), the benchmark version. What makes it
+# hard:
+# * The lower level is tight: 0.19 m between the lower board's top (z 0.10) and the upper
+#   board's underside (z 0.29), and the cup starts 0.17 m deep under the upper board. The hand
+#   holds the cup 6-8 cm above the board, so the wrist and forearm must reach in nearly flat:
+#   only some of the 100 drag grasps fit (the rest have no intersection or their drag fails).
+# * The drag is 0.25 m out along the lower board to an intermediate placement just in front
+#   of the upper board; from there the cup is delivered upright (tilt <= 0.1 rad) onto the
+#   upper board, so it must first rise above the upper board's front edge (z 0.31) and then
+#   move 0.25 m in, under a top board 0.24 m above the upper level.
+# Measured (issue 10, --local, 2 s per task, seed 0): 27 of the 100 drag grasps are kept;
+# mtg needed 63 loops (130 s, one failed task per loop), mtg-repmap 5 loops (12 s).
 name: sequential
-description: Drag the cup out of a shelf's lower level, re-grasp, deliver it upright to the level above.
+description: Drag the cup out of a tight shelf level, re-grasp, deliver it upright over the upper board's edge.
 robot: panda
 scene:
   obstacles:
     - {name: table, box: [1.2, 1.6, 0.05], xyz: [0.4, 0.0, -0.025]}
     - {name: lower_board, box: [0.50, 0.60, 0.02], xyz: [0.60, 0.0, 0.09]}
-    - {name: upper_board, box: [0.30, 0.60, 0.02], xyz: [0.70, 0.0, 0.44]}
-    - {name: back_wall, box: [0.02, 0.60, 0.50], xyz: [0.86, 0.0, 0.35]}
-    - {name: left_wall, box: [0.50, 0.02, 0.50], xyz: [0.60, 0.31, 0.35]}
-    - {name: right_wall, box: [0.50, 0.02, 0.50], xyz: [0.60, -0.31, 0.35]}
+    - {name: upper_board, box: [0.30, 0.60, 0.02], xyz: [0.70, 0.0, 0.30]}
+    - {name: top_board, box: [0.30, 0.60, 0.02], xyz: [0.70, 0.0, 0.56]}
+    - {name: back_wall, box: [0.02, 0.60, 0.60], xyz: [0.86, 0.0, 0.30]}
+    - {name: left_wall, box: [0.50, 0.02, 0.60], xyz: [0.60, 0.31, 0.30]}
+    - {name: right_wall, box: [0.50, 0.02, 0.60], xyz: [0.60, -0.31, 0.30]}
   supports:
     - {name: lower_level, top_of: lower_board}
     - {name: upper_level, top_of: upper_board}
@@ -20,7 +30,7 @@ foliations:
   - name: start_placement
     kind: placement
     support: lower_level
-    poses: [{xy: [0.68, 0.0]}]
+    poses: [{xy: [0.72, 0.0]}]
   - name: drag
     kind: grasp
     grasps: {count: 100, heights: [0.06, 0.08], pitches_deg: [0.0, 15.0], yaw_range_deg: [120.0, 240.0]}
@@ -28,7 +38,7 @@ foliations:
   - name: intermediate_placement
     kind: placement
     support: lower_level
-    poses: [{xy: [0.48, 0.0]}]
+    poses: [{xy: [0.47, 0.0]}]
   - name: deliver
     kind: grasp
     grasps: {count: 100, heights: [0.06, 0.08], pitches_deg: [0.0, 20.0], yaw_range_deg: [120.0, 240.0]}
@@ -36,7 +46,7 @@ foliations:
   - name: goal_placement
     kind: placement
     support: upper_level
-    poses: [{xy: [0.68, 0.0]}]
+    poses: [{xy: [0.72, 0.0]}]
 intersect:
   - [start_placement, drag]
   - [drag, intermediate_placement]

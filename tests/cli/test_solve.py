@@ -86,7 +86,7 @@ def test_solve_simple_local(planner: str, tmp_path: Path, capsys, built_problems
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["sequential", "crossing"])
+@pytest.mark.parametrize("name", ["sequential-small", "crossing-small"])
 def test_mtg_repmap_solves_four_of_five_seeds(name: str, tmp_path: Path, capsys,
                                               built_problems) -> None:
     problem = built_problems(name)

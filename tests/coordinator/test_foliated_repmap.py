@@ -119,7 +119,7 @@ def test_feedback_counts_follow_the_tags(small, held_out) -> None:
         fr.add_counts(ManifoldRef(2, 1), np.array([0]), np.array([0], np.uint8))
 
 
-@pytest.mark.slow  # ~25 s when the crossing problem is not in the construction cache yet
+@pytest.mark.slow  # ~1-2 min on 2 cores when crossing is not in the construction cache yet
 def test_crossing_problem_nodes_and_edges(small) -> None:
     construction = pytest.importorskip("folifarm.coordinator.construction")
     prob = construction.load_problem("crossing", seed=0)

@@ -100,7 +100,8 @@ def test_problems_list_and_show_json(capsys: pytest.CaptureFixture, built_proble
                                     tmp_path: Path) -> None:
     built_problems("simple")
     assert main(["problems", "list"]) == 0
-    assert capsys.readouterr().out.split() == ["crossing", "sequential", "simple",
+    assert capsys.readouterr().out.split() == ["crossing", "crossing-small", "sequential",
+                                               "sequential-small", "simple",
                                                "simple-obstacles"]
     png = tmp_path / "scene.png"
     assert main(["problems", "show", "simple", "--json", "--plot", str(png)]) == 0

@@ -1,4 +1,4 @@
-"""The four shipped problems, checked with fresh models (not by trusting the builder)."""
+"""The shipped problems, checked with fresh models (not by trusting the builder)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,13 @@ from folifarm.shared.problem import FoliationKind, Problem
 from folifarm.shared.robot import load_panda
 from folifarm.shared.transforms import inverse
 
-NAMES = ["simple", "simple-obstacles", "sequential", "crossing"]
+NAMES = ["simple", "simple-obstacles", "sequential-small", "crossing-small", "sequential",
+         "crossing"]
+# the benchmark problems take minutes to build on 2 cores (crossing: 40 cells x 100 grasps)
+HARD = {"sequential", "crossing"}
+# kept grasps per grasp foliation: in the hard sequential only some drag grasps fit under
+# the upper board (27 of 100 at seed 0), and fewer deliver grasps clear its front edge
+MIN_GRASPS = {"sequential": 20}
 
 
 def test_shipped_names() -> None:
@@ -41,16 +47,17 @@ def _worlds(problem: Problem):
     return get
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in HARD else n
+                                  for n in NAMES])
 def test_problem_is_sound(name: str, built_problems) -> None:
     problem: Problem = built_problems(name)
     robot = load_panda()
     worlds = _worlds(problem)
-    # at least 50 kept grasps per grasp foliation
+    # enough kept grasps per grasp foliation (50, fewer where the problem says why)
     for fol in problem.foliations:
         if fol.kind is FoliationKind.GRASP:
             assert fol.n_generated == 100
-            assert fol.n_manifolds >= 50, fol.name
+            assert fol.n_manifolds >= MIN_GRASPS.get(name, 50), fol.name
     # every foliation pair the task must cross has intersections
     pairs = problem.intersections_by_pair()
     names = [f.name for f in problem.foliations]
