@@ -124,6 +124,7 @@ def solve_problem(problem: Problem, planner: TaskPlanner, backend: MotionBackend
     motion_seconds = 0.0
     status, message, steps, loops = PlanStatus.MAX_LOOPS, "", (), 0
     pending_update = 0.0
+    attempted = failed_total = 0
     for loop in range(1, options.max_loops + 1):
         loops = loop
         if options.wall_limit is not None and time.perf_counter() - t0 > options.wall_limit:
@@ -159,6 +160,7 @@ def solve_problem(problem: Problem, planner: TaskPlanner, backend: MotionBackend
             if res is None:
                 continue
             task = task_of[outcome.job.job_id]
+            attempted += 1
             if res.solved:
                 paths[task.key] = res.path
             else:
@@ -166,6 +168,7 @@ def solve_problem(problem: Problem, planner: TaskPlanner, backend: MotionBackend
             planner.update(task, TaskFeedback(res.solved, res.samples, res.tags,
                                               res.path if res.solved else None))
         pending_update = t_update + time.perf_counter() - t1
+        failed_total += failed
         tp_per_loop.append(tp)
         if progress is not None:
             progress(LoopProgress(loop, len(sequence), len(jobs), failed, tp, motion_seconds))
@@ -180,4 +183,4 @@ def solve_problem(problem: Problem, planner: TaskPlanner, backend: MotionBackend
         task_planner_seconds=float(sum(tp_per_loop)), motion_planner_seconds=motion_seconds,
         task_planner_seconds_per_loop=tuple(tp_per_loop), steps=steps, robot=problem.robot,
         joint_names=tuple(robot.joint_names), tool_frame=robot.tool_frame, seed=options.seed,
-        message=message)
+        message=message, tasks_attempted=attempted, tasks_failed=failed_total)

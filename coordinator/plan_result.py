@@ -80,6 +80,10 @@ class PlanResult:
     tool_frame: str = ""
     seed: int = 0
     message: str = ""
+    # motion jobs that returned a result over the whole solve, and how many of those failed
+    # (jobs cancelled or never run after a failure of their sequence are not counted)
+    tasks_attempted: int = 0
+    tasks_failed: int = 0
 
     @property
     def success(self) -> bool:
@@ -100,7 +104,8 @@ class PlanResult:
                     round(float(np.median(per)), 5) if per else 0.0,
                 "motion_planner_seconds": round(self.motion_planner_seconds, 4),
                 "path_length": round(self.path_length, 4), "n_tasks": len(self.steps),
-                "seed": self.seed}
+                "seed": self.seed, "tasks_attempted": self.tasks_attempted,
+                "tasks_failed": self.tasks_failed}
 
     def to_json_dict(self) -> dict[str, Any]:
         return {"format_version": PLAN_FORMAT_VERSION, **self.summary(), "robot": self.robot,

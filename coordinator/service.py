@@ -80,7 +80,8 @@ class Coordinator:
             planner = make_task_planner(request.planner, problem, self._roadmap_for(request),
                                         informed_init=True, seed=request.seed)
             options = LoopOptions(max_loops=request.max_loops, time_limit=request.time_limit,
-                                  rho=request.rho, seed=request.seed)
+                                  rho=request.rho, seed=request.seed,
+                                  wall_limit=request.wall_limit)
             result = solve_problem(problem, planner, self.backend, options)
         finally:
             with self._lock:
@@ -123,7 +124,9 @@ class Coordinator:
         return problem
 
     def _roadmap_for(self, request: PlanRequest) -> Any:
-        if not request.planner.endswith("repmap"):
+        from folifarm.coordinator.planners import uses_roadmap
+
+        if not uses_roadmap(request.planner):
             return None
         with self._lock:
             if self._roadmap is None:

@@ -74,16 +74,18 @@ class FarmClient:
 
     def solve(self, problem: str | Problem, *, planner: str = "mtg-repmap",
               max_loops: int = 100, time_limit: float = 2.0, rho: float = 0.8, seed: int = 0,
-              timeout: float = 3600.0) -> PlanReply:
+              timeout: float = 3600.0, wall_limit: float | None = None) -> PlanReply:
         """Plan ``problem`` (a shipped problem name, or a built :class:`Problem`, sent in
-        full) on the farm; blocks until the plan result arrives."""
+        full) on the farm; blocks until the plan result arrives. ``wall_limit``: optional
+        budget of the whole solve (s)."""
         if isinstance(problem, Problem):
             request = PlanRequest(problem_bytes=problem.to_bytes(), planner=planner,
                                   max_loops=max_loops, time_limit=time_limit, rho=rho,
-                                  seed=seed)
+                                  seed=seed, wall_limit=wall_limit)
         else:
             request = PlanRequest(problem_name=problem, planner=planner, max_loops=max_loops,
-                                  time_limit=time_limit, rho=rho, seed=seed)
+                                  time_limit=time_limit, rho=rho, seed=seed,
+                                  wall_limit=wall_limit)
         return PlanReply.decode(self._ask(self.keys.plan, request.encode(), timeout))
 
     def wait_for_workers(self, n: int, timeout: float = 60.0) -> FarmStatus:

@@ -376,7 +376,9 @@ class FarmStatus(_Message):
 class PlanRequest(_Message):
     """Payload of a ``get`` on ``<p>/plan``: exactly one of ``problem_name`` (a shipped
     problem, or a problem file path on the coordinator's machine) and ``problem_bytes``
-    (:meth:`Problem.to_bytes`), the task planner's name and the loop options."""
+    (:meth:`Problem.to_bytes`), the task planner's name and the loop options
+    (``wall_limit``: optional budget of the whole solve in seconds; absent on the wire =
+    none)."""
 
     KIND: ClassVar[str] = "plan_request"
     problem_name: str | None = None
@@ -386,6 +388,7 @@ class PlanRequest(_Message):
     time_limit: float = 2.0
     rho: float = 0.8
     seed: int = 0
+    wall_limit: float | None = None
 
     def __post_init__(self) -> None:
         if (self.problem_name is None) == (self.problem_bytes is None):
@@ -396,18 +399,24 @@ class PlanRequest(_Message):
             raise MessageError("plan request: time_limit must be positive")
         if not (math.isfinite(self.rho) and 0.0 <= self.rho <= 1.0):
             raise MessageError("plan request: rho must be in [0, 1]")
+        if self.wall_limit is not None and not (math.isfinite(self.wall_limit)
+                                                and self.wall_limit > 0):
+            raise MessageError("plan request: wall_limit must be positive")
 
     def to_wire(self) -> dict[str, Any]:
         return {"problem_name": self.problem_name, "problem_bytes": self.problem_bytes,
                 "planner": self.planner, "max_loops": self.max_loops,
-                "time_limit": self.time_limit, "rho": self.rho, "seed": self.seed}
+                "time_limit": self.time_limit, "rho": self.rho, "seed": self.seed,
+                **({} if self.wall_limit is None else {"wall_limit": self.wall_limit})}
 
     @classmethod
     def from_wire(cls, body: Any) -> PlanRequest:
         name = _get(body, "problem_name", (str, type(None)))
         raw = _get(body, "problem_bytes", (bytes, type(None)))
         return cls(name, raw, _get(body, "planner", str), _get(body, "max_loops", int),
-                   _finite(body, "time_limit"), _finite(body, "rho"), _get(body, "seed", int))
+                   _finite(body, "time_limit"), _finite(body, "rho"), _get(body, "seed", int),
+                   _finite(body, "wall_limit") if isinstance(body, dict) and "wall_limit" in body
+                   else None)
 
 
 @dataclass(frozen=True)
