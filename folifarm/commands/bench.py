@@ -1,5 +1,5 @@
-"""``folifarm bench``: benchmarks. Each benchmark is a sub-command (``motion`` now; a farm
-benchmark is added the same way, with its own ``_add_*`` function)."""
+"""``folifarm bench``: benchmarks. Each benchmark is a sub-command (``motion``, ``farm``,
+``paper``), each with its own ``_add_*`` function."""
 
 from __future__ import annotations
 
@@ -75,10 +75,129 @@ def _add_farm(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_run_farm)
 
 
+def _csv(kind, what: str):
+    def parse(text: str):
+        items = [t.strip() for t in text.split(",") if t.strip()]
+        if not items:
+            raise argparse.ArgumentTypeError(f"give at least one {what}")
+        try:
+            return tuple(kind(t) for t in items)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a comma-separated list of {what}s: "
+                                             f"{text!r}") from None
+    return parse
+
+
+def _run_paper(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+    from pathlib import Path
+
+    from folifarm.bench.paper import PROFILES, run_paper_bench
+    from folifarm.coordinator.construction import shipped_problems
+    from folifarm.coordinator.planners import PLANNER_NAMES
+
+    options = PROFILES[args.profile]
+    changes: dict = {"progress": not args.no_progress, "plots": not args.no_plots}
+    if args.problems is not None:
+        known = set(shipped_problems())
+        bad = [p for p in args.problems if p not in known and not Path(p).is_file()]
+        if bad:
+            raise FolifarmError(f"--problems: unknown problem {bad[0]!r} (shipped: "
+                                f"{', '.join(sorted(known))})")
+        changes["problems"] = args.problems
+    if args.planners is not None:
+        bad = [p for p in args.planners if p not in PLANNER_NAMES]
+        if bad:
+            raise FolifarmError(f"--planners: unknown planner {bad[0]!r} (known: "
+                                f"{', '.join(PLANNER_NAMES)})")
+        changes["planners"] = args.planners
+    if args.time_limits is not None:
+        if any(not (math.isfinite(t) and t > 0) for t in args.time_limits):
+            raise FolifarmError("--time-limits: every limit must be a positive number of "
+                                "seconds")
+        changes["time_limits"] = args.time_limits
+    for name in ("runs", "workers", "in_flight", "max_loops", "connect", "prefix"):
+        if getattr(args, name) is not None:
+            changes[name] = getattr(args, name)
+    if args.wall_limit is not None:
+        changes["wall_limit"] = None if args.wall_limit <= 0 else args.wall_limit
+    if args.experience:
+        changes["experience_problems"] = changes.get("problems", options.problems)
+    if args.no_experience:
+        changes["experience_problems"] = ()
+    options = replace(options, **changes)
+    if options.connect and options.experience_problems:
+        if args.experience:
+            raise FolifarmError("--experience needs the embedded farm (drop --connect)")
+        options = replace(options, experience_problems=())
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise FolifarmError(f"--out {out}: exists and is not a folder")
+    summary = run_paper_bench(options, out)
+    print(f"bench paper ({options.profile}): {len(summary['rows'])} rows, "
+          f"{len(summary['experience'])} experience pairs; wrote {out}/summary.md, "
+          f"summary.json, runs.jsonl and plots"
+          + ("" if options.wall_limit is None else
+             f" (whole-solve wall limit {options.wall_limit:g} s: a run past it failed)"))
+    print((out / "summary.md").read_text())
+    return 0
+
+
+def _add_paper(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "paper", help="the paper's experiment: problems x task planners x seeds on one farm",
+        description="Run every (problem, planner, seed, motion time limit) as its own solve "
+        "on one farm (embedded loopback farm by default; several runs in flight at once), "
+        "appending each finished run to OUT/runs.jsonl; rerunning with the same OUT resumes "
+        "without redoing finished runs. Writes OUT/summary.json, OUT/summary.md (success "
+        "with 95 %% Wilson intervals, times, loops, failed-task fraction, Table I, "
+        "experience first vs second) and plots. Profiles: smoke = one run of simple per "
+        "planner (CI); quick = 4 problems x 6 planners x 5 runs at 2 s with a 60 s cap per "
+        "solve, plus experience pairs for the RepMap planners on sequential and crossing "
+        "(about 30 min on 2 cores); paper = the paper's protocol, 50 runs, 2 s, 100 loops, "
+        "no cap.")
+    p.add_argument("--profile", choices=("smoke", "quick", "paper"), default="quick",
+                   help="preset of what to run (default quick); the flags below override it")
+    p.add_argument("--problems", type=_csv(str, "problem"), default=None,
+                   help="comma-separated problems (default: the profile's)")
+    p.add_argument("--planners", type=_csv(str, "planner"), default=None,
+                   help="comma-separated task planners, e.g. mtg,mtg-repmap,"
+                   "mtg-repmap-uniform (default: all six)")
+    p.add_argument("--runs", type=_positive_int, default=None,
+                   help="seeds per (problem, planner, time limit): 0..N-1")
+    p.add_argument("--time-limits", type=_csv(float, "number"), default=None,
+                   metavar="S[,S...]", help="motion-planning budgets per task, e.g. 0.3,1,2")
+    p.add_argument("--max-loops", type=_positive_int, default=None,
+                   help="task-planner rounds per solve (default 100)")
+    p.add_argument("--wall-limit", type=float, default=None, metavar="SECONDS",
+                   help="cap on one whole solve (quick: 60, paper: none; 0 = none); a run "
+                   "past it is a failure")
+    p.add_argument("--experience", action="store_true",
+                   help="also run each seed of the RepMap planners twice (first with an "
+                   "empty experience folder, second loading the first's counts) on every "
+                   "selected problem")
+    p.add_argument("--no-experience", action="store_true",
+                   help="no experience pairs (the quick profile has them on the hard problems)")
+    p.add_argument("--workers", type=_positive_int, default=None,
+                   help="worker processes of the embedded farm (default: one per core)")
+    p.add_argument("--in-flight", type=_positive_int, default=None,
+                   help="runs planned at once (default: the number of workers)")
+    p.add_argument("--connect", metavar="EP", default=None,
+                   help="use the running farm at this endpoint instead of an embedded one")
+    p.add_argument("--prefix", default=None, help="key prefix of that farm")
+    p.add_argument("--out", metavar="DIR", required=True,
+                   help="output folder (created; an existing one is resumed)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-plots", action="store_true", help="skip the plots")
+    p.set_defaults(func=_run_paper)
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``bench`` and its benchmark sub-commands to the ``folifarm`` parser."""
-    p = subparsers.add_parser("bench", help="benchmarks (motion planner, ...)")
+    p = subparsers.add_parser("bench", help="benchmarks (motion planner, farm, the "
+                              "paper's experiment)")
     sub = p.add_subparsers(dest="benchmark", metavar="BENCHMARK")
     sub.required = True
     _add_motion(sub)
     _add_farm(sub)
+    _add_paper(sub)

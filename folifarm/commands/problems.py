@@ -59,7 +59,8 @@ def _show(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("problems", help="list the shipped problems or show what one builds",
                        description="Shipped foliated problems (simple, simple-obstacles, "
-                       "sequential, crossing; sequential-small, crossing-small as smoke tests) and user problem files (YAML/JSON; see "
+                       "sequential, crossing; sequential-small, crossing-small as smoke "
+                       "tests) and user problem files (YAML/JSON; see "
                        "docs/problem-format.md).")
     s = p.add_subparsers(dest="problems_command", metavar="ACTION")
     s.required = True

@@ -1,0 +1,380 @@
+"""``folifarm bench paper``: the paper's experiment (Sec. V, Fig. 6-7, Table I) from one
+command.
+
+Every (problem, planner, seed, motion time limit) is one run: a whole solve (SPEC §6 loop)
+submitted as its own problem in flight on one farm (an embedded loopback farm with one
+worker per core by default, or an existing farm with ``--connect``); ``in_flight`` runs are
+planned at once and their motion jobs share the farm's workers. Each finished run is one
+line of ``DIR/runs.jsonl`` (appended at once, so a stopped bench resumes from ``DIR``
+without redoing finished runs); at the end ``summary.json``, ``summary.md`` and the plots
+are written (:mod:`folifarm.bench.paper_stats`, :mod:`folifarm.bench.paper_report`).
+
+Experience mode (issue 10 item 4): for the RepMap planners on the chosen problems, each
+seed is run twice, ``phase`` ``first`` (empty experience folder; its counts saved after the
+run) then ``second`` (loading what the first saved), with :mod:`coordinator.experience`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import shutil
+import subprocess
+import threading
+import time
+import traceback
+from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from folifarm.bench.paper_stats import run_key
+from folifarm.shared.errors import FolifarmError
+
+BENCH_PROBLEMS = ("simple", "simple-obstacles", "sequential", "crossing")
+HARD_PROBLEMS = ("sequential", "crossing")
+BENCH_PLANNERS = ("mtg", "mdp", "mtg-repmap", "mdp-repmap", "mtg-repmap-uniform",
+                  "mdp-repmap-uniform")
+EXPERIENCE_PLANNERS = ("mtg-repmap", "mdp-repmap")
+
+
+@dataclass(frozen=True)
+class PaperOptions:
+    """What to run. ``time_limits``: motion-planning budget per task (s); ``wall_limit``:
+    budget of one whole solve (s; ``None`` = none; a run past it is a failure with status
+    ``time_limit``); ``experience_problems``: problems whose RepMap planners (of
+    ``planners``) also get the first/second experience pairs; ``in_flight``: runs planned at
+    once (default: the worker count)."""
+
+    profile: str = "quick"
+    problems: tuple[str, ...] = BENCH_PROBLEMS
+    planners: tuple[str, ...] = BENCH_PLANNERS
+    runs: int = 5
+    time_limits: tuple[float, ...] = (2.0,)
+    max_loops: int = 100
+    wall_limit: float | None = 60.0
+    experience_problems: tuple[str, ...] = HARD_PROBLEMS
+    workers: int | None = None
+    in_flight: int | None = None
+    connect: str | None = None
+    prefix: str | None = None
+    progress: bool = True
+    plots: bool = True
+
+
+PROFILES: dict[str, PaperOptions] = {
+    # CI: one run of `simple` per planner
+    "smoke": PaperOptions(profile="smoke", problems=("simple",), runs=1, wall_limit=120.0,
+                          experience_problems=()),
+    # every problem x planner x 5 seeds at 2 s, a 60 s cap per solve so that it fits 30 min
+    # on 2 cores; experience pairs for the RepMap planners on the hard problems
+    "quick": PaperOptions(profile="quick"),
+    # the paper's protocol: 50 runs, 2 s per motion call, 100 loops, no cap on a solve
+    "paper": PaperOptions(profile="paper", runs=50, wall_limit=None),
+}
+
+
+@dataclass(frozen=True, order=True)
+class RunSpec:
+    problem: str
+    planner: str
+    seed: int
+    time_limit: float
+    phase: str = ""  # "" (a plain run), "first" or "second" (experience pairs)
+
+    @property
+    def key(self) -> tuple[str, str, int, float, str]:
+        return (self.problem, self.planner, self.seed, float(self.time_limit), self.phase)
+
+
+def plan_runs(options: PaperOptions) -> list[RunSpec]:
+    """Every run of ``options``, in submission order (cheap problems first, seeds
+    interleaved across planners so a partial bench already compares planners)."""
+    specs: list[RunSpec] = []
+    for problem in options.problems:
+        for tl in options.time_limits:
+            for seed in range(options.runs):
+                for planner in options.planners:
+                    specs.append(RunSpec(problem, planner, seed, float(tl)))
+    tl_exp = max(options.time_limits)
+    for problem in options.experience_problems:
+        if problem not in options.problems:
+            continue
+        for seed in range(options.runs):
+            for planner in options.planners:
+                if planner in EXPERIENCE_PLANNERS:
+                    specs.append(RunSpec(problem, planner, seed, tl_exp, "first"))
+                    specs.append(RunSpec(problem, planner, seed, tl_exp, "second"))
+    return specs
+
+
+def read_runs(path: Path) -> list[dict[str, Any]]:
+    """The records of ``runs.jsonl`` (a torn last line from a killed bench is skipped)."""
+    if not path.is_file():
+        return []
+    out = []
+    for line in path.read_text().splitlines():
+        line = line.strip()
+        if not line:
+            continue
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue
+    return out
+
+
+def pending_runs(specs: Sequence[RunSpec], done: Sequence[dict[str, Any]]) -> list[RunSpec]:
+    """The specs not finished yet (resume: finished runs are never redone)."""
+    finished = {run_key(r) for r in done}
+    return [s for s in specs if s.key not in finished]
+
+
+def git_commit(repo: Path | None = None) -> str:
+    """``HEAD`` of the source tree, ``-dirty`` when tracked files differ (``unknown`` outside
+    a git checkout)."""
+    repo = repo or Path(__file__).resolve().parents[2]
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=repo, capture_output=True,
+                              text=True, check=True, timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=repo, capture_output=True, text=True, check=True,
+                               timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return head + ("-dirty" if dirty else "")
+
+
+def machine_description() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return (f"{platform.system()} {platform.machine()}, {os.cpu_count()} cores ({cpu}), "
+            f"Python {platform.python_version()}, host {platform.node()}")
+
+
+# -- executors ----------------------------------------------------------------------------
+class EmbeddedExecutor:
+    """A loopback farm in this process: the coordinator's dispatcher plus ``workers`` worker
+    processes; each run is planned in its own thread on the shared backend (what the
+    coordinator's ``plan`` does for a request), so runs are problems in flight at once."""
+
+    def __init__(self, workers: int, experience_root: Path) -> None:
+        import secrets
+
+        from folifarm.farm import Farm, free_port
+        from folifarm.shared.zenoh_config import ZenohFlags, ZenohMode
+
+        flags = ZenohFlags(listen=(f"tcp/127.0.0.1:{free_port()}",), mode=ZenohMode.ROUTER,
+                           prefix=f"bench-paper-{secrets.token_hex(3)}")
+        self.workers = workers
+        self.farm = Farm(flags, workers)
+        self.farm.wait_for_workers(workers, timeout=120)
+        self.experience_root = experience_root
+        self._lock = threading.Lock()
+        self._problems: dict[str, Any] = {}
+        self._roadmap: Any = None
+
+    def _problem(self, name: str) -> Any:
+        from folifarm.coordinator.construction import load_problem
+
+        with self._lock:
+            if name not in self._problems:
+                self._problems[name] = load_problem(name)
+            return self._problems[name]
+
+    def _roadmap_obj(self) -> Any:
+        from folifarm.coordinator.roadmap import load_default_roadmap
+
+        with self._lock:
+            if self._roadmap is None:
+                self._roadmap = load_default_roadmap()
+            return self._roadmap
+
+    def experience_dir(self, spec: RunSpec) -> Path:
+        return self.experience_root / f"{spec.problem}--{spec.planner}--s{spec.seed}"
+
+    def run(self, spec: RunSpec, options: PaperOptions) -> dict[str, Any]:
+        from folifarm.coordinator.loop import LoopOptions, solve_problem
+        from folifarm.coordinator.planners import make_task_planner, uses_roadmap
+
+        problem = self._problem(spec.problem)
+        roadmap = self._roadmap_obj() if uses_roadmap(spec.planner) else None
+        planner = make_task_planner(spec.planner, problem, roadmap, seed=spec.seed)
+        exp_dir = None
+        if spec.phase:
+            from folifarm.coordinator.experience import load_experience
+
+            exp_dir = self.experience_dir(spec)
+            if spec.phase == "first" and exp_dir.exists():
+                shutil.rmtree(exp_dir)  # a first run redone after a crash starts empty
+            exp_dir.mkdir(parents=True, exist_ok=True)
+            loaded = load_experience(planner, exp_dir, problem)
+            if spec.phase == "second" and not loaded:
+                raise FolifarmError(f"no experience from the first run in {exp_dir}")
+        result = solve_problem(problem, planner, self.farm.backend, LoopOptions(
+            max_loops=options.max_loops, time_limit=spec.time_limit, seed=spec.seed,
+            wall_limit=options.wall_limit))
+        if exp_dir is not None and spec.phase == "first":
+            from folifarm.coordinator.experience import save_experience
+
+            save_experience(planner, exp_dir, problem)
+        return result.summary()
+
+    def close(self) -> None:
+        self.farm.close()
+
+
+class RemoteExecutor:
+    """An existing farm at ``endpoint``: each run is a ``<p>/plan`` request."""
+
+    def __init__(self, endpoint: str, prefix: str | None) -> None:
+        from folifarm.client import FarmClient
+        from folifarm.shared.zenoh_config import ZenohFlags
+
+        flags = ZenohFlags(prefix=prefix) if prefix else ZenohFlags()
+        self.client = FarmClient.connect(endpoint, flags=flags)
+        self.workers = len(self.client.wait_for_workers(1, timeout=30).alive_workers)
+
+    def run(self, spec: RunSpec, options: PaperOptions) -> dict[str, Any]:
+        if spec.phase:
+            raise FolifarmError("experience pairs need the embedded farm (drop --connect)")
+        timeout = 3600.0 if options.wall_limit is None else 4 * options.wall_limit + 120
+        reply = self.client.solve(spec.problem, planner=spec.planner,
+                                  max_loops=options.max_loops, time_limit=spec.time_limit,
+                                  seed=spec.seed, wall_limit=options.wall_limit,
+                                  timeout=timeout)
+        return dict(reply.summary)
+
+    def close(self) -> None:
+        self.client.close()
+
+
+# -- the bench ----------------------------------------------------------------------------
+@dataclass
+class _Writer:
+    path: Path
+    base: dict[str, Any] = field(default_factory=dict)
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def write(self, record: dict[str, Any]) -> None:
+        line = json.dumps(record, sort_keys=True) + "\n"
+        with self.lock, self.path.open("a") as f:
+            f.write(line)
+            f.flush()
+            os.fsync(f.fileno())
+
+
+def record_of(spec: RunSpec, summary: dict[str, Any] | None, *, options: PaperOptions,
+              workers: int, commit: str, machine: str, error: str = "") -> dict[str, Any]:
+    """One ``runs.jsonl`` line from a run's :meth:`PlanResult.summary` (or an error)."""
+    s = summary or {}
+    attempted = int(s.get("tasks_attempted", 0))
+    failed = int(s.get("tasks_failed", 0))
+    return {
+        "problem": spec.problem, "planner": spec.planner, "seed": spec.seed,
+        "time_limit": spec.time_limit, "phase": spec.phase,
+        "success": bool(s.get("success", False)),
+        "status": s.get("status", "error") if not error else "error",
+        "loops": int(s.get("loops", 0)),
+        "tasks_attempted": attempted, "tasks_failed": failed,
+        "failed_task_fraction": failed / attempted if attempted else None,
+        "wall_seconds": float(s.get("wall_seconds", 0.0)),
+        "task_planner_seconds": float(s.get("task_planner_seconds", 0.0)),
+        "motion_planner_seconds": float(s.get("motion_planner_seconds", 0.0)),
+        "path_length": float(s.get("path_length", 0.0)),
+        "max_loops": options.max_loops, "wall_limit": options.wall_limit,
+        "workers": workers, "commit": commit, "machine": machine, "error": error,
+        "finished_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+
+
+def run_paper_bench(options: PaperOptions, out: Path,
+                    executor_factory: Callable[[], Any] | None = None) -> dict[str, Any]:
+    """Run every pending run of ``options`` into ``out`` and write the summary; returns
+    ``summary.json``'s content."""
+    from tqdm import tqdm
+
+    from folifarm.bench.paper_report import write_outputs
+
+    out.mkdir(parents=True, exist_ok=True)
+    runs_path = out / "runs.jsonl"
+    specs = plan_runs(options)
+    done = read_runs(runs_path)
+    todo = pending_runs(specs, done)
+    commit, machine = git_commit(), machine_description()
+    (out / "bench.json").write_text(json.dumps(
+        {**{k: v for k, v in asdict(options).items()}, "commit": commit, "machine": machine,
+         "total_runs": len(specs)}, indent=2, default=str))
+    wanted = {s.key for s in specs}
+    if todo:
+        executor = executor_factory() if executor_factory else _default_executor(options, out)
+        try:
+            _run_all(todo, options, executor, _Writer(runs_path), commit, machine,
+                     tqdm(total=len(specs), initial=len(specs) - len(todo), desc="bench paper",
+                          unit="run", disable=not options.progress, smoothing=0.1))
+        finally:
+            executor.close()
+    records = [r for r in read_runs(runs_path) if run_key(r) in wanted]
+    return write_outputs(records, out, options, commit=commit, machine=machine)
+
+
+def _default_executor(options: PaperOptions, out: Path) -> Any:
+    if options.connect:
+        return RemoteExecutor(options.connect, options.prefix)
+    return EmbeddedExecutor(options.workers or os.cpu_count() or 1, out / "experience")
+
+
+def _run_all(todo: list[RunSpec], options: PaperOptions, executor: Any, writer: _Writer,
+             commit: str, machine: str, bar: Any) -> None:
+    """Keep ``in_flight`` runs going; an experience pair's second run starts only after its
+    first has finished (it loads what the first saved)."""
+    in_flight = max(1, options.in_flight or getattr(executor, "workers", 1))
+    queue = list(todo)
+    first_pending = {replace(s, phase="first").key for s in todo if s.phase == "first"}
+    running: dict[Future, RunSpec] = {}
+
+    def one(spec: RunSpec) -> dict[str, Any]:
+        try:
+            summary = executor.run(spec, options)
+            return record_of(spec, summary, options=options, workers=executor.workers,
+                             commit=commit, machine=machine)
+        except Exception as exc:  # one failed run must not stop the bench
+            msg = f"{type(exc).__name__}: {exc}"
+            if not isinstance(exc, FolifarmError):
+                msg += " | " + traceback.format_exc(limit=3).replace("\n", " ")
+            return record_of(spec, None, options=options, workers=executor.workers,
+                             commit=commit, machine=machine, error=msg)
+
+    def ready(spec: RunSpec) -> bool:
+        return spec.phase != "second" or replace(spec, phase="first").key not in first_pending
+
+    with ThreadPoolExecutor(max_workers=in_flight, thread_name_prefix="bench-run") as pool:
+        try:
+            while queue or running:
+                while len(running) < in_flight:
+                    nxt = next((s for s in queue if ready(s)), None)
+                    if nxt is None:
+                        break
+                    queue.remove(nxt)
+                    running[pool.submit(one, nxt)] = nxt
+                finished, _ = wait(running, return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    spec = running.pop(fut)
+                    record = fut.result()
+                    writer.write(record)
+                    if spec.phase == "first":
+                        first_pending.discard(spec.key)
+                    bar.set_postfix_str(f"{spec.problem}/{spec.planner} "
+                                        f"{'ok' if record['success'] else record['status']}",
+                                        refresh=False)
+                    bar.update()
+        finally:
+            bar.close()

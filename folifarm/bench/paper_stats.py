@@ -1,0 +1,153 @@
+"""Statistics of ``folifarm bench paper`` (pure: run records in, summary out).
+
+A run record is one line of ``runs.jsonl`` (a dict; see :mod:`folifarm.bench.paper`). Rows
+group the runs of one (problem, planner, motion time limit) without an experience phase;
+the experience block pairs each seed's first and second run (paper Sec. V protocol, issue 10
+item 5 for the format):
+
+* ``success_rate`` = solved / runs, with the 95 % Wilson score interval ``success_ci95``;
+* ``median_seconds``, ``mean_seconds``, ``median_path_length``: over the *solved* runs
+  (wall seconds of the whole solve; rad); ``None`` when no run solved;
+* ``median_loops``: over every run (an unsolved run counts the loops it used);
+* ``failed_task_fraction``: failed motion tasks / attempted motion tasks, pooled over the
+  row's runs (``None`` when no task was attempted).
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+Z95 = 1.959963984540054  # two-sided 95 % normal quantile
+
+
+def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (``(0, 1)`` for ``n == 0``)."""
+    if n <= 0:
+        return (0.0, 1.0)
+    if not 0 <= successes <= n:
+        raise ValueError(f"successes {successes} not in [0, {n}]")
+    p = successes / n
+    z2 = z * z
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def _median(values: Sequence[float]) -> float | None:
+    return float(statistics.median(values)) if values else None
+
+
+def _mean(values: Sequence[float]) -> float | None:
+    return float(statistics.fmean(values)) if values else None
+
+
+def run_key(record: dict[str, Any]) -> tuple[str, str, int, float, str]:
+    """The identity of a run: (problem, planner, seed, time limit, experience phase)."""
+    return (str(record["problem"]), str(record["planner"]), int(record["seed"]),
+            float(record["time_limit"]), str(record.get("phase") or ""))
+
+
+def failed_task_fraction(records: Iterable[dict[str, Any]]) -> float | None:
+    """Failed motion tasks over attempted motion tasks, pooled over ``records``."""
+    attempted = failed = 0
+    for r in records:
+        attempted += int(r.get("tasks_attempted", 0))
+        failed += int(r.get("tasks_failed", 0))
+    return failed / attempted if attempted else None
+
+
+def summarize_row(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """One summary row from the runs of one (problem, planner, time limit)."""
+    first = records[0]
+    n = len(records)
+    solved = [r for r in records if r["success"]]
+    lo, hi = wilson_interval(len(solved), n)
+    return {
+        "problem": first["problem"], "planner": first["planner"],
+        "time_limit": float(first["time_limit"]), "runs": n,
+        "success_rate": len(solved) / n, "success_ci95": [lo, hi],
+        "median_seconds": _median([float(r["wall_seconds"]) for r in solved]),
+        "mean_seconds": _mean([float(r["wall_seconds"]) for r in solved]),
+        "median_loops": _median([float(r["loops"]) for r in records]),
+        "failed_task_fraction": failed_task_fraction(records),
+        "median_path_length": _median([float(r["path_length"]) for r in solved]),
+    }
+
+
+def _order(values: Iterable[str], preferred: Sequence[str]) -> list[str]:
+    vals = list(dict.fromkeys(values))
+    return sorted(vals, key=lambda v: (preferred.index(v) if v in preferred else len(preferred),
+                                       v))
+
+
+def summarize(records: Sequence[dict[str, Any]], *, commit: str, machine: str,
+              problem_order: Sequence[str] = (), planner_order: Sequence[str] = ()
+              ) -> dict[str, Any]:
+    """``summary.json``: ``{"commit", "machine", "rows", "experience"}`` (issue 10 item 5)."""
+    groups: dict[tuple[str, str, float], list[dict[str, Any]]] = {}
+    pairs: dict[tuple[str, str], dict[str, list[dict[str, Any]]]] = {}
+    for r in records:
+        phase = r.get("phase") or ""
+        if phase:
+            d = pairs.setdefault((r["problem"], r["planner"]), {"first": [], "second": []})
+            d[phase].append(r)
+        else:
+            groups.setdefault((r["problem"], r["planner"], float(r["time_limit"])), []).append(r)
+    problems = _order([k[0] for k in groups] + [k[0] for k in pairs], problem_order)
+    planners = _order([k[1] for k in groups] + [k[1] for k in pairs], planner_order)
+
+    def sort_key(k: tuple) -> tuple:
+        return (problems.index(k[0]), planners.index(k[1])) + tuple(k[2:])
+
+    rows = [summarize_row(groups[k]) for k in sorted(groups, key=sort_key)]
+    experience = []
+    for k in sorted(pairs, key=sort_key):
+        first = [float(r["wall_seconds"]) for r in pairs[k]["first"] if r["success"]]
+        second = [float(r["wall_seconds"]) for r in pairs[k]["second"] if r["success"]]
+        experience.append({"problem": k[0], "planner": k[1],
+                           "first_median_seconds": _median(first),
+                           "second_median_seconds": _median(second)})
+    return {"commit": commit, "machine": machine, "rows": rows, "experience": experience}
+
+
+def experience_details(records: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per (problem, planner): runs, solved and median loops of the first and second runs
+    (what ``summary.md`` shows next to the experience medians)."""
+    out: dict[tuple[str, str], dict[str, Any]] = {}
+    for r in records:
+        phase = r.get("phase") or ""
+        if not phase:
+            continue
+        d = out.setdefault((r["problem"], r["planner"]), {"first": [], "second": []})
+        d[phase].append(r)
+    return [{"problem": p, "planner": q,
+             **{f"{ph}_runs": len(v[ph]) for ph in ("first", "second")},
+             **{f"{ph}_solved": sum(1 for r in v[ph] if r["success"])
+                for ph in ("first", "second")},
+             **{f"{ph}_median_loops": _median([float(r["loops"]) for r in v[ph]])
+                for ph in ("first", "second")}}
+            for (p, q), v in out.items()]
+
+
+def table_one(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Table I: each ``X-repmap`` row next to its ``X-repmap-uniform`` row (same problem and
+    time limit): informed vs uniform initialisation, median seconds and success rate."""
+    index = {(r["problem"], r["planner"], r["time_limit"]): r for r in rows}
+    out = []
+    for r in rows:
+        if not r["planner"].endswith("-repmap"):
+            continue
+        u = index.get((r["problem"], r["planner"] + "-uniform", r["time_limit"]))
+        if u is None:
+            continue
+        a, b = r["median_seconds"], u["median_seconds"]
+        out.append({"problem": r["problem"], "planner": r["planner"],
+                    "time_limit": r["time_limit"],
+                    "informed_median_seconds": a, "uniform_median_seconds": b,
+                    "informed_success_rate": r["success_rate"],
+                    "uniform_success_rate": u["success_rate"],
+                    "informed_faster": None if a is None or b is None else a < b})
+    return out

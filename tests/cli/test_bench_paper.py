@@ -1,0 +1,197 @@
+"""``folifarm bench paper``: the summary arithmetic on a hand-made runs.jsonl, the resume
+logic (with an in-memory executor: logic only), the CLI's bad input, and the smoke profile
+end to end on a real embedded farm."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from folifarm.bench.paper import (
+    PROFILES,
+    PaperOptions,
+    RunSpec,
+    pending_runs,
+    plan_runs,
+    read_runs,
+    record_of,
+    run_paper_bench,
+)
+from folifarm.bench.paper_stats import (
+    failed_task_fraction,
+    summarize,
+    table_one,
+    wilson_interval,
+)
+from folifarm.cli import main
+
+
+def _rec(problem: str, planner: str, seed: int, success: bool, wall: float, loops: int,
+         attempted: int, failed: int, path: float = 1.0, phase: str = "",
+         tl: float = 2.0) -> dict:
+    return {"problem": problem, "planner": planner, "seed": seed, "time_limit": tl,
+            "phase": phase, "success": success, "status": "solved" if success else "max_loops",
+            "loops": loops, "tasks_attempted": attempted, "tasks_failed": failed,
+            "wall_seconds": wall, "path_length": path, "workers": 2, "commit": "abc"}
+
+
+def test_wilson_interval_reference_values() -> None:
+    # published Wilson score intervals (z = 1.96)
+    assert wilson_interval(3, 10) == pytest.approx((0.1078, 0.6032), abs=1e-4)
+    assert wilson_interval(0, 5) == pytest.approx((0.0, 0.4345), abs=1e-4)
+    assert wilson_interval(5, 5) == pytest.approx((0.5655, 1.0), abs=1e-4)
+    assert wilson_interval(0, 0) == (0.0, 1.0)
+    with pytest.raises(ValueError):
+        wilson_interval(6, 5)
+
+
+def test_summary_arithmetic_on_hand_made_runs(tmp_path: Path) -> None:
+    runs = [
+        _rec("crossing", "mtg", 0, True, 10.0, 3, 4, 1, path=5.0),
+        _rec("crossing", "mtg", 1, False, 60.0, 30, 6, 3),
+        _rec("crossing", "mtg", 2, True, 20.0, 5, 10, 0, path=7.0),
+        _rec("crossing", "mtg", 3, True, 40.0, 8, 0, 0, path=9.0),
+        _rec("crossing", "mtg-repmap", 0, True, 2.0, 1, 3, 0),
+        _rec("crossing", "mtg-repmap-uniform", 0, True, 3.0, 2, 3, 1),
+        _rec("crossing", "mtg-repmap", 0, True, 8.0, 4, 5, 2, phase="first"),
+        _rec("crossing", "mtg-repmap", 0, True, 2.0, 1, 3, 0, phase="second"),
+        _rec("crossing", "mtg-repmap", 1, False, 60.0, 9, 5, 5, phase="first"),
+        _rec("crossing", "mtg-repmap", 1, True, 4.0, 2, 3, 0, phase="second"),
+    ]
+    path = tmp_path / "runs.jsonl"
+    path.write_text("".join(json.dumps(r) + "\n" for r in runs) + '{"problem": "cros')
+    records = read_runs(path)  # the torn last line of a killed bench is skipped
+    assert len(records) == len(runs)
+    s = summarize(records, commit="abc", machine="m", planner_order=("mtg", "mtg-repmap"))
+    assert set(s) == {"commit", "machine", "rows", "experience"}
+    mtg = s["rows"][0]
+    assert [r["planner"] for r in s["rows"]] == ["mtg", "mtg-repmap", "mtg-repmap-uniform"]
+    assert set(mtg) == {"problem", "planner", "time_limit", "runs", "success_rate",
+                        "success_ci95", "median_seconds", "mean_seconds", "median_loops",
+                        "failed_task_fraction", "median_path_length"}
+    assert mtg["runs"] == 4 and mtg["success_rate"] == 0.75
+    assert mtg["success_ci95"] == pytest.approx(list(wilson_interval(3, 4)))
+    assert mtg["success_ci95"][0] == pytest.approx(0.3006, abs=1e-4)
+    assert mtg["median_seconds"] == 20.0  # solved runs only: 10, 20, 40
+    assert mtg["mean_seconds"] == pytest.approx(70.0 / 3)
+    assert mtg["median_loops"] == 6.5  # every run: 3, 5, 8, 30
+    # pooled: (1 + 3 + 0 + 0) / (4 + 6 + 10 + 0), not the mean of per-run fractions
+    assert mtg["failed_task_fraction"] == pytest.approx(0.2)
+    assert mtg["median_path_length"] == 7.0
+    # experience pairs stay out of the plain rows
+    assert s["rows"][1]["runs"] == 1 and s["rows"][1]["median_seconds"] == 2.0
+    assert s["experience"] == [{"problem": "crossing", "planner": "mtg-repmap",
+                                "first_median_seconds": 8.0, "second_median_seconds": 3.0}]
+    t1 = table_one(s["rows"])
+    assert len(t1) == 1 and t1[0]["informed_faster"] is True
+    assert t1[0]["uniform_median_seconds"] == 3.0
+    assert failed_task_fraction([]) is None
+
+
+def test_run_plan_and_record() -> None:
+    opts = replace(PROFILES["quick"], problems=("simple", "crossing"),
+                   planners=("mtg", "mtg-repmap"), runs=2, time_limits=(0.3, 2.0),
+                   experience_problems=("crossing",))
+    specs = plan_runs(opts)
+    plain = [s for s in specs if not s.phase]
+    assert len(plain) == 2 * 2 * 2 * 2 and len(set(specs)) == len(specs)
+    pairs = [s for s in specs if s.phase]
+    assert {(s.problem, s.planner, s.time_limit) for s in pairs} == {("crossing", "mtg-repmap",
+                                                                       2.0)}
+    assert len(pairs) == 4
+    rec = record_of(RunSpec("simple", "mtg", 0, 2.0),
+                    {"success": False, "status": "time_limit", "loops": 7,
+                     "tasks_attempted": 8, "tasks_failed": 6, "wall_seconds": 61.0},
+                    options=opts, workers=2, commit="c", machine="m")
+    assert rec["failed_task_fraction"] == 0.75 and rec["status"] == "time_limit"
+    assert rec["wall_limit"] == 60.0 and not rec["success"]
+
+
+class _FakeExecutor:
+    """In-memory executor (logic test of the bench's scheduling and resume only)."""
+
+    workers = 2
+
+    def __init__(self, log: list) -> None:
+        self.log = log
+
+    def run(self, spec: RunSpec, options: PaperOptions) -> dict:
+        if spec.phase == "second":  # its first run must have finished before
+            assert RunSpec(spec.problem, spec.planner, spec.seed, spec.time_limit,
+                           "first") in self.log
+        self.log.append(spec)
+        if spec.planner == "boom":
+            raise RuntimeError("planner exploded")
+        return {"success": True, "status": "solved", "loops": 1, "tasks_attempted": 3,
+                "tasks_failed": spec.seed, "wall_seconds": 1.0 + spec.seed,
+                "path_length": 2.0}
+
+    def close(self) -> None:
+        pass
+
+
+def test_resume_does_not_redo_finished_runs(tmp_path: Path) -> None:
+    opts = PaperOptions(profile="test", problems=("simple", "crossing"),
+                        planners=("mtg", "mtg-repmap"), runs=3,
+                        experience_problems=("crossing",), progress=False, plots=False)
+    specs = plan_runs(opts)
+    done = [record_of(s, {"success": True, "loops": 1, "wall_seconds": 1.0}, options=opts,
+                      workers=2, commit="c", machine="m") for s in specs[:5]]
+    (tmp_path / "runs.jsonl").write_text("".join(json.dumps(r) + "\n" for r in done))
+    assert pending_runs(specs, done) == specs[5:]
+    log: list = []
+    summary = run_paper_bench(opts, tmp_path, lambda: _FakeExecutor(log))
+    assert sorted(log) == sorted(specs[5:])
+    records = read_runs(tmp_path / "runs.jsonl")
+    assert len(records) == len(specs)
+    assert sum(r["runs"] for r in summary["rows"]) == 2 * 2 * 3
+    assert len(summary["experience"]) == 1
+    # everything finished: a rerun starts no executor at all and rewrites the same summary
+    again = run_paper_bench(opts, tmp_path, lambda: pytest.fail("executor started"))
+    assert again["rows"] == summary["rows"]
+    assert (tmp_path / "summary.md").read_text().count("| simple |") == 2
+
+
+def test_a_raising_run_is_recorded_as_an_error(tmp_path: Path) -> None:
+    opts = PaperOptions(profile="test", problems=("simple",), planners=("boom", "mtg"),
+                        runs=1, experience_problems=(), progress=False, plots=False)
+    summary = run_paper_bench(opts, tmp_path, lambda: _FakeExecutor([]))
+    recs = {r["planner"]: r for r in read_runs(tmp_path / "runs.jsonl")}
+    assert recs["boom"]["status"] == "error" and "planner exploded" in recs["boom"]["error"]
+    assert not recs["boom"]["success"] and recs["mtg"]["success"]
+    assert [r["success_rate"] for r in summary["rows"]] == [0.0, 1.0]
+    assert "Runs that raised" in (tmp_path / "summary.md").read_text()
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--planners", "mtg,nope"], "--planners: unknown planner 'nope'"),
+    (["--problems", "nowhere"], "--problems: unknown problem 'nowhere'"),
+    (["--time-limits", "0"], "--time-limits"),
+])
+def test_bad_input_is_refused(argv: list[str], message: str, tmp_path: Path, capsys) -> None:
+    assert main(["bench", "paper", "--out", str(tmp_path / "o"), *argv]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.slow  # ~20-30 s on 2 cores: a 2-worker farm, six solves of `simple`
+def test_smoke_profile_end_to_end(tmp_path: Path, capsys, built_problems) -> None:
+    built_problems("simple")
+    out = tmp_path / "bench"
+    assert main(["bench", "paper", "--profile", "smoke", "--out", str(out),
+                 "--no-progress"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    records = read_runs(out / "runs.jsonl")
+    assert {r["planner"] for r in records} == set(PROFILES["smoke"].planners)
+    assert all(r["problem"] == "simple" and r["commit"] for r in records)
+    assert all(r["tasks_attempted"] >= 1 and r["workers"] >= 1 for r in records)
+    assert len(summary["rows"]) == 6 and summary["rows"][0]["runs"] == 1
+    mtg_repmap = next(r for r in summary["rows"] if r["planner"] == "mtg-repmap")
+    assert mtg_repmap["success_rate"] == 1.0  # simple is solved by every planner
+    for png in ("success.png", "times.png", "success_vs_time_limit.png"):
+        assert (out / png).read_bytes()[:4] == b"\x89PNG"
+    assert "Table I" in (out / "summary.md").read_text()
+    assert "bench paper (smoke)" in capsys.readouterr().out
