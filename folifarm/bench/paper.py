@@ -226,7 +226,8 @@ class EmbeddedExecutor:
             from folifarm.coordinator.experience import save_experience
 
             save_experience(planner, exp_dir, problem)
-        return result.summary()
+        return _checked(result.summary(), result.to_json_dict() if result.success else None,
+                        problem)
 
     def close(self) -> None:
         self.farm.close()
@@ -251,10 +252,24 @@ class RemoteExecutor:
                                   max_loops=options.max_loops, time_limit=spec.time_limit,
                                   seed=spec.seed, wall_limit=options.wall_limit,
                                   timeout=timeout)
-        return dict(reply.summary)
+        from folifarm.coordinator.construction import load_problem
+
+        problem = load_problem(spec.problem)
+        return _checked(dict(reply.summary), reply.result if reply.success else None, problem)
 
     def close(self) -> None:
         self.client.close()
+
+
+def _checked(summary: dict[str, Any], plan: dict[str, Any] | None, problem: Any
+             ) -> dict[str, Any]:
+    """``summary`` with ``plan_check``: ``ok``, the first defect of the re-checked plan, or
+    ``""`` (no plan)."""
+    if plan is None:
+        return {**summary, "plan_check": ""}
+    from folifarm.bench.plan_check import check_plan
+
+    return {**summary, "plan_check": check_plan(plan, problem) or "ok"}
 
 
 # -- the bench ----------------------------------------------------------------------------
@@ -278,11 +293,15 @@ def record_of(spec: RunSpec, summary: dict[str, Any] | None, *, options: PaperOp
     s = summary or {}
     attempted = int(s.get("tasks_attempted", 0))
     failed = int(s.get("tasks_failed", 0))
+    check = str(s.get("plan_check", ""))
+    # a solved run whose plan fails the independent re-check is a failure
+    invalid = bool(s.get("success", False)) and check not in ("", "ok")
+    status = "error" if error else ("invalid_plan" if invalid else s.get("status", "error"))
     return {
         "problem": spec.problem, "planner": spec.planner, "seed": spec.seed,
         "time_limit": spec.time_limit, "phase": spec.phase,
-        "success": bool(s.get("success", False)),
-        "status": s.get("status", "error") if not error else "error",
+        "success": bool(s.get("success", False)) and not invalid,
+        "status": status, "plan_check": check,
         "loops": int(s.get("loops", 0)),
         "tasks_attempted": attempted, "tasks_failed": failed,
         "failed_task_fraction": failed / attempted if attempted else None,

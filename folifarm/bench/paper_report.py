@@ -22,6 +22,8 @@ def format_markdown(summary: dict[str, Any], records: Sequence[dict[str, Any]],
     block."""
     n_cap = sum(1 for r in records if r.get("status") == "time_limit")
     n_err = sum(1 for r in records if r.get("status") == "error")
+    n_checked = sum(1 for r in records if r.get("plan_check"))
+    n_bad = sum(1 for r in records if r.get("status") == "invalid_plan")
     cap = getattr(options, "wall_limit", None)
     lines = [
         "# folifarm bench paper", "",
@@ -32,6 +34,9 @@ def format_markdown(summary: dict[str, Any], records: Sequence[dict[str, Any]],
         f"max loops {getattr(options, 'max_loops', '?')}",
         f"- whole-solve wall limit: {'none' if cap is None else f'{cap:g} s'} "
         f"({n_cap} runs hit it and count as failures); runs that raised: {n_err}",
+        f"- every returned plan re-checked independently (fresh models, every waypoint: "
+        f"collision, constraint, continuity): {n_checked} checked, {n_bad} rejected "
+        "(counted as failures)",
         "- success: solved/runs with the 95 % Wilson interval; times (s, wall clock of the "
         "whole solve) and path length (rad) over the solved runs; loops over all runs; "
         "failed tasks = failed / attempted motion tasks pooled over the row's runs. Several "

@@ -188,6 +188,7 @@ def test_smoke_profile_end_to_end(tmp_path: Path, capsys, built_problems) -> Non
     assert {r["planner"] for r in records} == set(PROFILES["smoke"].planners)
     assert all(r["problem"] == "simple" and r["commit"] for r in records)
     assert all(r["tasks_attempted"] >= 1 and r["workers"] >= 1 for r in records)
+    assert all(r["plan_check"] == "ok" for r in records if r["success"])
     assert len(summary["rows"]) == 6 and summary["rows"][0]["runs"] == 1
     mtg_repmap = next(r for r in summary["rows"] if r["planner"] == "mtg-repmap")
     assert mtg_repmap["success_rate"] == 1.0  # simple is solved by every planner
@@ -195,3 +196,26 @@ def test_smoke_profile_end_to_end(tmp_path: Path, capsys, built_problems) -> Non
         assert (out / png).read_bytes()[:4] == b"\x89PNG"
     assert "Table I" in (out / "summary.md").read_text()
     assert "bench paper (smoke)" in capsys.readouterr().out
+
+
+def test_plan_check_accepts_a_real_plan_and_rejects_a_broken_one(built_problems) -> None:
+    from folifarm.bench.plan_check import check_plan
+    from folifarm.coordinator.loop import LoopOptions, solve_problem
+    from folifarm.coordinator.planners import make_task_planner
+    from folifarm.local_backend import LocalBackend
+
+    problem = built_problems("simple")
+    result = solve_problem(problem, make_task_planner("mtg", problem), LocalBackend(),
+                           LoopOptions(max_loops=20, seed=1))
+    assert result.success and result.tasks_attempted >= len(result.steps) // 2
+    assert 0 <= result.tasks_failed < result.tasks_attempted
+    plan = result.to_json_dict()
+    assert check_plan(plan, problem) == ""
+    grasp = next(k for k, s in enumerate(plan["tasks"]) if s["kind"] == "grasp")
+    broken = json.loads(json.dumps(plan))
+    mid = len(broken["tasks"][grasp]["path"]) // 2
+    broken["tasks"][grasp]["path"][mid][1] += 0.5  # the held cup leaves its constraint
+    assert check_plan(broken, problem).startswith(f"step {grasp}")
+    broken = json.loads(json.dumps(plan))
+    broken["tasks"][-1]["path"][-1][0] += 0.1
+    assert "goal" in check_plan(broken, problem)
