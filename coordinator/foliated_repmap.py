@@ -68,6 +68,7 @@ class FoliatedRepMap:
         self.c_obj: tuple[NDArray[np.int64], ...] = ()
         self.c_const: tuple[NDArray[np.int64], ...] = ()
         self.c_robot = np.zeros(K, dtype=np.int64)
+        self.c_solved: tuple[NDArray[np.int64], ...] = ()
         self.reset_counts()
 
     # -- sizes ----------------------------------------------------------------------------
@@ -143,6 +144,7 @@ class FoliatedRepMap:
         self.c_obj = tuple(np.zeros((n, K), dtype=np.int64) for n in self.n_coparams)
         self.c_const = tuple(np.zeros((n, K), dtype=np.int64) for n in self.n_coparams)
         self.c_robot = np.zeros(K, dtype=np.int64)
+        self.c_solved = tuple(np.zeros((n, K), dtype=np.int64) for n in self.n_coparams)
 
     def add_counts(self, ref: ManifoldRef, components: NDArray[np.int64],
                    tags: NDArray[np.uint8]) -> None:
@@ -170,6 +172,20 @@ class FoliatedRepMap:
         comps = self.roadmap.lookup(Q) if len(Q) else np.zeros(0, dtype=np.int64)
         self.add_counts(ref, comps, tags)
         return comps
+
+    def add_solved(self, ref: ManifoldRef, components: NDArray[np.int64]) -> None:
+        """Count a solved task of manifold ``ref`` through ``components`` (its section):
+        motion planning found a path there, so the planners treat the intra-manifold edges
+        between solved nodes of the same manifold as proven (not spread by similarity)."""
+        j = np.unique(np.asarray(components, dtype=np.int64).reshape(-1))
+        if np.any((j < 0) | (j >= self.n_components)):
+            raise RepMapError("component index out of range")
+        self.node_id(ref.foliation, ref.coparam, 0)  # validates the manifold
+        self.c_solved[ref.foliation][ref.coparam, j] += 1
+
+    def solved_nodes(self) -> NDArray[np.bool_]:
+        """``[n_nodes]``: whether a solved task passed through each node."""
+        return np.concatenate([c.reshape(-1) for c in self.c_solved]) > 0
 
     def total_counts(self) -> dict[SampleTag, int]:
         """Number of samples counted so far, per tag."""

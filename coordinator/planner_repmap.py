@@ -107,13 +107,28 @@ class _RepMapPlanner:
         pass
 
     def update(self, task: Task, feedback: TaskFeedback) -> None:
-        """Counts come through :meth:`observe`; after a failure the next round crosses the
-        task's node pairs through their other intersections, if any."""
+        """Counts come through :meth:`observe`; a solved task's section becomes proven
+        (:meth:`proven_edges`); after a failure the next round crosses the task's node
+        pairs through their other intersections, if any."""
         if feedback.solved:
+            if len(task.components):
+                self.repmap.add_solved(task.manifold, task.components)
             return
         for end in (task.start, task.goal):
             if end.kind is EndKind.INTERSECTION:
                 self.graph.rotate(end.index)
+
+    def proven_edges(self) -> NDArray[np.bool_]:
+        """Intra-manifold edges between two nodes of one manifold that solved tasks passed
+        through: motion planning found a path there, whatever else was counted nearby, so
+        they cost no more than an untouched edge (MTG) / succeed (MDP). Without this a
+        route that worked looks *worse* than an untried one (MTG charges ``v⁻`` per valid
+        sample), and experience loaded from an earlier run steers away from its plan."""
+        g = self.graph
+        solved = self.repmap.solved_nodes()
+        proven = np.take(solved, g.edge_u) & np.take(solved, g.edge_v)
+        proven[g.n_intra:] = False
+        return proven
 
     def _flat(self, per_foliation: list[NDArray[np.float64]]) -> NDArray[np.float64]:
         return np.concatenate([a.reshape(-1) for a in per_foliation])
@@ -138,6 +153,7 @@ class MTGRepMapPlanner(_RepMapPlanner):
         e = self.graph.edges
         w = scores[e[:, 0]] + scores[e[:, 1]]
         w[self.graph.is_inter] = self.options.task_cost
+        w[self.proven_edges()] = 0.0
         return w + self.options.hop_cost
 
     def plan(self) -> TaskSequence:
@@ -201,6 +217,7 @@ class MDPRepMapPlanner(_RepMapPlanner):
         s_plus, s_minus = self._node_scores()
         p = mdp_edge_probabilities(s_plus, s_minus, self.graph.edges)
         p[self.graph.is_inter] = self.options.regrasp_probability
+        p[self.proven_edges()] = 1.0
         return p
 
     def edge_costs(self) -> NDArray[np.float64]:
@@ -217,6 +234,7 @@ class MDPRepMapPlanner(_RepMapPlanner):
         cost -= np.log(o.gamma)
         cost[untouched] = -np.log(0.5 * o.gamma)  # SPEC: 0.5 where all four sums are 0
         cost[g.n_intra:] = -np.log(o.regrasp_probability * o.gamma)
+        cost[self.proven_edges()] = -np.log(o.gamma)  # p = 1
         return cost
 
     def plan(self) -> TaskSequence:

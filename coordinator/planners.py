@@ -1,5 +1,7 @@
 """The task planners by name: ``mtg``, ``mdp`` (baselines over intersections, SPEC §5) and
-``mtg-repmap``, ``mdp-repmap`` (over the FoliatedRepMap, paper Sec. IV)."""
+``mtg-repmap``, ``mdp-repmap`` (over the FoliatedRepMap, paper Sec. IV), and the RepMap
+planners with informed initialisation off, ``mtg-repmap-uniform`` / ``mdp-repmap-uniform``
+(every count starts at zero: the paper's Table I comparison, SPEC §7)."""
 
 from __future__ import annotations
 
@@ -7,25 +9,36 @@ from folifarm.coordinator.tasks import TaskPlanner
 from folifarm.shared.errors import UnknownNameError
 from folifarm.shared.problem import Problem
 
-PLANNER_NAMES = ("mtg", "mdp", "mtg-repmap", "mdp-repmap")
+UNIFORM_SUFFIX = "-uniform"
+PLANNER_NAMES = ("mtg", "mdp", "mtg-repmap", "mdp-repmap", "mtg-repmap-uniform",
+                 "mdp-repmap-uniform")
 DEFAULT_PLANNER = "mtg-repmap"
 
 
+def base_planner(name: str) -> str:
+    """The planner without the ``-uniform`` variant suffix (``mtg-repmap-uniform`` →
+    ``mtg-repmap``)."""
+    return name.removesuffix(UNIFORM_SUFFIX)
+
+
 def uses_roadmap(name: str) -> bool:
-    return name.endswith("-repmap")
+    """Whether planner ``name`` plans over the FoliatedRepMap (needs a roadmap)."""
+    return base_planner(name).endswith("-repmap")
 
 
 def make_task_planner(name: str, problem: Problem, roadmap=None, informed_init: bool = True,
                       seed: int = 0) -> TaskPlanner:
     """Build a task planner; ``roadmap`` (a :class:`Roadmap`, default: the shipped one) is
-    used by the RepMap planners, as is ``informed_init`` (SPEC §7)."""
+    used by the RepMap planners, as is ``informed_init`` (SPEC §7; always off for the
+    ``-uniform`` variants). The planner's ``name`` is ``name``."""
     if name not in PLANNER_NAMES:
         raise UnknownNameError("planner", name, list(PLANNER_NAMES))
-    if name == "mtg":
+    base = base_planner(name)
+    if base == "mtg":
         from folifarm.coordinator.planner_mtg import MTGPlanner
 
         return MTGPlanner(problem)
-    if name == "mdp":
+    if base == "mdp":
         from folifarm.coordinator.planner_mdp import MDPPlanner
 
         return MDPPlanner(problem)
@@ -36,8 +49,8 @@ def make_task_planner(name: str, problem: Problem, roadmap=None, informed_init: 
     from folifarm.coordinator.roadmap import load_default_roadmap
 
     repmap = FoliatedRepMap(problem, roadmap if roadmap is not None else load_default_roadmap())
-    if informed_init:
+    if informed_init and not name.endswith(UNIFORM_SUFFIX):
         seed_counts(repmap, InformedInitOptions(seed=seed))
-    if name == "mtg-repmap":
-        return MTGRepMapPlanner(repmap)
-    return MDPRepMapPlanner(repmap)
+    planner = MTGRepMapPlanner(repmap) if base == "mtg-repmap" else MDPRepMapPlanner(repmap)
+    planner.name = name
+    return planner

@@ -49,6 +49,9 @@ class Coordinator:
         self._inflight: dict[str, tuple[str, str, float]] = {}
         self._problems: dict[str, Problem] = {}
         self._roadmap: Any = None
+        #: experience directory of the RepMap planners' counts (``None``: none kept);
+        #: every plan request of a RepMap planner loads it and adds its counts after
+        self.experience_dir: str | None = None
         self._closed = threading.Event()
         self._decls = [
             session.declare_queryable(self.keys.plan, self._on_plan),
@@ -70,7 +73,7 @@ class Coordinator:
         """Plan one request in this thread (what ``<p>/plan`` runs); raises
         :class:`FolifarmError` for bad input."""
         from folifarm.coordinator.loop import LoopOptions, solve_problem
-        from folifarm.coordinator.planners import make_task_planner
+        from folifarm.coordinator.planners import make_task_planner, uses_roadmap
 
         problem = self._problem(request)
         rid = secrets.token_hex(4)
@@ -79,10 +82,19 @@ class Coordinator:
         try:
             planner = make_task_planner(request.planner, problem, self._roadmap_for(request),
                                         informed_init=True, seed=request.seed)
+            experience = self.experience_dir if uses_roadmap(request.planner) else None
+            if experience is not None:
+                from folifarm.coordinator.experience import load_experience
+
+                load_experience(planner, experience, problem)
             options = LoopOptions(max_loops=request.max_loops, time_limit=request.time_limit,
                                   rho=request.rho, seed=request.seed,
                                   wall_limit=request.wall_limit)
             result = solve_problem(problem, planner, self.backend, options)
+            if experience is not None:
+                from folifarm.coordinator.experience import save_experience
+
+                save_experience(planner, experience, problem)
         finally:
             with self._lock:
                 self._inflight.pop(rid, None)

@@ -115,9 +115,12 @@ def _wait_for_signal() -> None:
             signal.signal(sig, handler)
 
 
-def run_up(flags: ZenohFlags, workers: int, dispatch: DispatchOptions | None = None) -> int:
-    """``folifarm up``: coordinator (router) + ``workers`` local workers until Ctrl-C."""
+def run_up(flags: ZenohFlags, workers: int, dispatch: DispatchOptions | None = None,
+           experience: str | None = None) -> int:
+    """``folifarm up``: coordinator (router) + ``workers`` local workers until Ctrl-C;
+    ``experience``: the coordinator's experience directory (RepMap counts kept)."""
     with Farm(flags, workers, dispatch) as farm:
+        farm.coordinator.experience_dir = experience
         print(f"folifarm farm up: endpoint {farm.endpoint} (prefix {flags.prefix}), "
               f"{workers} local workers; Ctrl-C stops", flush=True)
         _wait_for_signal()
@@ -125,9 +128,11 @@ def run_up(flags: ZenohFlags, workers: int, dispatch: DispatchOptions | None = N
     return 0
 
 
-def run_coordinator(flags: ZenohFlags, dispatch: DispatchOptions | None = None) -> int:
+def run_coordinator(flags: ZenohFlags, dispatch: DispatchOptions | None = None,
+                    experience: str | None = None) -> int:
     """``folifarm coordinator``: the coordinator alone (workers join from anywhere)."""
     with Farm(flags, 0, dispatch) as farm:
+        farm.coordinator.experience_dir = experience
         print(f"folifarm coordinator up: endpoint {farm.endpoint} (prefix {flags.prefix}); "
               "Ctrl-C stops", flush=True)
         _wait_for_signal()

@@ -22,10 +22,26 @@ def add_dispatch_arguments(p: argparse.ArgumentParser) -> None:
                    "(default 3)")
 
 
+def add_experience_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--experience", metavar="DIR", default=None,
+                   help="keep the RepMap planners' counts between plan requests and runs: "
+                   "each request loads what earlier runs of its problem learned from DIR and "
+                   "adds its own counts after planning (concurrent requests merge)")
+
+
+def experience_dir(args: argparse.Namespace) -> str | None:
+    from pathlib import Path
+
+    d = getattr(args, "experience", None)
+    if d is not None and Path(d).exists() and not Path(d).is_dir():
+        raise FolifarmError(f"--experience {d} is not a directory")
+    return d
+
+
 def _run(args: argparse.Namespace) -> int:
     from folifarm.farm import run_coordinator
 
-    return run_coordinator(flags_from_args(args), dispatch_options(args))
+    return run_coordinator(flags_from_args(args), dispatch_options(args), experience_dir(args))
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -35,5 +51,6 @@ def register(sub: argparse._SubParsersAction) -> None:
         f"<prefix>/status). Default: router mode, --listen {DEFAULT_ENDPOINT}. Workers join "
         "with 'folifarm worker --connect ENDPOINT'. Ctrl-C stops.")
     add_dispatch_arguments(p)
+    add_experience_argument(p)
     add_zenoh_arguments(p)
     p.set_defaults(func=_run)

@@ -34,6 +34,12 @@ def _solve(args: argparse.Namespace) -> int:
         roadmap = Roadmap.load(args.roadmap)
     planner = make_task_planner(args.planner, problem, roadmap,
                                 informed_init=not args.no_informed_init, seed=args.seed)
+    if args.experience is not None:
+        from folifarm.coordinator.experience import load_experience
+
+        if load_experience(planner, args.experience, problem):
+            print(f"experience: loaded the counts of earlier runs from {args.experience}",
+                  file=sys.stderr)
     options = LoopOptions(max_loops=args.max_loops, time_limit=args.time_limit, seed=args.seed)
     if args.local:
         from folifarm.local_backend import LocalBackend
@@ -50,6 +56,11 @@ def _solve(args: argparse.Namespace) -> int:
             raise FolifarmError("the embedded worker farm is not available in this build; "
                                 "use --local") from None
         result = solve_embedded(problem, planner, options, args, _progress)
+    if args.experience is not None:
+        from folifarm.coordinator.experience import save_experience
+
+        saved = save_experience(planner, args.experience, problem)
+        print(f"experience: counts saved to {saved}", file=sys.stderr)
     if args.out is not None:
         Path(args.out).write_text(json.dumps(result.to_json_dict()))
     if args.plot is not None and result.success:
@@ -93,6 +104,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="roadmap file for the RepMap planners (default: the shipped one)")
     p.add_argument("--no-informed-init", action="store_true",
                    help="start the RepMap counts at zero instead of seeding them from the scene")
+    p.add_argument("--experience", metavar="DIR", type=Path, default=None,
+                   help="keep the RepMap counts between runs: load what earlier runs of this "
+                   "problem learned from DIR before planning and add this run's counts after "
+                   "it (RepMap planners only; a file of another problem or roadmap is refused)")
     p.add_argument("--out", metavar="PLAN.json", default=None,
                    help="write the plan (docs/plan-format.md) here")
     p.add_argument("--json", action="store_true",

@@ -5,7 +5,12 @@ from __future__ import annotations
 import argparse
 import os
 
-from folifarm.commands.coordinator import add_dispatch_arguments, dispatch_options
+from folifarm.commands.coordinator import (
+    add_dispatch_arguments,
+    add_experience_argument,
+    dispatch_options,
+    experience_dir,
+)
 from folifarm.shared.errors import FolifarmError
 from folifarm.shared.zenoh_config import DEFAULT_ENDPOINT, add_zenoh_arguments, flags_from_args
 
@@ -15,7 +20,8 @@ def _run(args: argparse.Namespace) -> int:
 
     if args.workers < 0:
         raise FolifarmError("--workers must not be negative")
-    return run_up(flags_from_args(args), args.workers, dispatch_options(args))
+    return run_up(flags_from_args(args), args.workers, dispatch_options(args),
+                  experience_dir(args))
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -27,5 +33,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                    help="local worker processes (default: one per core)")
     add_dispatch_arguments(p)
+    add_experience_argument(p)
     add_zenoh_arguments(p)
     p.set_defaults(func=_run)

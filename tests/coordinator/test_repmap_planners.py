@@ -310,3 +310,52 @@ def test_no_detour_back_through_the_start_placement_unless_the_counts_say_so(cls
     detour = planner.plan()
     check_sequence(detour, prob)
     assert [t.manifold.foliation for t in detour.tasks] == [0, 1, 0, 1, 2]
+
+
+@pytest.mark.parametrize("cls", [MTGRepMapPlanner, MDPRepMapPlanner])
+def test_a_solved_task_is_proven_and_kept(cls) -> None:
+    """A solved task's many valid (and a few invalid) samples must not make its route look
+    worse than an untried one: its section is proven (the route that worked is kept, e.g.
+    by the next run that loads this experience)."""
+    prob = problem()
+    planner = cls(FoliatedRepMap(prob, tiny_roadmap()))
+    task = planner.plan().tasks[1]
+    q = np.repeat(MEANS[[2, 3]], 500, axis=0)
+    tags = np.zeros(len(q), np.uint8)
+    tags[::50] = SampleTag.OBJECT_COLLISION
+    planner.observe(task, q, tags)
+    planner.update(task, TaskFeedback(True, q, tags, path=q[:2]))
+    assert planner.proven_edges().sum() == 3  # the grasp's section 1-2-3-4
+    again = planner.plan()
+    assert again.tasks[1].key == task.key
+    np.testing.assert_array_equal(again.tasks[1].components, task.components)
+    if cls is MTGRepMapPlanner:
+        w = planner.edge_weights()
+        assert intra_value(planner, w, task.manifold.coparam, 2, 3) == pytest.approx(1e-3)
+        others = [intra_value(planner, w, g, 2, 3) for g in range(3)
+                  if g != task.manifold.coparam]
+        assert max(others) > 0.01  # the samples still count (by similarity) elsewhere
+
+
+@pytest.mark.parametrize("name", ["mtg-repmap-uniform", "mdp-repmap-uniform"])
+def test_uniform_variants_turn_informed_init_off(name: str) -> None:
+    from folifarm.coordinator.planners import (
+        PLANNER_NAMES,
+        base_planner,
+        make_task_planner,
+        uses_roadmap,
+    )
+
+    assert name in PLANNER_NAMES and uses_roadmap(name)
+    assert not uses_roadmap("mtg") and not uses_roadmap("mdp")
+    robot = load_panda()
+    X = robot.fk(MEANS[2])  # a box around the hand at component 2: informed init hits it
+    raw = {"obstacles": [{"name": "box", "box": [0.08, 0.08, 0.08], "xyz": X[:3, 3].tolist()}],
+           "supports": [], "object": {"radius": 0.035, "height": 0.1}}
+    prob = problem(raw)
+    uniform = make_task_planner(name, prob, tiny_roadmap(), informed_init=True)
+    informed = make_task_planner(base_planner(name), prob, tiny_roadmap())
+    assert uniform.name == name and informed.name == base_planner(name)
+    assert type(uniform) is type(informed)
+    assert sum(uniform.repmap.total_counts().values()) == 0
+    assert informed.repmap.c_robot[2] > 0
