@@ -36,7 +36,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.sparse.csgraph import dijkstra
 
 from folifarm.coordinator.foliated_repmap import FoliatedRepMap
 from folifarm.coordinator.repmap_graph import RepMapGraph
@@ -51,7 +50,6 @@ from folifarm.coordinator.repmap_scores import (
 )
 from folifarm.coordinator.tasks import (
     EndKind,
-    NoTaskSequenceError,
     Task,
     TaskFeedback,
     TaskSequence,
@@ -97,6 +95,8 @@ class _RepMapPlanner:
     def __init__(self, repmap: FoliatedRepMap) -> None:
         self.repmap = repmap
         self.graph = RepMapGraph(repmap)
+        #: the last round's node path (start … goal): it bounds the next search
+        self._path: list[int] | None = None
 
     def observe(self, task: Task, samples: NDArray[np.float64], tags: NDArray[np.uint8]) -> None:
         """Count a batch of tagged samples planned in ``task``'s manifold (SPEC §5)."""
@@ -118,15 +118,18 @@ class _RepMapPlanner:
             if end.kind is EndKind.INTERSECTION:
                 self.graph.rotate(end.index)
 
-    def proven_edges(self) -> NDArray[np.bool_]:
+    def proven_edges(self) -> NDArray[np.bool_] | None:
         """Intra-manifold edges between two nodes of one manifold that solved tasks passed
-        through: motion planning found a path there, whatever else was counted nearby, so
-        they cost no more than an untouched edge (MTG) / succeed (MDP). Without this a
-        route that worked looks *worse* than an untried one (MTG charges ``v⁻`` per valid
-        sample), and experience loaded from an earlier run steers away from its plan."""
-        g = self.graph
+        through (``None``: no task solved yet): motion planning found a path there,
+        whatever else was counted nearby, so they cost no more than an untouched edge
+        (MTG) / succeed (MDP). Without this a route that worked looks *worse* than an
+        untried one (MTG charges ``v⁻`` per valid sample), and experience loaded from an
+        earlier run steers away from its plan."""
         solved = self.repmap.solved_nodes()
-        proven = np.take(solved, g.edge_u) & np.take(solved, g.edge_v)
+        if not solved.any():
+            return None
+        g = self.graph
+        proven = g.pair_sums(solved.astype(float)) > 1.5
         proven[g.n_intra:] = False
         return proven
 
@@ -150,23 +153,19 @@ class MTGRepMapPlanner(_RepMapPlanner):
         scores = self._flat([mtg_node_scores(r.similarity[i], r.c_valid[i], r.c_obj[i],
                                              r.c_const[i], r.c_robot, so)
                              for i in range(r.n_foliations)])
-        e = self.graph.edges
-        w = scores[e[:, 0]] + scores[e[:, 1]]
-        w[self.graph.is_inter] = self.options.task_cost
-        w[self.proven_edges()] = 0.0
-        return w + self.options.hop_cost
+        g = self.graph
+        w = g.pair_sums(scores)
+        w[g.n_intra:] = self.options.task_cost
+        proven = self.proven_edges()
+        if proven is not None:
+            w[proven] = 0.0
+        w += self.options.hop_cost
+        return w
 
     def plan(self) -> TaskSequence:
-        g = self.graph
         start, goal = self.repmap.start_node, self.repmap.goal_node
-        _, pred = dijkstra(g.matrix(self.edge_weights()), directed=True, indices=start,
-                           return_predecessors=True)
-        if start != goal and pred[goal] < 0:
-            raise NoTaskSequenceError("the goal node is not reachable from the start node")
-        path = [goal]
-        while path[-1] != start:
-            path.append(int(pred[path[-1]]))
-        return g.sequence(path[::-1])
+        self._path, _ = self.graph.shortest_path(self.edge_weights(), start, goal, self._path)
+        return self.graph.sequence(self._path)
 
 
 class MDPRepMapPlanner(_RepMapPlanner):
@@ -217,7 +216,9 @@ class MDPRepMapPlanner(_RepMapPlanner):
         s_plus, s_minus = self._node_scores()
         p = mdp_edge_probabilities(s_plus, s_minus, self.graph.edges)
         p[self.graph.is_inter] = self.options.regrasp_probability
-        p[self.proven_edges()] = 1.0
+        proven = self.proven_edges()
+        if proven is not None:
+            p[proven] = 1.0
         return p
 
     def edge_costs(self) -> NDArray[np.float64]:
@@ -225,30 +226,29 @@ class MDPRepMapPlanner(_RepMapPlanner):
         the same numbers as ``-log(gamma * edge_probabilities())``, in fewer passes."""
         g, o = self.graph, self.options
         s_plus, s_minus = self._node_scores()
-        plus = np.take(s_plus, g.edge_u) + np.take(s_plus, g.edge_v)
-        total = np.take(s_minus, g.edge_v) + plus
-        total += np.take(s_minus, g.edge_u)
+        plus = g.pair_sums(s_plus)
+        total = g.pair_sums(s_minus)
+        total += plus
         untouched = total == 0.0
         cost = np.log1p(total)
         cost -= np.log1p(plus)
         cost -= np.log(o.gamma)
         cost[untouched] = -np.log(0.5 * o.gamma)  # SPEC: 0.5 where all four sums are 0
         cost[g.n_intra:] = -np.log(o.regrasp_probability * o.gamma)
-        cost[self.proven_edges()] = -np.log(o.gamma)  # p = 1
+        proven = self.proven_edges()
+        if proven is not None:
+            cost[proven] = -np.log(o.gamma)  # p = 1
         return cost
 
     def plan(self) -> TaskSequence:
         """The greedy policy of the exact values: the shortest path to the goal under
         :meth:`edge_costs`, from one Dijkstra run rooted at the goal (the graph is
-        symmetric); ``V = goal_reward · exp(−distance)``."""
-        g = self.graph
+        symmetric; bounded by the last round's path, see
+        :meth:`RepMapGraph.shortest_path`); ``V = goal_reward · exp(−distance)`` (0 for
+        nodes beyond that bound)."""
         start, goal = self.repmap.start_node, self.repmap.goal_node
-        dist, pred = dijkstra(g.matrix(self.edge_costs()), directed=True, indices=goal,
-                              return_predecessors=True)
-        self.values = self.options.goal_reward * np.exp(-dist)  # exp(−inf) = 0: unreachable
-        if start != goal and pred[start] < 0:
-            raise NoTaskSequenceError("the goal node is not reachable from the start node")
-        path = [start]
-        while path[-1] != goal:
-            path.append(int(pred[path[-1]]))
-        return g.sequence(path)
+        hint = None if self._path is None else self._path[::-1]
+        path, dist = self.graph.shortest_path(self.edge_costs(), goal, start, hint)
+        self.values = self.options.goal_reward * np.exp(-dist)  # exp(−inf) = 0
+        self._path = path[::-1]
+        return self.graph.sequence(self._path)

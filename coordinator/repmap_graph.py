@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
 
 from folifarm.coordinator.foliated_repmap import FoliatedRepMap
 from folifarm.coordinator.tasks import End, NoTaskSequenceError, Task, TaskSequence
@@ -55,6 +56,8 @@ class RepMapGraph:
         #: the two node ids of every undirected edge, contiguous (fast gathers)
         self.edge_u = np.ascontiguousarray(self.edges[:, 0])
         self.edge_v = np.ascontiguousarray(self.edges[:, 1])
+        #: ``row · n_nodes + column`` of every CSR entry (sorted): node pair → entry
+        self._entry_key = self.rows.astype(np.int64) * repmap.n_nodes + self.indices
         self._matrix = csr_matrix((np.ones(len(self.indices)), self.indices, self.indptr),
                                   shape=(repmap.n_nodes, repmap.n_nodes))
         # inter edge lookup: (min node, max node) -> distinct pair index
@@ -64,6 +67,48 @@ class RepMapGraph:
     @property
     def n_nodes(self) -> int:
         return self.repmap.n_nodes
+
+    def path_edges(self, node_path: list[int]) -> NDArray[np.int64]:
+        """Undirected edge ids of the steps of a node path (``KeyError`` if a step is not an
+        edge)."""
+        n = np.asarray(node_path, dtype=np.int64)
+        key = n[:-1] * self.n_nodes + n[1:]
+        k = np.searchsorted(self._entry_key, key)
+        if np.any(k >= len(self._entry_key)) or np.any(self._entry_key[np.minimum(
+                k, len(self._entry_key) - 1)] != key):
+            raise KeyError("node path step is not an edge")
+        return self.entry_edge[k]
+
+    def shortest_path(self, costs: NDArray[np.float64], source: int, target: int,
+                      hint: list[int] | None = None) -> tuple[list[int], NDArray[np.float64]]:
+        """Shortest ``source → target`` node path under undirected edge ``costs`` (> 0) and
+        the distances from ``source`` (``inf`` beyond the target's distance when ``hint``
+        is given). ``hint``: any ``source → target`` path (e.g. the last round's); its cost
+        bounds the search, which then settles only the nodes nearer than it (7× faster on
+        ``crossing``). Raises :class:`NoTaskSequenceError` if ``target`` is unreachable."""
+        limit = np.inf
+        if hint is not None and len(hint) > 1 and hint[0] == source and hint[-1] == target:
+            limit = float(costs[self.path_edges(hint)].sum()) * (1.0 + 1e-9) + 1e-12
+        matrix = self.matrix(costs)
+        dist, pred = dijkstra(matrix, directed=True, indices=source, return_predecessors=True,
+                              limit=limit)
+        if source != target and pred[target] < 0 and np.isfinite(limit):
+            dist, pred = dijkstra(matrix, directed=True, indices=source,
+                                  return_predecessors=True)
+        if source != target and pred[target] < 0:
+            raise NoTaskSequenceError("the goal node is not reachable from the start node")
+        path = [target]
+        while path[-1] != source:
+            path.append(int(pred[path[-1]]))
+        return path[::-1], dist
+
+    def pair_sums(self, node_values: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``node_values[u] + node_values[v]`` of every undirected edge ``(u, v)``, ``[E]``
+        (node values flat, ``[n_nodes]``)."""
+        v = np.asarray(node_values, dtype=np.float64)
+        out = np.take(v, self.edge_u)
+        out += np.take(v, self.edge_v)
+        return out
 
     def matrix(self, edge_values: NDArray[np.float64]) -> csr_matrix:
         """CSR matrix whose entry for every directed edge is its undirected edge's value.

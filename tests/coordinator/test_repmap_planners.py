@@ -359,3 +359,32 @@ def test_uniform_variants_turn_informed_init_off(name: str) -> None:
     assert type(uniform) is type(informed)
     assert sum(uniform.repmap.total_counts().values()) == 0
     assert informed.repmap.c_robot[2] > 0
+
+
+def test_pair_sums_match_the_edge_list() -> None:
+    planner = MTGRepMapPlanner(FoliatedRepMap(*long_problem(also_meet_p0_at=(6,))))
+    g = planner.graph
+    x = np.random.default_rng(0).random(g.n_nodes)
+    np.testing.assert_array_equal(g.pair_sums(x), x[g.edges[:, 0]] + x[g.edges[:, 1]])
+
+
+def test_the_bounded_search_finds_the_same_shortest_path() -> None:
+    from folifarm.coordinator.tasks import NoTaskSequenceError
+
+    planner = MTGRepMapPlanner(FoliatedRepMap(*long_problem(also_meet_p0_at=(6, 10))))
+    g, r = planner.graph, planner.repmap
+    rng = np.random.default_rng(1)
+    hint = None
+    for _ in range(20):
+        costs = rng.random(len(g.edges)) + 1e-3
+        full, dist = g.shortest_path(costs, r.start_node, r.goal_node)
+        bounded, _ = g.shortest_path(costs, r.start_node, r.goal_node, hint)
+        assert bounded == full
+        assert costs[g.path_edges(full)].sum() == pytest.approx(dist[r.goal_node])
+        hint = full
+    with pytest.raises(KeyError):
+        g.path_edges([r.start_node, r.goal_node])
+    costs = np.ones(len(g.edges))
+    costs[g.n_intra:] = np.inf  # no crossing at all
+    with pytest.raises(NoTaskSequenceError):
+        g.shortest_path(costs, r.start_node, r.goal_node, hint)
