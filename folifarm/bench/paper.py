@@ -12,6 +12,9 @@ are written (:mod:`folifarm.bench.paper_stats`, :mod:`folifarm.bench.paper_repor
 Experience mode (issue 10 item 4): for the RepMap planners on the chosen problems, each
 seed is run twice, ``phase`` ``first`` (empty experience folder; its counts saved after the
 run) then ``second`` (loading what the first saved), with :mod:`coordinator.experience`.
+A first run is exactly a plain run (loading an empty folder changes nothing) that also saves
+its counts, so it is the plain run of its (problem, planner, seed) at the largest time
+limit: it counts in the plain rows too, and only the second runs are extra.
 """
 
 from __future__ import annotations
@@ -92,21 +95,20 @@ class RunSpec:
 def plan_runs(options: PaperOptions) -> list[RunSpec]:
     """Every run of ``options``, in submission order (cheap problems first, seeds
     interleaved across planners so a partial bench already compares planners)."""
+    tl_exp = max(options.time_limits)
+
+    def pair(problem: str, planner: str, tl: float) -> bool:
+        return (problem in options.experience_problems and planner in EXPERIENCE_PLANNERS
+                and tl == tl_exp)
+
     specs: list[RunSpec] = []
     for problem in options.problems:
         for tl in options.time_limits:
             for seed in range(options.runs):
                 for planner in options.planners:
-                    specs.append(RunSpec(problem, planner, seed, float(tl)))
-    tl_exp = max(options.time_limits)
-    for problem in options.experience_problems:
-        if problem not in options.problems:
-            continue
-        for seed in range(options.runs):
-            for planner in options.planners:
-                if planner in EXPERIENCE_PLANNERS:
-                    specs.append(RunSpec(problem, planner, seed, tl_exp, "first"))
-                    specs.append(RunSpec(problem, planner, seed, tl_exp, "second"))
+                    specs.append(RunSpec(problem, planner, seed, float(tl),
+                                         "first" if pair(problem, planner, tl) else ""))
+    specs += [replace(s, phase="second") for s in specs if s.phase == "first"]
     return specs
 
 

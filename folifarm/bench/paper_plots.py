@@ -73,7 +73,7 @@ def plot_times(summary: dict[str, Any], records: Sequence[dict[str, Any]], path:
     for ax, pr in zip(axes[0], problems, strict=True):
         data = [[r["wall_seconds"] for r in records if r["problem"] == pr
                  and r["planner"] == pl and float(r["time_limit"]) == tl and r["success"]
-                 and not r.get("phase")] for pl in planners]
+                 and r.get("phase") != "second"] for pl in planners]
         ax.boxplot([d if d else [np.nan] for d in data], showfliers=True)
         ax.set_xticks(range(1, len(planners) + 1), planners, rotation=60, ha="right",
                       fontsize=7)

@@ -1,9 +1,10 @@
 """Statistics of ``folifarm bench paper`` (pure: run records in, summary out).
 
 A run record is one line of ``runs.jsonl`` (a dict; see :mod:`folifarm.bench.paper`). Rows
-group the runs of one (problem, planner, motion time limit) without an experience phase;
-the experience block pairs each seed's first and second run (paper Sec. V protocol, issue 10
-item 5 for the format):
+group the runs of one (problem, planner, motion time limit) that start without experience
+(plain runs and ``first`` runs of experience pairs, which are plain runs that also saved
+their counts); the experience block pairs each seed's first and second run (issue 10 item 5
+for the format):
 
 * ``success_rate`` = solved / runs, with the 95 % Wilson score interval ``success_ci95``;
 * ``median_seconds``, ``mean_seconds``, ``median_path_length``: over the *solved* runs
@@ -94,7 +95,7 @@ def summarize(records: Sequence[dict[str, Any]], *, commit: str, machine: str,
         if phase:
             d = pairs.setdefault((r["problem"], r["planner"]), {"first": [], "second": []})
             d[phase].append(r)
-        else:
+        if phase != "second":
             groups.setdefault((r["problem"], r["planner"], float(r["time_limit"])), []).append(r)
     problems = _order([k[0] for k in groups] + [k[0] for k in pairs], problem_order)
     planners = _order([k[1] for k in groups] + [k[1] for k in pairs], planner_order)

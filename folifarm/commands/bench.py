@@ -150,7 +150,7 @@ def _add_paper(sub: argparse._SubParsersAction) -> None:
         "on one farm (embedded loopback farm by default; several runs in flight at once), "
         "appending each finished run to OUT/runs.jsonl; rerunning with the same OUT resumes "
         "without redoing finished runs. Writes OUT/summary.json, OUT/summary.md (success "
-        "with 95 %% Wilson intervals, times, loops, failed-task fraction, Table I, "
+        "with 95 % Wilson intervals, times, loops, failed-task fraction, Table I, "
         "experience first vs second) and plots. Profiles: smoke = one run of simple per "
         "planner (CI); quick = 4 problems x 6 planners x 5 runs at 2 s with a 60 s cap per "
         "solve, plus experience pairs for the RepMap planners on sequential and crossing "

@@ -54,7 +54,6 @@ def test_summary_arithmetic_on_hand_made_runs(tmp_path: Path) -> None:
         _rec("crossing", "mtg", 1, False, 60.0, 30, 6, 3),
         _rec("crossing", "mtg", 2, True, 20.0, 5, 10, 0, path=7.0),
         _rec("crossing", "mtg", 3, True, 40.0, 8, 0, 0, path=9.0),
-        _rec("crossing", "mtg-repmap", 0, True, 2.0, 1, 3, 0),
         _rec("crossing", "mtg-repmap-uniform", 0, True, 3.0, 2, 3, 1),
         _rec("crossing", "mtg-repmap", 0, True, 8.0, 4, 5, 2, phase="first"),
         _rec("crossing", "mtg-repmap", 0, True, 2.0, 1, 3, 0, phase="second"),
@@ -81,12 +80,14 @@ def test_summary_arithmetic_on_hand_made_runs(tmp_path: Path) -> None:
     # pooled: (1 + 3 + 0 + 0) / (4 + 6 + 10 + 0), not the mean of per-run fractions
     assert mtg["failed_task_fraction"] == pytest.approx(0.2)
     assert mtg["median_path_length"] == 7.0
-    # experience pairs stay out of the plain rows
-    assert s["rows"][1]["runs"] == 1 and s["rows"][1]["median_seconds"] == 2.0
+    # a first run of an experience pair is a plain run (it counts in its row); a second not
+    assert s["rows"][1]["runs"] == 2 and s["rows"][1]["success_rate"] == 0.5
+    assert s["rows"][1]["median_seconds"] == 8.0
+    assert s["rows"][1]["failed_task_fraction"] == pytest.approx(7 / 10)
     assert s["experience"] == [{"problem": "crossing", "planner": "mtg-repmap",
                                 "first_median_seconds": 8.0, "second_median_seconds": 3.0}]
     t1 = table_one(s["rows"])
-    assert len(t1) == 1 and t1[0]["informed_faster"] is True
+    assert len(t1) == 1 and t1[0]["informed_faster"] is False  # 8.0 s vs 3.0 s
     assert t1[0]["uniform_median_seconds"] == 3.0
     assert failed_task_fraction([]) is None
 
@@ -96,12 +97,12 @@ def test_run_plan_and_record() -> None:
                    planners=("mtg", "mtg-repmap"), runs=2, time_limits=(0.3, 2.0),
                    experience_problems=("crossing",))
     specs = plan_runs(opts)
-    plain = [s for s in specs if not s.phase]
+    plain = [s for s in specs if s.phase != "second"]
     assert len(plain) == 2 * 2 * 2 * 2 and len(set(specs)) == len(specs)
     pairs = [s for s in specs if s.phase]
     assert {(s.problem, s.planner, s.time_limit) for s in pairs} == {("crossing", "mtg-repmap",
                                                                        2.0)}
-    assert len(pairs) == 4
+    assert len(pairs) == 4  # the two seeds' first (plain) runs at 2 s and their second runs
     rec = record_of(RunSpec("simple", "mtg", 0, 2.0),
                     {"success": False, "status": "time_limit", "loops": 7,
                      "tasks_attempted": 8, "tasks_failed": 6, "wall_seconds": 61.0},
