@@ -28,6 +28,13 @@ every tagged sample of every task, as the samples stream in) and search one spar
   the goal over ``k`` edges at ``p ≈ ½`` is worth about ``100·2⁻ᵏ − 1 < 0`` for ``k ≳ 7``:
   the looping policy was the *optimum* of that MDP, so more sweeps could not fix it (and
   the extra forced sweeps made ``plan()`` take seconds).
+
+Both: the intra-manifold edges inside the section of a solved task are *proven*
+(:meth:`_RepMapPlanner.proven_edges`: cost ``hop_cost`` / ``p = 1``), so the route that
+worked is kept within a run and by later runs that load its experience
+(:mod:`folifarm.coordinator.experience`); and every search is bounded by the cost of the
+last round's path (:meth:`RepMapGraph.shortest_path`), so ``plan()`` takes ~10–25 ms on
+the hard ``crossing`` (42 k nodes, 0.98 M edges) with any counts.
 """
 
 from __future__ import annotations
@@ -74,13 +81,13 @@ class MTGRepMapOptions:
 class MDPRepMapOptions:
     """``gamma``: discount per edge (SPEC: 0.99); ``goal_reward``: ``V(goal)`` (SPEC: 100);
     ``regrasp_probability``: success probability of an inter-manifold edge, i.e. of one
-    more task in the sequence (the authors' code: 0.5); ``failure_weight``: failure
-    evidence per sample of a failed task (into ``s⁻``)."""
+    more task in the sequence (the authors' code: 0.5); ``failure_weight``: halvings of an
+    edge's probability per (similarity-weighted) failed task at each of its two nodes."""
 
     gamma: float = 0.99
     goal_reward: float = 100.0
     regrasp_probability: float = 0.5
-    failure_weight: float = 2.0
+    failure_weight: float = 1.0
 
     def __post_init__(self) -> None:
         if not 0.0 < self.gamma < 1.0:
@@ -101,10 +108,7 @@ class _RepMapPlanner:
     def observe(self, task: Task, samples: NDArray[np.float64], tags: NDArray[np.uint8]) -> None:
         """Count a batch of tagged samples planned in ``task``'s manifold (SPEC §5)."""
         if len(tags):
-            self._observed(task, self.repmap.add_feedback(task.manifold, samples, tags))
-
-    def _observed(self, task: Task, components: NDArray[np.int64]) -> None:
-        pass
+            self.repmap.add_feedback(task.manifold, samples, tags)
 
     def update(self, task: Task, feedback: TaskFeedback) -> None:
         """Counts come through :meth:`observe`; a solved task's section becomes proven
@@ -179,42 +183,41 @@ class MDPRepMapPlanner(_RepMapPlanner):
         self.options = options
         #: ``V(n)`` of every node after the last :meth:`plan` (0: the goal is unreachable)
         self.values = np.zeros(repmap.n_nodes)
-        #: failed-task evidence per foliation, ``[n_coparams, K]`` (added to ``s⁻``)
+        #: failed tasks through each node, per foliation ``[n_coparams, K]``
         self.c_fail = tuple(np.zeros_like(c, dtype=float) for c in repmap.c_valid)
-        self._pending: dict[tuple, NDArray[np.float64]] = {}
-
-    def _observed(self, task: Task, components: NDArray[np.int64]) -> None:
-        K = self.repmap.n_components
-        acc = self._pending.setdefault(task.key, np.zeros(K))
-        acc += np.bincount(components, minlength=K)
 
     def update(self, task: Task, feedback: TaskFeedback) -> None:
-        """Besides the counts, a failed task's samples become failure evidence at their
-        nodes (``failure_weight`` each, into ``s⁻``). Without it a task that times out with
-        thousands of valid samples would look *more* promising after every failure and be
-        chosen forever (a departure from the paper's formulas, which only count tags)."""
-        seen = self._pending.pop(task.key, None)
-        if not feedback.solved and seen is not None:
+        """Besides the counts (:meth:`observe`), a failed task counts one failure at every
+        node of its section (:attr:`c_fail`). Each failure, similarity-weighted, halves
+        (``failure_weight`` = 1) the probability of the edges at that node — the baseline
+        MDP's ``p ← p (1 − S/2)`` (SPEC §5) on RepMap nodes. Without it the count ratio
+        ``(1 + s⁺)/(1 + s⁺ + s⁻)`` barely moves when a task fails (a time-out reports mostly
+        valid samples: it even rises), so the same failing route is proposed loop after
+        loop. A departure from the paper's formulas, which only count tags."""
+        if not feedback.solved and len(task.components):
             m = task.manifold
-            self.c_fail[m.foliation][m.coparam] += self.options.failure_weight * seen
+            self.c_fail[m.foliation][m.coparam, np.unique(task.components)] += 1.0
         super().update(task, feedback)
 
-    def _node_scores(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Flat ``(s⁺, s⁻)`` of every node, ``s⁻`` with the failure evidence."""
+    def _node_scores(self) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                    NDArray[np.float64]]:
+        """Flat ``(s⁺, s⁻, f)`` of every node, ``f`` the similarity-weighted failures."""
         r = self.repmap
-        sp, sm = [], []
+        sp, sm, sf = [], [], []
         for i in range(r.n_foliations):
             a, b = mdp_node_scores(r.similarity[i], r.c_valid[i], r.c_obj[i], r.c_const[i],
                                    r.c_robot)
             sp.append(a)
-            sm.append(b + similarity_sum(r.similarity[i], self.c_fail[i]))
-        return self._flat(sp), self._flat(sm)
+            sm.append(b)
+            sf.append(similarity_sum(r.similarity[i], self.c_fail[i]))
+        return self._flat(sp), self._flat(sm), self._flat(sf)
 
     def edge_probabilities(self) -> NDArray[np.float64]:
         """Success probability of every undirected edge (intersection edges:
         ``regrasp_probability``)."""
-        s_plus, s_minus = self._node_scores()
+        s_plus, s_minus, fails = self._node_scores()
         p = mdp_edge_probabilities(s_plus, s_minus, self.graph.edges)
+        p *= np.exp2(-self.options.failure_weight * self.graph.pair_sums(fails))
         p[self.graph.is_inter] = self.options.regrasp_probability
         proven = self.proven_edges()
         if proven is not None:
@@ -225,7 +228,7 @@ class MDPRepMapPlanner(_RepMapPlanner):
         """``−log(γ·p)`` of every undirected edge (> 0: every step costs at least ``−log γ``);
         the same numbers as ``-log(gamma * edge_probabilities())``, in fewer passes."""
         g, o = self.graph, self.options
-        s_plus, s_minus = self._node_scores()
+        s_plus, s_minus, fails = self._node_scores()
         plus = g.pair_sums(s_plus)
         total = g.pair_sums(s_minus)
         total += plus
@@ -234,6 +237,8 @@ class MDPRepMapPlanner(_RepMapPlanner):
         cost -= np.log1p(plus)
         cost -= np.log(o.gamma)
         cost[untouched] = -np.log(0.5 * o.gamma)  # SPEC: 0.5 where all four sums are 0
+        if fails.any():
+            cost += (o.failure_weight * np.log(2.0)) * g.pair_sums(fails)
         cost[g.n_intra:] = -np.log(o.regrasp_probability * o.gamma)
         proven = self.proven_edges()
         if proven is not None:

@@ -388,3 +388,24 @@ def test_the_bounded_search_finds_the_same_shortest_path() -> None:
     costs[g.n_intra:] = np.inf  # no crossing at all
     with pytest.raises(NoTaskSequenceError):
         g.shortest_path(costs, r.start_node, r.goal_node, hint)
+
+
+def test_mdp_failures_keep_lowering_the_probability() -> None:
+    """Each failed (timed-out) task halves its section's edge probabilities again, so the
+    cost of a route that keeps failing grows without bound (the count ratio alone
+    saturates near 1/3 and the same route was proposed loop after loop)."""
+    prob = problem()
+    planner = MDPRepMapPlanner(FoliatedRepMap(prob, tiny_roadmap()))
+    task = planner.plan().tasks[1]
+    g = task.manifold.coparam
+    seen = []
+    for _ in range(3):
+        q = np.repeat(MEANS[[2, 3]], 100, axis=0)
+        tags = np.zeros(len(q), np.uint8)
+        tags[::10] = SampleTag.OBJECT_COLLISION
+        planner.observe(task, q, tags)
+        planner.update(task, TaskFeedback(False, q, tags))
+        seen.append(intra_value(planner, planner.edge_probabilities(), g, 2, 3))
+    assert seen[0] < 0.5 and seen[1] < seen[0] / 3 and seen[2] < seen[1] / 3
+    costs = planner.edge_costs()
+    np.testing.assert_allclose(costs, -np.log(0.99 * planner.edge_probabilities()))
