@@ -5,7 +5,10 @@
 * ``times.png`` — wall-time box plots of the solved runs per planner, one panel per problem
   (Fig. 6), at the largest motion time limit;
 * ``success_vs_time_limit.png`` — success rate vs motion time limit per planner, one panel
-  per problem (where experience pays; beyond the paper).
+  per problem (where experience pays; beyond the paper);
+* ``experience.png`` — wall times of the first and second run of each seed (experience
+  pairs), one pair of boxes per (problem, planner); unsolved runs drawn at their wall time
+  as crosses.
 """
 
 from __future__ import annotations
@@ -112,10 +115,43 @@ def plot_success_vs_time_limit(summary: dict[str, Any], path: Path) -> Path:
     return path
 
 
+def plot_experience(records: Sequence[dict[str, Any]], path: Path) -> Path | None:
+    keys = list(dict.fromkeys((r["problem"], r["planner"]) for r in records
+                              if r.get("phase") == "second"))
+    if not keys:
+        return None
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(max(5.0, 1.6 * len(keys) + 1.5), 4.2))
+    for i, key in enumerate(keys):
+        for j, (phase, colour) in enumerate((("first", "tab:blue"), ("second", "tab:green"))):
+            rs = [r for r in records if (r["problem"], r["planner"]) == key
+                  and r.get("phase") == phase]
+            ok = [r["wall_seconds"] for r in rs if r["success"]]
+            bad = [r["wall_seconds"] for r in rs if not r["success"]]
+            pos = 3 * i + j + 1
+            if ok:
+                b = ax.boxplot([ok], positions=[pos], widths=0.7, patch_artist=True)
+                b["boxes"][0].set_facecolor(colour)
+            if bad:
+                ax.plot([pos] * len(bad), bad, "x", color="tab:red")
+    ax.set_xticks([3 * i + 1.5 for i in range(len(keys))],
+                  [f"{p}\n{q}" for p, q in keys], fontsize=7)
+    ax.set_ylabel("wall time (s)")
+    ax.set_title("experience: first (blue) vs second (green) run of each seed; "
+                 "x = unsolved", fontsize=9)
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def plot_all(summary: dict[str, Any], records: Sequence[dict[str, Any]],
              out: Path) -> list[Path]:
     if not summary["rows"]:
         return []
-    return [plot_success(summary, out / "success.png"),
-            plot_times(summary, records, out / "times.png"),
-            plot_success_vs_time_limit(summary, out / "success_vs_time_limit.png")]
+    paths = [plot_success(summary, out / "success.png"),
+             plot_times(summary, records, out / "times.png"),
+             plot_success_vs_time_limit(summary, out / "success_vs_time_limit.png"),
+             plot_experience(records, out / "experience.png")]
+    return [p for p in paths if p is not None]

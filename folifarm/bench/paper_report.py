@@ -93,7 +93,7 @@ def format_markdown(summary: dict[str, Any], records: Sequence[dict[str, Any]],
                   f" {r['error'][:300]}" for r in errors[:20]]
     lines += ["", "## Plots", "", "![success](success.png)", "",
               "![times](times.png)", "", "![success vs time limit](success_vs_time_limit.png)",
-              ""]
+              ""] + (["![experience](experience.png)", ""] if summary["experience"] else [])
     return "\n".join(lines)
 
 
