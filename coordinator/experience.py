@@ -258,7 +258,8 @@ def save_experience(planner: Any, directory: str | os.PathLike, problem: Problem
     with _locked(path):
         old_header, arrays = _read(path, header) if path.is_file() else ({}, None)
         total = delta if arrays is None else {k: arrays[k] + delta[k] for k in delta}
-        total = {k: (v if k.startswith("c_fail") else v.astype(np.int64))
+        # c_solved may drop (a failure clears a proven section): never below 0
+        total = {k: (v if k.startswith("c_fail") else np.maximum(v, 0).astype(np.int64))
                  for k, v in total.items()}
         header = dict(header, runs=int(old_header.get("runs", 0)) + 1,
                       samples=int(sum(total[k].sum() for k in total

@@ -183,6 +183,15 @@ class FoliatedRepMap:
         self.node_id(ref.foliation, ref.coparam, 0)  # validates the manifold
         self.c_solved[ref.foliation][ref.coparam, j] += 1
 
+    def clear_solved(self, ref: ManifoldRef, components: NDArray[np.int64]) -> None:
+        """A task of manifold ``ref`` through ``components`` failed: those nodes are no
+        longer proven (a route proven once is kept only until it fails)."""
+        j = np.unique(np.asarray(components, dtype=np.int64).reshape(-1))
+        if np.any((j < 0) | (j >= self.n_components)):
+            raise RepMapError("component index out of range")
+        self.node_id(ref.foliation, ref.coparam, 0)  # validates the manifold
+        self.c_solved[ref.foliation][ref.coparam, j] = 0
+
     def solved_nodes(self) -> NDArray[np.bool_]:
         """``[n_nodes]``: whether a solved task passed through each node."""
         return np.concatenate([c.reshape(-1) for c in self.c_solved]) > 0

@@ -112,23 +112,26 @@ class _RepMapPlanner:
 
     def update(self, task: Task, feedback: TaskFeedback) -> None:
         """Counts come through :meth:`observe`; a solved task's section becomes proven
-        (:meth:`proven_edges`); after a failure the next round crosses the task's node
-        pairs through their other intersections, if any."""
+        (:meth:`proven_edges`) until a task through it fails; after a failure the next
+        round crosses the task's node pairs through their other intersections, if any."""
         if feedback.solved:
             if len(task.components):
                 self.repmap.add_solved(task.manifold, task.components)
             return
+        if len(task.components):
+            self.repmap.clear_solved(task.manifold, task.components)
         for end in (task.start, task.goal):
             if end.kind is EndKind.INTERSECTION:
                 self.graph.rotate(end.index)
 
     def proven_edges(self) -> NDArray[np.bool_] | None:
-        """Intra-manifold edges between two nodes of one manifold that solved tasks passed
-        through (``None``: no task solved yet): motion planning found a path there,
-        whatever else was counted nearby, so they cost no more than an untouched edge
-        (MTG) / succeed (MDP). Without this a route that worked looks *worse* than an
+        """Intra-manifold edges between two nodes of one manifold that a solved task passed
+        through and no failed task since (``None``: none): motion planning found a path
+        there, whatever else was counted nearby, so they cost no more than an untouched
+        edge (MTG) / succeed (MDP). Without this a route that worked looks *worse* than an
         untried one (MTG charges ``v⁻`` per valid sample), and experience loaded from an
-        earlier run steers away from its plan."""
+        earlier run steers away from its plan; clearing on failure keeps a route that
+        worked once by chance from being proposed for ever."""
         solved = self.repmap.solved_nodes()
         if not solved.any():
             return None

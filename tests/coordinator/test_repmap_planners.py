@@ -409,3 +409,16 @@ def test_mdp_failures_keep_lowering_the_probability() -> None:
     assert seen[0] < 0.5 and seen[1] < seen[0] / 3 and seen[2] < seen[1] / 3
     costs = planner.edge_costs()
     np.testing.assert_allclose(costs, -np.log(0.99 * planner.edge_probabilities()))
+
+
+def test_a_proven_section_that_fails_is_no_longer_proven() -> None:
+    prob = problem()
+    planner = MDPRepMapPlanner(FoliatedRepMap(prob, tiny_roadmap()))
+    task = planner.plan().tasks[1]
+    q = np.repeat(MEANS[[2, 3]], 10, axis=0)
+    tags = np.zeros(len(q), np.uint8)
+    planner.update(task, TaskFeedback(True, q, tags, path=q[:2]))
+    assert planner.proven_edges() is not None
+    planner.update(task, TaskFeedback(False, q, tags))  # e.g. the next run's attempt
+    assert planner.proven_edges() is None
+    assert planner.plan().tasks[1].manifold != task.manifold
