@@ -9,7 +9,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from folifarm.bench.paper_stats import experience_details, summarize, table_one
+from folifarm.bench.paper_stats import check_targets, experience_details, summarize, table_one
 
 
 def _f(v: float | None, fmt: str = "{:.2f}") -> str:
@@ -69,7 +69,8 @@ def format_markdown(summary: dict[str, Any], records: Sequence[dict[str, Any]],
                 f"{100 * t['uniform_success_rate']:.0f} % |")
     else:
         lines.append("(no `X-repmap` / `X-repmap-uniform` pair in this bench)")
-    lines += ["", "## Experience: first vs second run of each seed (median s of solved runs)",
+    lines += ["", "## Experience: first vs second run of each seed (median s of all runs, "
+              "an unsolved run at its wall time)",
               ""]
     if summary["experience"]:
         det = {(d["problem"], d["planner"]): d for d in experience_details(records)}
@@ -86,6 +87,15 @@ def format_markdown(summary: dict[str, Any], records: Sequence[dict[str, Any]],
                 f"{_f(d['second_median_loops'], '{:g}')} |")
     else:
         lines.append("(no experience pairs in this bench)")
+    targets = check_targets(summary)
+    if targets:
+        lines += ["", "## Targets (issue 10), at the largest motion time limit", "",
+                  "| target | measured | met |", "|---|---|---|"]
+        lines += [f"| {t['target']} | {t['measured']} | "
+                  f"{ {True: 'yes', False: '**no**', None: '–'}[t['met']] } |" for t in targets]
+        lines += ["", "Row medians are over the solved runs, experience medians over all runs; "
+                  "an experience second run is the same seed again, loading the counts its "
+                  "first run saved."]
     errors = [r for r in records if r.get("error")]
     if errors:
         lines += ["", "## Runs that raised", ""]

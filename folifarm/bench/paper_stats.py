@@ -11,7 +11,10 @@ for the format):
   (wall seconds of the whole solve; rad); ``None`` when no run solved;
 * ``median_loops``: over every run (an unsolved run counts the loops it used);
 * ``failed_task_fraction``: failed motion tasks / attempted motion tasks, pooled over the
-  row's runs (``None`` when no task was attempted).
+  row's runs (``None`` when no task was attempted);
+* experience ``first_median_seconds`` / ``second_median_seconds``: over *every* run of the
+  phase, an unsolved run counted at its wall time (at least the whole-solve cap), so that a
+  first run that timed out and a second that solved count as the speed-up they are.
 """
 
 from __future__ import annotations
@@ -106,8 +109,8 @@ def summarize(records: Sequence[dict[str, Any]], *, commit: str, machine: str,
     rows = [summarize_row(groups[k]) for k in sorted(groups, key=sort_key)]
     experience = []
     for k in sorted(pairs, key=sort_key):
-        first = [float(r["wall_seconds"]) for r in pairs[k]["first"] if r["success"]]
-        second = [float(r["wall_seconds"]) for r in pairs[k]["second"] if r["success"]]
+        first = [float(r["wall_seconds"]) for r in pairs[k]["first"]]
+        second = [float(r["wall_seconds"]) for r in pairs[k]["second"]]
         experience.append({"problem": k[0], "planner": k[1],
                            "first_median_seconds": _median(first),
                            "second_median_seconds": _median(second)})
@@ -151,4 +154,72 @@ def table_one(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
                     "informed_success_rate": r["success_rate"],
                     "uniform_success_rate": u["success_rate"],
                     "informed_faster": None if a is None or b is None else a < b})
+    return out
+
+
+def _row(rows: Sequence[dict[str, Any]], problem: str, planner: str) -> dict[str, Any] | None:
+    tl = max((r["time_limit"] for r in rows), default=None)
+    return next((r for r in rows if r["problem"] == problem and r["planner"] == planner
+                 and r["time_limit"] == tl), None)
+
+
+def _pct(v: float | None) -> str:
+    return "–" if v is None else f"{100 * v:.0f} %"
+
+
+def _s(v: float | None) -> str:
+    return "–" if v is None else f"{v:.2f} s"
+
+
+def check_targets(summary: dict[str, Any], hard: Sequence[str] = ("sequential", "crossing")
+                  ) -> list[dict[str, Any]]:
+    """The issue-10 targets against ``summary`` (rows at the largest motion time limit):
+    ``{"target", "measured", "met"}`` each (``met`` ``None`` when the rows are missing)."""
+    rows, out = summary["rows"], []
+
+    def add(target: str, measured: str, met: bool | None) -> None:
+        out.append({"target": target, "measured": measured, "met": met})
+
+    r = _row(rows, "simple", "mtg-repmap")
+    if r:
+        add("simple: mtg-repmap 100 % success, median wall <= 5 s",
+            f"{_pct(r['success_rate'])}, median {_s(r['median_seconds'])}",
+            r["success_rate"] == 1.0 and r["median_seconds"] is not None
+            and r["median_seconds"] <= 5.0)
+    for problem in hard:
+        for base in ("mtg", "mdp"):
+            b, m = _row(rows, problem, base), _row(rows, problem, base + "-repmap")
+            if b:
+                f = b["failed_task_fraction"]
+                add(f"{problem}: {base} failed-task fraction >= 50 %", _pct(f),
+                    None if f is None else f >= 0.5)
+            if b and m:
+                sb, sm = b["success_rate"], m["success_rate"]
+                tb, tm = b["median_seconds"], m["median_seconds"]
+                if sb >= 0.95 and sm >= 0.95:
+                    met = tb is not None and tm is not None and tm <= 0.5 * tb
+                    what = "median <= 0.5x baseline (both >= 95 %)"
+                else:
+                    met = sm >= 0.95 and sm - sb >= 0.2
+                    what = ">= 95 % success and >= 20 points above the baseline"
+                add(f"{problem}: {base}-repmap {what}",
+                    f"{_pct(sm)} vs {_pct(sb)}; median {_s(tm)} vs {_s(tb)}", met)
+    problems = list(dict.fromkeys(r["problem"] for r in rows))
+    for problem in problems:
+        a, b = _row(rows, problem, "mdp-repmap"), _row(rows, problem, "mtg-repmap")
+        if a and b:
+            add(f"{problem}: mdp-repmap success >= mtg-repmap - 5 points",
+                f"{_pct(a['success_rate'])} vs {_pct(b['success_rate'])}",
+                a["success_rate"] >= b["success_rate"] - 0.05 - 1e-12)
+    for t in table_one(rows):
+        add(f"Table I, {t['problem']} / {t['planner']}: informed init lowers the median time",
+            f"{_s(t['informed_median_seconds'])} vs uniform {_s(t['uniform_median_seconds'])}",
+            t["informed_faster"])
+    for e in summary["experience"]:
+        if e["problem"] not in hard:
+            continue
+        a, b = e["first_median_seconds"], e["second_median_seconds"]
+        add(f"experience, {e['problem']} / {e['planner']}: second run >= 2x faster (median)",
+            f"first {_s(a)}, second {_s(b)}",
+            None if a is None or b is None else b <= 0.5 * a)
     return out

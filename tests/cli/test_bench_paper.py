@@ -21,6 +21,7 @@ from folifarm.bench.paper import (
     run_paper_bench,
 )
 from folifarm.bench.paper_stats import (
+    check_targets,
     failed_task_fraction,
     summarize,
     table_one,
@@ -85,11 +86,19 @@ def test_summary_arithmetic_on_hand_made_runs(tmp_path: Path) -> None:
     assert s["rows"][1]["median_seconds"] == 8.0
     assert s["rows"][1]["failed_task_fraction"] == pytest.approx(7 / 10)
     assert s["experience"] == [{"problem": "crossing", "planner": "mtg-repmap",
-                                "first_median_seconds": 8.0, "second_median_seconds": 3.0}]
+                                "first_median_seconds": 34.0,  # 8 s, and 60 s unsolved
+                                "second_median_seconds": 3.0}]
     t1 = table_one(s["rows"])
     assert len(t1) == 1 and t1[0]["informed_faster"] is False  # 8.0 s vs 3.0 s
     assert t1[0]["uniform_median_seconds"] == 3.0
     assert failed_task_fraction([]) is None
+    targets = {t["target"]: t for t in check_targets(s, hard=("crossing",))}
+    t = targets["crossing: mtg failed-task fraction >= 50 %"]
+    assert t["met"] is False and t["measured"] == "20 %"
+    t = targets["crossing: mtg-repmap >= 95 % success and >= 20 points above the baseline"]
+    assert t["met"] is False  # 50 % vs 75 %
+    t = targets["experience, crossing / mtg-repmap: second run >= 2x faster (median)"]
+    assert t["met"] is True  # 3 s vs 34 s
 
 
 def test_run_plan_and_record() -> None:
