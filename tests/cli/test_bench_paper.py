@@ -229,3 +229,20 @@ def test_plan_check_accepts_a_real_plan_and_rejects_a_broken_one(built_problems)
     broken = json.loads(json.dumps(plan))
     broken["tasks"][-1]["path"][-1][0] += 0.1
     assert "goal" in check_plan(broken, problem)
+
+
+@pytest.mark.slow  # ~7-15 s: a real farm, two solves of `simple` sharing experience
+def test_experience_pair_on_a_real_farm(tmp_path: Path, capsys, built_problems) -> None:
+    built_problems("simple")
+    out = tmp_path / "bench"
+    assert main(["bench", "paper", "--profile", "smoke", "--planners", "mtg-repmap",
+                 "--experience", "--out", str(out), "--no-progress", "--no-plots"]) == 0
+    records = read_runs(out / "runs.jsonl")
+    assert sorted(r["phase"] for r in records) == ["first", "second"]
+    assert all(r["success"] and not r["error"] for r in records)
+    assert list((out / "experience").glob("simple--mtg-repmap--s0/*.npz"))
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["rows"][0]["runs"] == 1  # the first run is the plain run
+    (e,) = summary["experience"]
+    assert e["first_median_seconds"] > 0 and e["second_median_seconds"] > 0
+    capsys.readouterr()
