@@ -318,9 +318,11 @@ def record_of(spec: RunSpec, summary: dict[str, Any] | None, *, options: PaperOp
 
 
 def run_paper_bench(options: PaperOptions, out: Path,
-                    executor_factory: Callable[[], Any] | None = None) -> dict[str, Any]:
+                    executor_factory: Callable[[], Any] | None = None, *,
+                    summary_only: bool = False) -> dict[str, Any]:
     """Run every pending run of ``options`` into ``out`` and write the summary; returns
-    ``summary.json``'s content."""
+    ``summary.json``'s content. ``summary_only``: run nothing, summarise the finished runs
+    (a partial bench)."""
     from tqdm import tqdm
 
     from folifarm.bench.paper_report import write_outputs
@@ -329,11 +331,15 @@ def run_paper_bench(options: PaperOptions, out: Path,
     runs_path = out / "runs.jsonl"
     specs = plan_runs(options)
     done = read_runs(runs_path)
-    todo = pending_runs(specs, done)
+    todo = [] if summary_only else pending_runs(specs, done)
     commit, machine = git_commit(), machine_description()
+    if summary_only and done:  # the summary names the code that produced the runs
+        commit, machine = str(done[-1].get("commit", commit)), str(done[-1].get("machine",
+                                                                                machine))
     (out / "bench.json").write_text(json.dumps(
         {**{k: v for k, v in asdict(options).items()}, "commit": commit, "machine": machine,
-         "total_runs": len(specs)}, indent=2, default=str))
+         "total_runs": len(specs), "finished_runs": len(specs) - len(pending_runs(specs, done))
+         if summary_only else len(specs)}, indent=2, default=str))
     wanted = {s.key for s in specs}
     if todo:
         executor = executor_factory() if executor_factory else _default_executor(options, out)

@@ -133,7 +133,9 @@ def _run_paper(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise FolifarmError(f"--out {out}: exists and is not a folder")
-    summary = run_paper_bench(options, out)
+    if args.summary_only and not (out / "runs.jsonl").is_file():
+        raise FolifarmError(f"--summary-only: no {out}/runs.jsonl to summarise")
+    summary = run_paper_bench(options, out, summary_only=args.summary_only)
     print(f"bench paper ({options.profile}): {len(summary['rows'])} rows, "
           f"{len(summary['experience'])} experience pairs; wrote {out}/summary.md, "
           f"summary.json, runs.jsonl and plots"
@@ -189,6 +191,9 @@ def _add_paper(sub: argparse._SubParsersAction) -> None:
                    help="output folder (created; an existing one is resumed)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-plots", action="store_true", help="skip the plots")
+    p.add_argument("--summary-only", action="store_true",
+                   help="run nothing: write the summary and plots of the runs already in "
+                   "DIR (a stopped bench; rerun without it to finish)")
     p.set_defaults(func=_run_paper)
 
 

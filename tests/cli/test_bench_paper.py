@@ -163,6 +163,12 @@ def test_resume_does_not_redo_finished_runs(tmp_path: Path) -> None:
     again = run_paper_bench(opts, tmp_path, lambda: pytest.fail("executor started"))
     assert again["rows"] == summary["rows"]
     assert (tmp_path / "summary.md").read_text().count("| simple |") == 2
+    # --summary-only of a partial bench: nothing run, only the finished runs summarised
+    part = tmp_path / "partial"
+    part.mkdir()
+    (part / "runs.jsonl").write_text("".join(json.dumps(r) + "\n" for r in done))
+    s = run_paper_bench(opts, part, lambda: pytest.fail("executor started"), summary_only=True)
+    assert sum(r["runs"] for r in s["rows"]) == 5 and s["commit"] == "c"
 
 
 def test_a_raising_run_is_recorded_as_an_error(tmp_path: Path) -> None:
