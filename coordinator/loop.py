@@ -26,6 +26,7 @@ from folifarm.coordinator.tasks import (
     TaskFeedback,
     TaskPlanner,
     TaskSequence,
+    capabilities,
 )
 from folifarm.shared.motion_job import MotionJob
 from folifarm.shared.problem import FoliationKind, Problem
@@ -57,14 +58,6 @@ class LoopProgress:
 
 
 ProgressCallback = Callable[[LoopProgress], None]
-
-
-def _gaussians(planner: TaskPlanner) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
-    repmap = getattr(planner, "repmap", None)
-    if repmap is None:
-        return None
-    comps = repmap.roadmap.components
-    return comps.means, comps.covariance_cholesky()
 
 
 def _job(problem: Problem, task: Task, loop: int, k: int, options: LoopOptions,
@@ -114,11 +107,18 @@ def assemble(problem: Problem, sequence: TaskSequence,
 def solve_problem(problem: Problem, planner: TaskPlanner, backend: MotionBackend,
                   options: LoopOptions = LoopOptions(),
                   progress: ProgressCallback | None = None) -> PlanResult:
-    """Run the planning loop; never raises for an unsolvable problem (see the status)."""
+    """Run the planning loop; never raises for an unsolvable problem (see the status).
+
+    ``loops`` of the result counts the rounds whose task sequence went to the motion
+    planner (one ``progress`` call each); a round in which the task planner finds no
+    sequence (``no_sequence``) or that the wall limit stops before it starts is not
+    counted. ``options.wall_limit`` is checked before each round: a round that has begun
+    is finished."""
     robot = load_panda()
     t0 = time.perf_counter()
-    gaussians = _gaussians(planner)
-    observe = getattr(planner, "observe", None)
+    caps = capabilities(planner)
+    gaussians = caps.gaussians()
+    observe = caps.observe if caps.observes else None
     paths: dict[tuple, NDArray[np.float64]] = {}
     tp_per_loop: list[float] = []
     motion_seconds = 0.0
@@ -126,15 +126,18 @@ def solve_problem(problem: Problem, planner: TaskPlanner, backend: MotionBackend
     pending_update = 0.0
     attempted = failed_total = 0
     for loop in range(1, options.max_loops + 1):
-        loops = loop
         if options.wall_limit is not None and time.perf_counter() - t0 > options.wall_limit:
-            status, message = PlanStatus.TIME_LIMIT, f"wall limit {options.wall_limit} s"
+            status = PlanStatus.TIME_LIMIT
+            message = (f"the whole-solve time limit ({options.wall_limit:g} s) ran out after "
+                       f"{loops} loops")
             break
         t_plan = time.perf_counter()
         try:
             sequence = planner.plan()
         except NoTaskSequenceError as exc:
-            tp_per_loop.append(pending_update + time.perf_counter() - t_plan)
+            # not a round: nothing was planned and no progress line is shown; its time
+            # (the last update and the failed search) goes to the previous round
+            pending_update += time.perf_counter() - t_plan
             status, message = PlanStatus.NO_SEQUENCE, str(exc)
             break
         tp = pending_update + time.perf_counter() - t_plan
@@ -157,8 +160,8 @@ def solve_problem(problem: Problem, planner: TaskPlanner, backend: MotionBackend
         t1 = time.perf_counter()
         for outcome in outcomes:
             res = outcome.result
-            if res is None:
-                continue
+            if res is None or not res.status.is_planning_outcome:
+                continue  # not run, or could not run: nothing learnt about the task
             task = task_of[outcome.job.job_id]
             attempted += 1
             if res.solved:
@@ -170,17 +173,23 @@ def solve_problem(problem: Problem, planner: TaskPlanner, backend: MotionBackend
         pending_update = t_update + time.perf_counter() - t1
         failed_total += failed
         tp_per_loop.append(tp)
+        loops = loop
         if progress is not None:
             progress(LoopProgress(loop, len(sequence), len(jobs), failed, tp, motion_seconds))
         if all(t.key in paths for t in sequence.tasks):
             status, steps = PlanStatus.SOLVED, assemble(problem, sequence, paths)
             break
-    if tp_per_loop and pending_update:
+    if status is PlanStatus.MAX_LOOPS:
+        message = f"no task sequence was fully planned in {options.max_loops} loops"
+    if pending_update and tp_per_loop:
         tp_per_loop[-1] += pending_update
+    elif pending_update:
+        tp_per_loop.append(pending_update)
     return PlanResult(
-        status=status, problem=problem.name, planner=getattr(planner, "name", "?"),
+        status=status, problem=problem.name, planner=caps.name,
         loops=loops, wall_seconds=time.perf_counter() - t0,
         task_planner_seconds=float(sum(tp_per_loop)), motion_planner_seconds=motion_seconds,
         task_planner_seconds_per_loop=tuple(tp_per_loop), steps=steps, robot=problem.robot,
         joint_names=tuple(robot.joint_names), tool_frame=robot.tool_frame, seed=options.seed,
-        message=message, tasks_attempted=attempted, tasks_failed=failed_total)
+        message=message, fixed_joints=robot.fixed_joints, tasks_attempted=attempted,
+        tasks_failed=failed_total)

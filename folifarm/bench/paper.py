@@ -250,7 +250,7 @@ class RemoteExecutor:
         if spec.phase:
             raise FolifarmError("experience pairs need the embedded farm (drop --connect)")
         timeout = 3600.0 if options.wall_limit is None else 4 * options.wall_limit + 120
-        reply = self.client.solve(spec.problem, planner=spec.planner,
+        reply = self.client.request(spec.problem, planner=spec.planner,
                                   max_loops=options.max_loops, time_limit=spec.time_limit,
                                   seed=spec.seed, wall_limit=options.wall_limit,
                                   timeout=timeout)

@@ -6,8 +6,8 @@ import argparse
 import json
 from pathlib import Path
 
+from folifarm.commands.zenoh_args import add_zenoh_arguments, flags_from_args
 from folifarm.shared.errors import FolifarmError
-from folifarm.shared.zenoh_config import add_zenoh_arguments, flags_from_args
 
 
 def _client(args: argparse.Namespace):
@@ -29,20 +29,20 @@ def _solve(args: argparse.Namespace) -> int:
 
         problem = load_problem(str(path), progress=not args.json)  # sent in full
     with _client(args) as client:
-        reply = client.solve(problem, planner=args.planner, max_loops=args.max_loops,
-                             time_limit=args.time_limit, rho=args.rho, seed=args.seed,
-                             timeout=args.timeout)
+        plan = client.solve(problem, planner=args.planner, max_loops=args.max_loops,
+                            time_limit=args.time_limit, rho=args.rho, seed=args.seed,
+                            timeout=args.timeout)
     if args.out:
-        Path(args.out).write_text(json.dumps(reply.result))
-    s = reply.summary
+        Path(args.out).write_text(json.dumps(plan.to_json_dict()))
     if args.json:
-        print(json.dumps(s))
+        print(json.dumps(plan.summary()))
     else:
-        verdict = "solved" if reply.success else f"not solved ({s.get('status')})"
-        print(f"{s.get('problem')} with {s.get('planner')} on the farm: {verdict} after "
-              f"{s.get('loops')} loops in {s.get('wall_seconds')} s, path length "
-              f"{s.get('path_length')} rad")
-    return 0 if reply.success else 1
+        verdict = "solved" if plan.success else f"not solved ({plan.status.value})"
+        print(f"{plan.problem} with {plan.planner} on the farm: {verdict} after "
+              f"{plan.loops} loops in {plan.wall_seconds:.4g} s of planning "
+              f"({plan.total_seconds:.4g} s on the farm), path length "
+              f"{plan.path_length:.4f} rad" + (f"; {plan.message}" if plan.message else ""))
+    return 0 if plan.success else 1
 
 
 def _status(args: argparse.Namespace) -> int:
@@ -57,8 +57,8 @@ def _status(args: argparse.Namespace) -> int:
           f"{st.requeued} requeued, {st.results_ignored} late results ignored")
     for w in st.workers:
         state = "alive" if w.alive else "gone"
-        print(f"  {w.worker_id:<32} {w.host:<16} pid {w.pid:<7} {state:<5} "
-              f"{w.jobs_done:>5} jobs  load {w.load:.2f}  {w.current_job}")
+        print(f"  {w.worker_id:<32} {w.host or '?':<16} pid {w.pid or '?':<7} {state:<5} "
+              f"{w.jobs_done:>5} jobs  load {w.load:.2f}  {w.current_job or ''}")
     for p in st.problems_in_flight:
         print(f"  problem {p.problem} ({p.planner}) for {p.seconds:.1f} s")
     return 0
@@ -70,15 +70,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.required = True
     sp = s.add_parser("solve", help="plan a problem on the farm",
                       description="Send a shipped problem by name (or a problem file, built "
-                      "here and sent in full) to <prefix>/plan and print the result. Exit "
-                      "code 0 when solved, 1 when not.")
+                      "here and sent in full: the farm never reads a path you name) to "
+                      "<prefix>/plan and print the result. Exit code 0 when solved, 1 when "
+                      "not, 2 on bad input or a refusal (with --json: a JSON error object on "
+                      "stdout).")
     sp.add_argument("problem", metavar="PROBLEM", help="shipped problem name or problem file")
     sp.add_argument("--planner", default="mtg-repmap", help="task planner (default mtg-repmap)")
     sp.add_argument("--max-loops", type=int, default=100)
-    sp.add_argument("--time-limit", type=float, default=2.0, metavar="SECONDS",
-                    help="motion-planning budget per task")
+    sp.add_argument("--time-limit", "--task-time-limit", dest="time_limit", type=float,
+                    default=2.0, metavar="SECONDS",
+                    help="motion-planning budget of EACH motion task (default 2.0); not a "
+                    "limit on the whole solve")
     sp.add_argument("--rho", type=float, default=0.8, help="Gaussian sampling probability")
-    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--seed", type=int, default=0,
+                    help="seed of the planners (default 0; see `folifarm solve --help`)")
     sp.add_argument("--timeout", type=float, default=3600.0, metavar="SECONDS",
                     help="how long to wait for the plan")
     sp.add_argument("--out", metavar="PLAN.json", default=None, help="write the plan here")

@@ -11,8 +11,9 @@ from folifarm.commands.coordinator import (
     dispatch_options,
     experience_dir,
 )
+from folifarm.commands.zenoh_args import add_zenoh_arguments, flags_from_args
 from folifarm.shared.errors import FolifarmError
-from folifarm.shared.zenoh_config import DEFAULT_ENDPOINT, add_zenoh_arguments, flags_from_args
+from folifarm.shared.zenoh_config import DEFAULT_ENDPOINT
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -1,4 +1,4 @@
-"""Real SAPIEN (physics-only, CPU) checks of :mod:`folifarm.shared.sapien_scene`.
+"""Real SAPIEN (physics-only, CPU) checks of :mod:`folifarm.workers.sim.scene`.
 
 Frames: the world is the Panda's base frame; the table top is at z = 0; the cup's frame is
 the centre of its base. Distances in m, angles in rad.
@@ -13,15 +13,15 @@ import pytest
 
 from folifarm.shared.ik import solve_ik
 from folifarm.shared.robot import HOME_Q, load_panda
-from folifarm.shared.sapien_scene import (
+from folifarm.shared.scene import Scene, scene_from_dict
+from folifarm.shared.transforms import make_pose
+from folifarm.workers.sim.scene import (
     SapienScene,
     SapienSceneOptions,
     build_sapien_scene,
     execute_path,
     place_object,
 )
-from folifarm.shared.scene import Scene, scene_from_dict
-from folifarm.shared.transforms import make_pose
 
 TABLE = {"name": "table", "box": [1.2, 1.6, 0.05], "xyz": [0.4, 0, -0.025]}
 # A vertical cylinder (axis = world z): top at z = 0.3 m, centre (0.5, 0.45).
