@@ -37,12 +37,14 @@ def test_solve_refuses_bad_experience(tmp_path: Path, capsys) -> None:
     d = tmp_path / "xp"
     d.mkdir()
     rc, out, err = _solve(capsys, "--experience", str(d), "--planner", "mtg")
-    assert rc == 2 and out is None
+    # --json: the error as a JSON object on stdout, the text line on stderr
+    assert rc == 2 and out is not None and out["error"] == "bad_input" and not out["success"]
+    assert "keeps no RepMap counts" in out["message"]
     assert err.count("\n") == 1 and "keeps no RepMap counts" in err
     corrupt = d / "simple.experience.npz"
     corrupt.write_bytes(b"PK\x03\x04 truncated")
     rc, out, err = _solve(capsys, "--experience", str(d))
-    assert rc == 2 and out is None
+    assert rc == 2 and out is not None and "left in place" in out["message"]
     assert err.startswith("folifarm: error: experience file") and "left in place" in err
     assert "Traceback" not in err and err.count("\n") == 1
     assert corrupt.read_bytes() == b"PK\x03\x04 truncated"
