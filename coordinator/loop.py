@@ -124,6 +124,7 @@ def solve_problem(problem: Problem, planner: TaskPlanner, backend: MotionBackend
     motion_seconds = 0.0
     status, message, steps, loops = PlanStatus.MAX_LOOPS, "", (), 0
     pending_update = 0.0
+    attempted = failed_total = 0
     for loop in range(1, options.max_loops + 1):
         if options.wall_limit is not None and time.perf_counter() - t0 > options.wall_limit:
             status = PlanStatus.TIME_LIMIT
@@ -162,6 +163,7 @@ def solve_problem(problem: Problem, planner: TaskPlanner, backend: MotionBackend
             if res is None or not res.status.is_planning_outcome:
                 continue  # not run, or could not run: nothing learnt about the task
             task = task_of[outcome.job.job_id]
+            attempted += 1
             if res.solved:
                 paths[task.key] = res.path
             else:
@@ -169,6 +171,7 @@ def solve_problem(problem: Problem, planner: TaskPlanner, backend: MotionBackend
             planner.update(task, TaskFeedback(res.solved, res.samples, res.tags,
                                               res.path if res.solved else None))
         pending_update = t_update + time.perf_counter() - t1
+        failed_total += failed
         tp_per_loop.append(tp)
         loops = loop
         if progress is not None:
@@ -188,4 +191,5 @@ def solve_problem(problem: Problem, planner: TaskPlanner, backend: MotionBackend
         task_planner_seconds=float(sum(tp_per_loop)), motion_planner_seconds=motion_seconds,
         task_planner_seconds_per_loop=tuple(tp_per_loop), steps=steps, robot=problem.robot,
         joint_names=tuple(robot.joint_names), tool_frame=robot.tool_frame, seed=options.seed,
-        message=message, fixed_joints=robot.fixed_joints)
+        message=message, fixed_joints=robot.fixed_joints, tasks_attempted=attempted,
+        tasks_failed=failed_total)

@@ -93,6 +93,10 @@ class PlanResult:
     tool_frame: str = ""
     seed: int = 0
     message: str = ""
+    # motion jobs that returned a result over the whole solve, and how many of those failed
+    # (jobs cancelled or never run after a failure of their sequence are not counted)
+    tasks_attempted: int = 0
+    tasks_failed: int = 0
     fixed_joints: tuple[tuple[str, float], ...] = ()
     total_seconds: float | None = None
 
@@ -121,7 +125,8 @@ class PlanResult:
                     round(float(np.median(per)), 5) if per else 0.0,
                 "motion_planner_seconds": round(self.motion_planner_seconds, 4),
                 "path_length": round(self.path_length, 4), "n_tasks": len(self.steps),
-                "seed": self.seed, "message": self.message}
+                "seed": self.seed, "message": self.message,
+                "tasks_attempted": self.tasks_attempted, "tasks_failed": self.tasks_failed}
 
     @staticmethod
     def from_json_dict(d: dict[str, Any]) -> PlanResult:
@@ -147,7 +152,9 @@ class PlanResult:
                 message=str(d["message"]),
                 fixed_joints=tuple((str(k), float(v))
                                    for k, v in dict(d.get("fixed_joints", {})).items()),
-                total_seconds=(float(d["total_seconds"]) if "total_seconds" in d else None))
+                total_seconds=(float(d["total_seconds"]) if "total_seconds" in d else None),
+                tasks_attempted=int(d.get("tasks_attempted", 0)),
+                tasks_failed=int(d.get("tasks_failed", 0)))
         except (KeyError, TypeError, ValueError, AssertionError) as exc:
             raise FolifarmError(f"malformed plan document: {type(exc).__name__}: {exc}") \
                 from exc

@@ -83,6 +83,9 @@ class Coordinator:
         self._inflight: dict[str, tuple[str, str, float]] = {}
         self._loads = LoadOnce()  # shipped problems and the roadmap
         self._pool = ThreadPoolExecutor(max_workers=max_plans, thread_name_prefix="plan")
+        #: experience directory of the RepMap planners' counts (``None``: none kept);
+        #: every plan request of a RepMap planner loads it and adds its counts after
+        self.experience_dir: str | None = None
         self._closed = threading.Event()
         self._decls = [
             session.declare_queryable(self.keys.plan, self._on_plan),
@@ -114,10 +117,20 @@ class Coordinator:
         try:
             planner = make_task_planner(request.planner, problem, self._roadmap_for(request),
                                         informed_init=True, seed=request.seed)
+            experience = self.experience_dir if uses_roadmap(request.planner) else None
+            if experience is not None:
+                from folifarm.coordinator.experience import load_experience
+
+                load_experience(planner, experience, problem)
             options = LoopOptions(max_loops=request.max_loops, time_limit=request.time_limit,
-                                  rho=request.rho, seed=request.seed)
+                                  rho=request.rho, seed=request.seed,
+                                  wall_limit=request.wall_limit)
             result = solve_problem(problem, planner, self.backend, options)
             result = replace(result, total_seconds=time.perf_counter() - t0)
+            if experience is not None:
+                from folifarm.coordinator.experience import save_experience
+
+                save_experience(planner, experience, problem)
         finally:
             with self._lock:
                 self._inflight.pop(rid, None)
@@ -155,6 +168,7 @@ class Coordinator:
         return self._loads.get(f"problem:{name}", lambda: load_problem(name))
 
     def _roadmap_for(self, request: PlanRequest) -> Any:
+
         if not uses_roadmap(request.planner):
             return None
         from folifarm.coordinator.roadmap import load_default_roadmap

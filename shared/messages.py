@@ -24,7 +24,7 @@ from folifarm.shared.keys import MAX_CHUNK
 from folifarm.shared.motion_job import SEED_MAX, MotionJob
 from folifarm.shared.motion_result import MotionResult
 from folifarm.shared.tags import SampleTag
-from folifarm.shared.wire import WireMessage, array, bounded
+from folifarm.shared.wire import OPTIONAL, WireMessage, array, bounded
 
 MAX_PROBLEM_BYTES = 16 * 2**20
 """Largest serialised problem a plan request may carry (bytes; ``crossing`` is ~1.5 MB)."""
@@ -219,8 +219,12 @@ class FarmStatus(WireMessage):
 @dataclass(frozen=True)
 class PlanRequest(WireMessage):
     """Payload of a ``get`` on ``<p>/plan``: exactly one of ``problem_name`` (a shipped
-    problem) and ``problem_bytes`` (:meth:`Problem.to_bytes`), the task planner's name and
-    the loop options. ``seed``: in ``[0, 2**63 - 1]``."""
+    problem name only: the coordinator never reads a path a client names; ``folifarm client
+    solve FILE`` builds the file locally and sends it as ``problem_bytes``) and
+    ``problem_bytes`` (:meth:`Problem.to_bytes`: the bytes of a whole ``problem`` message,
+    envelope included, see docs/protocol.md), the task planner's name and the loop options.
+    ``seed``: in ``[0, 2**63 - 1]``. ``wall_limit``: optional budget of the whole solve in
+    seconds (nil or absent on the wire = none)."""
 
     KIND: ClassVar[str] = "plan_request"
     problem_name: str | None = None
@@ -231,6 +235,7 @@ class PlanRequest(WireMessage):
     time_limit: float = 2.0
     rho: float = 0.8
     seed: int = 0
+    wall_limit: float | None = field(default=None, metadata=OPTIONAL)
 
     def __post_init__(self) -> None:
         if (self.problem_name is None) == (self.problem_bytes is None):
@@ -241,6 +246,9 @@ class PlanRequest(WireMessage):
             raise MessageError("plan request: time_limit must be positive")
         if not (math.isfinite(self.rho) and 0.0 <= self.rho <= 1.0):
             raise MessageError("plan request: rho must be in [0, 1]")
+        if self.wall_limit is not None and not (math.isfinite(self.wall_limit)
+                                                and self.wall_limit > 0):
+            raise MessageError("plan request: wall_limit must be positive")
         if not 0 <= self.seed <= SEED_MAX:
             raise MessageError(f"plan request: seed {self.seed} outside [0, 2**63 - 1]")
 

@@ -59,6 +59,16 @@ def custom(encode: Callable[[Any], Any], decode: Callable[[Any], Any]) -> dict[s
     return {"codec": (encode, decode)}
 
 
+OPTIONAL: dict[str, Any] = {"optional": True}
+"""Field metadata of a field that may be absent on the wire (decoded as its default), for
+fields added after a message was first published: older senders keep working."""
+
+
+@cache
+def _optional_fields(cls: type) -> dict[str, Any]:
+    return {f.name: f.default for f in dataclasses.fields(cls) if f.metadata.get("optional")}
+
+
 def _type_error(name: str, value: Any) -> MessageError:
     return MessageError(f"field {name!r} has type {type(value).__name__}")
 
@@ -204,8 +214,12 @@ class WireMessage:
         if not isinstance(body, dict):
             raise MessageError(f"{cls.__name__}: body is not a mapping")
         values = {}
+        optional = _optional_fields(cls)
         for name, dec, _ in _schema(cls):
             if name not in body:
+                if name in optional:
+                    values[name] = optional[name]
+                    continue
                 raise MessageError(f"field {name!r} missing")
             values[name] = dec(body[name], name)
         try:

@@ -51,7 +51,7 @@ from folifarm.workers.sampler import Gaussian
 
 PLANNERS = ("folifarm", "folifarm-biased", "ompl-rrtconnect-projected", "folifarm-coal")
 OMPL = PLANNERS[2]
-PROBLEMS = ("simple", "simple-obstacles", "crossing")
+PROBLEMS = ("simple", "simple-obstacles", "crossing-small")
 DENSE_RESOLUTION = 0.005
 TRAINING_PER_FAMILY = 3
 

@@ -5,7 +5,12 @@ from __future__ import annotations
 import argparse
 import os
 
-from folifarm.commands.coordinator import add_dispatch_arguments, dispatch_options
+from folifarm.commands.coordinator import (
+    add_dispatch_arguments,
+    add_experience_argument,
+    dispatch_options,
+    experience_dir,
+)
 from folifarm.commands.zenoh_args import add_zenoh_arguments, flags_from_args
 from folifarm.shared.errors import FolifarmError
 from folifarm.shared.zenoh_config import DEFAULT_ENDPOINT
@@ -16,7 +21,8 @@ def _run(args: argparse.Namespace) -> int:
 
     if args.workers < 0:
         raise FolifarmError("--workers must not be negative")
-    return run_up(flags_from_args(args), args.workers, dispatch_options(args), args.secure)
+    return run_up(flags_from_args(args), args.workers, dispatch_options(args), args.secure,
+                  experience_dir(args))
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -34,5 +40,6 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "tls/127.0.0.1:7447). Clients: --config DIR/client.json5. See "
                    "deploy/README.md")
     add_dispatch_arguments(p)
+    add_experience_argument(p)
     add_zenoh_arguments(p)
     p.set_defaults(func=_run)

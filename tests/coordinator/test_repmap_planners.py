@@ -200,3 +200,225 @@ def test_mdp_failure_with_valid_samples_still_lowers_the_probability() -> None:
     p = planner.edge_probabilities()
     assert intra_value(planner, p, g, 2, 3) < 0.5
     assert planner.plan().tasks[1].manifold.coparam != g
+
+
+# -- mdp-repmap: no loops, no detours (issue 10) -------------------------------------------
+LONG_K = 14
+LONG_MEANS = np.stack([home_configuration() + np.eye(7)[0] * (0.2 * k - 1.3)
+                       for k in range(LONG_K)])
+
+
+def long_problem(also_meet_p0_at: tuple[int, ...] = ()) -> tuple[Problem, Roadmap]:
+    """A 14-component chain roadmap; start P0 at component 0, the grasps meet P0 at
+    component 1 (and ``also_meet_p0_at``) and the goal placement P1 at component 12, goal
+    at 13: 12 uncertain intra-manifold hops (p = ½ each) between start and goal."""
+    K, d = LONG_K, 7
+    cov = np.stack([np.eye(d) * 0.005] * K)
+    P = precision_cholesky_of(cov)
+    comps = GaussianComponents(LONG_MEANS.copy(), cov, P, np.full(K, 1 / K),
+                               np.sum(np.log(np.diagonal(P, axis1=1, axis2=2)), axis=1),
+                               np.zeros(K))
+    edges = np.stack([np.arange(K - 1), np.arange(1, K)], axis=1).astype(np.int32)
+    graph = ComponentGraph(K, edges, np.ones(len(edges), np.int32))
+    robot = load_panda()
+    meta = RoadmapMetadata("panda", tuple(robot.joint_names), tuple(robot.lower),
+                           tuple(robot.upper), 1, K, 0, 0, 1, K, K, True, 1, {})
+    roadmap = Roadmap(comps, graph, np.arange(K), np.array([0, K]), meta)
+    base = problem()
+    its = []
+    for g in range(3):
+        its.append(Intersection(ManifoldRef(0, 0), ManifoldRef(1, g), LONG_MEANS[[1, 1]]))
+        its.append(Intersection(ManifoldRef(2, 0), ManifoldRef(1, g), LONG_MEANS[[K - 2] * 2]))
+        its += [Intersection(ManifoldRef(0, 0), ManifoldRef(1, g), LONG_MEANS[[j, j]])
+                for j in also_meet_p0_at]
+    prob = Problem("long", "panda", base.scene, base.foliations, tuple(its),
+                   Endpoint(ManifoldRef(0, 0), LONG_MEANS[0]),
+                   Endpoint(ManifoldRef(2, 0), LONG_MEANS[K - 1]), cache_key="long")
+    return prob, roadmap
+
+
+def spec_greedy_path(planner: MDPRepMapPlanner) -> list[int]:
+    """SPEC §5's backup ``V = γ (max p (1 + V) − 1)`` (intersection edges p = 1), iterated
+    to convergence, and its greedy policy from the start until a node repeats."""
+    g, r = planner.graph, planner.repmap
+    p = planner.edge_probabilities()
+    p[g.is_inter] = 1.0
+    p_entry = p[g.entry_edge]
+    starts = g.indptr[:-1]
+    V = np.zeros(g.n_nodes)
+    for _ in range(5000):
+        new = 0.99 * (np.maximum.reduceat(p_entry * (1.0 + V[g.indices]), starts) - 1.0)
+        new[r.goal_node] = 100.0
+        V = new
+    q = p_entry * (1.0 + V[g.indices])
+    path = [r.start_node]
+    while path[-1] != r.goal_node and path.count(path[-1]) == 1:
+        lo, hi = g.indptr[path[-1]], g.indptr[path[-1] + 1]
+        path.append(int(g.indices[lo + int(np.argmax(q[lo:hi]))]))
+    return path
+
+
+def test_mdp_finds_the_sequence_where_the_spec_greedy_policy_looped() -> None:
+    prob, roadmap = long_problem()
+    planner = MDPRepMapPlanner(FoliatedRepMap(prob, roadmap))
+    old = spec_greedy_path(planner)
+    assert old[-1] != planner.repmap.goal_node and len(old) > len(set(old))  # it looped
+    seq = planner.plan()
+    check_sequence(seq, prob)
+    assert [t.manifold.foliation for t in seq.tasks] == [0, 1, 2]
+    assert planner.values[planner.repmap.start_node] > 0.0
+    # the values strictly increase along the policy (so it cannot loop)
+    np.testing.assert_array_equal(seq.tasks[1].components, np.arange(1, LONG_K - 1))
+
+
+def test_mdp_after_a_million_counted_samples_still_returns_a_sequence() -> None:
+    """Behaviour only (the timing is in the report / bench): 1 M synthetic samples, mostly
+    valid, counted in one grasp manifold made SPEC's values loop there (p → 1)."""
+    prob, roadmap = long_problem()
+    planner = MDPRepMapPlanner(FoliatedRepMap(prob, roadmap))
+    rng = np.random.default_rng(0)
+    n = 1_000_000
+    tags = rng.choice([SampleTag.VALID, SampleTag.OBJECT_COLLISION], n, p=[0.9, 0.1])
+    planner.repmap.add_counts(ManifoldRef(1, 0), rng.integers(0, LONG_K, n),
+                              tags.astype(np.uint8))
+    seq = planner.plan()
+    check_sequence(seq, prob)
+    assert len(seq) == 3  # one grasp, no detour through other manifolds
+    assert seq.tasks[1].manifold in (ManifoldRef(1, 0), ManifoldRef(1, 1))  # well explored
+
+
+@pytest.mark.parametrize("cls", [MTGRepMapPlanner, MDPRepMapPlanner])
+def test_no_detour_back_through_the_start_placement_unless_the_counts_say_so(cls) -> None:
+    """The grasps also meet the start placement at components 6 and 10: a route back
+    through P0 between them avoids the grasps' components 7–9 (P0's components 2–5 are
+    known to be bad, so the grasp is taken at component 1). A few object collisions
+    counted at 7–9 are not worth two more tasks; many are."""
+    prob, roadmap = long_problem(also_meet_p0_at=(6, 10))
+    planner = cls(FoliatedRepMap(prob, roadmap))
+    planner.repmap.add_counts(ManifoldRef(0, 0), np.repeat([2, 3, 4, 5], 100),
+                              np.full(400, SampleTag.OBJECT_COLLISION, np.uint8))
+
+    def count(n: int) -> None:
+        for g in range(3):
+            planner.repmap.add_counts(ManifoldRef(1, g), np.repeat([7, 8, 9], n),
+                                      np.full(3 * n, SampleTag.OBJECT_COLLISION, np.uint8))
+
+    assert [t.manifold.foliation for t in planner.plan().tasks] == [0, 1, 2]
+    count(1)
+    assert [t.manifold.foliation for t in planner.plan().tasks] == [0, 1, 2]
+    count(50)
+    detour = planner.plan()
+    check_sequence(detour, prob)
+    assert [t.manifold.foliation for t in detour.tasks] == [0, 1, 0, 1, 2]
+
+
+@pytest.mark.parametrize("cls", [MTGRepMapPlanner, MDPRepMapPlanner])
+def test_a_solved_task_is_proven_and_kept(cls) -> None:
+    """A solved task's many valid (and a few invalid) samples must not make its route look
+    worse than an untried one: its section is proven (the route that worked is kept, e.g.
+    by the next run that loads this experience)."""
+    prob = problem()
+    planner = cls(FoliatedRepMap(prob, tiny_roadmap()))
+    task = planner.plan().tasks[1]
+    q = np.repeat(MEANS[[2, 3]], 500, axis=0)
+    tags = np.zeros(len(q), np.uint8)
+    tags[::50] = SampleTag.OBJECT_COLLISION
+    planner.observe(task, q, tags)
+    planner.update(task, TaskFeedback(True, q, tags, path=q[:2]))
+    assert planner.proven_edges().sum() == 3  # the grasp's section 1-2-3-4
+    again = planner.plan()
+    assert again.tasks[1].key == task.key
+    np.testing.assert_array_equal(again.tasks[1].components, task.components)
+    if cls is MTGRepMapPlanner:
+        w = planner.edge_weights()
+        assert intra_value(planner, w, task.manifold.coparam, 2, 3) == pytest.approx(1e-3)
+        others = [intra_value(planner, w, g, 2, 3) for g in range(3)
+                  if g != task.manifold.coparam]
+        assert max(others) > 0.01  # the samples still count (by similarity) elsewhere
+
+
+@pytest.mark.parametrize("name", ["mtg-repmap-uniform", "mdp-repmap-uniform"])
+def test_uniform_variants_turn_informed_init_off(name: str) -> None:
+    from folifarm.coordinator.planners import (
+        PLANNER_NAMES,
+        base_planner,
+        make_task_planner,
+        uses_roadmap,
+    )
+
+    assert name in PLANNER_NAMES and uses_roadmap(name)
+    assert not uses_roadmap("mtg") and not uses_roadmap("mdp")
+    robot = load_panda()
+    X = robot.fk(MEANS[2])  # a box around the hand at component 2: informed init hits it
+    raw = {"obstacles": [{"name": "box", "box": [0.08, 0.08, 0.08], "xyz": X[:3, 3].tolist()}],
+           "supports": [], "object": {"radius": 0.035, "height": 0.1}}
+    prob = problem(raw)
+    uniform = make_task_planner(name, prob, tiny_roadmap(), informed_init=True)
+    informed = make_task_planner(base_planner(name), prob, tiny_roadmap())
+    assert uniform.name == name and informed.name == base_planner(name)
+    assert type(uniform) is type(informed)
+    assert sum(uniform.repmap.total_counts().values()) == 0
+    assert informed.repmap.c_robot[2] > 0
+
+
+def test_pair_sums_match_the_edge_list() -> None:
+    planner = MTGRepMapPlanner(FoliatedRepMap(*long_problem(also_meet_p0_at=(6,))))
+    g = planner.graph
+    x = np.random.default_rng(0).random(g.n_nodes)
+    np.testing.assert_array_equal(g.pair_sums(x), x[g.edges[:, 0]] + x[g.edges[:, 1]])
+
+
+def test_the_bounded_search_finds_the_same_shortest_path() -> None:
+    from folifarm.coordinator.tasks import NoTaskSequenceError
+
+    planner = MTGRepMapPlanner(FoliatedRepMap(*long_problem(also_meet_p0_at=(6, 10))))
+    g, r = planner.graph, planner.repmap
+    rng = np.random.default_rng(1)
+    hint = None
+    for _ in range(20):
+        costs = rng.random(len(g.edges)) + 1e-3
+        full, dist = g.shortest_path(costs, r.start_node, r.goal_node)
+        bounded, _ = g.shortest_path(costs, r.start_node, r.goal_node, hint)
+        assert bounded == full
+        assert costs[g.path_edges(full)].sum() == pytest.approx(dist[r.goal_node])
+        hint = full
+    with pytest.raises(KeyError):
+        g.path_edges([r.start_node, r.goal_node])
+    costs = np.ones(len(g.edges))
+    costs[g.n_intra:] = np.inf  # no crossing at all
+    with pytest.raises(NoTaskSequenceError):
+        g.shortest_path(costs, r.start_node, r.goal_node, hint)
+
+
+def test_mdp_failures_keep_lowering_the_probability() -> None:
+    """Each failed (timed-out) task halves its section's edge probabilities again, so the
+    cost of a route that keeps failing grows without bound (the count ratio alone
+    saturates near 1/3 and the same route was proposed loop after loop)."""
+    prob = problem()
+    planner = MDPRepMapPlanner(FoliatedRepMap(prob, tiny_roadmap()))
+    task = planner.plan().tasks[1]
+    g = task.manifold.coparam
+    seen = []
+    for _ in range(3):
+        q = np.repeat(MEANS[[2, 3]], 100, axis=0)
+        tags = np.zeros(len(q), np.uint8)
+        tags[::10] = SampleTag.OBJECT_COLLISION
+        planner.observe(task, q, tags)
+        planner.update(task, TaskFeedback(False, q, tags))
+        seen.append(intra_value(planner, planner.edge_probabilities(), g, 2, 3))
+    assert seen[0] < 0.5 and seen[1] < seen[0] / 3 and seen[2] < seen[1] / 3
+    costs = planner.edge_costs()
+    np.testing.assert_allclose(costs, -np.log(0.99 * planner.edge_probabilities()))
+
+
+def test_a_proven_section_that_fails_is_no_longer_proven() -> None:
+    prob = problem()
+    planner = MDPRepMapPlanner(FoliatedRepMap(prob, tiny_roadmap()))
+    task = planner.plan().tasks[1]
+    q = np.repeat(MEANS[[2, 3]], 10, axis=0)
+    tags = np.zeros(len(q), np.uint8)
+    planner.update(task, TaskFeedback(True, q, tags, path=q[:2]))
+    assert planner.proven_edges() is not None
+    planner.update(task, TaskFeedback(False, q, tags))  # e.g. the next run's attempt
+    assert planner.proven_edges() is None
+    assert planner.plan().tasks[1].manifold != task.manifold
