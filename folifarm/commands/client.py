@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 
 from folifarm.commands.zenoh_args import add_zenoh_arguments, flags_from_args
@@ -14,6 +15,13 @@ def _client(args: argparse.Namespace):
     from folifarm.client import FarmClient
 
     return FarmClient.connect(flags=flags_from_args(args))
+
+
+def _positive(text: str) -> float:
+    v = float(text)
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError("must be a positive number of seconds")
+    return v
 
 
 def _solve(args: argparse.Namespace) -> int:
@@ -31,7 +39,7 @@ def _solve(args: argparse.Namespace) -> int:
     with _client(args) as client:
         plan = client.solve(problem, planner=args.planner, max_loops=args.max_loops,
                             time_limit=args.time_limit, rho=args.rho, seed=args.seed,
-                            timeout=args.timeout)
+                            timeout=args.timeout, wall_limit=args.solve_time_limit)
     if args.out:
         Path(args.out).write_text(json.dumps(plan.to_json_dict()))
     if args.json:
@@ -82,6 +90,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                     default=2.0, metavar="SECONDS",
                     help="motion-planning budget of EACH motion task (default 2.0); not a "
                     "limit on the whole solve")
+    sp.add_argument("--solve-time-limit", type=_positive, default=None, metavar="SECONDS",
+                    help="wall-clock limit of the whole solve on the farm (default: none); "
+                    "checked before each round, ends with status time_limit")
     sp.add_argument("--rho", type=float, default=0.8, help="Gaussian sampling probability")
     sp.add_argument("--seed", type=int, default=0,
                     help="seed of the planners (default 0; see `folifarm solve --help`)")

@@ -63,6 +63,20 @@ def test_up_client_status_and_solve(up) -> None:
     assert summary["success"] and summary["problem"] == "simple"
 
 
+def test_client_solve_time_limit_reaches_the_farm(up) -> None:
+    """``client solve --solve-time-limit`` travels as the request's ``wall_limit``: a limit
+    already spent when the loop starts ends the solve with status ``time_limit``."""
+    ep, prefix = up
+    r = _cli("client", "solve", "simple", "--connect", ep, "--prefix", prefix, "--json",
+             "--solve-time-limit", "1e-9")
+    assert r.returncode == 1, r.stderr
+    summary = json.loads(r.stdout.strip().splitlines()[-1])
+    assert summary["status"] == "time_limit" and "whole-solve time limit" in summary["message"]
+    r = _cli("client", "solve", "simple", "--connect", ep, "--prefix", prefix,
+             "--solve-time-limit", "0")
+    assert r.returncode == 2 and "must be a positive number" in r.stderr
+
+
 def test_raw_msgpack_client(up) -> None:
     """The protocol document's example, with only zenoh + msgpack."""
     ep, prefix = up
