@@ -28,7 +28,7 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from folifarm.coordinator.dispatch.book import DispatchOptions, JobBook
+from folifarm.coordinator.dispatch.book import JobBook
 from folifarm.coordinator.dispatch.events import (
     CallEvent,
     Deliver,
@@ -40,6 +40,7 @@ from folifarm.coordinator.dispatch.events import (
     SendOffer,
     Withdrawn,
 )
+from folifarm.coordinator.dispatch.jobs import DispatchOptions
 from folifarm.coordinator.dispatch.store import ProblemStore
 from folifarm.coordinator.dispatch.verify import ResultVerifier, VerifyOptions
 from folifarm.coordinator.motion_backend import FeedbackCallback, JobOutcome

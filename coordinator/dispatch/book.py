@@ -4,7 +4,8 @@
 feedback ledger and every deadline (held job requests, hung workers, cancelled jobs). It
 has no Zenoh, no threads and no clock of its own: each method takes the time ``now`` (s,
 monotonic) and returns the :mod:`effects <folifarm.coordinator.dispatch.events>` its
-adapter must carry out. The adapter calls it under one lock.
+adapter must carry out. The adapter calls it under one lock. Its options and the records
+of calls and jobs it keeps are in :mod:`folifarm.coordinator.dispatch.jobs`.
 
 **Pull dispatch.** An idle worker's job request is held (``token``) until a job is queued or
 ``hold_seconds`` pass (then answered with no job). A queued job goes to exactly one
@@ -37,7 +38,6 @@ from __future__ import annotations
 import logging
 from collections import OrderedDict, deque
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -53,6 +53,7 @@ from folifarm.coordinator.dispatch.events import (
     SendOffer,
     Withdrawn,
 )
+from folifarm.coordinator.dispatch.jobs import CallRecord, DispatchOptions, JobRecord
 from folifarm.coordinator.dispatch.registry import WorkerInfo, WorkerRegistry
 from folifarm.shared.messages import (
     FarmStatus,
@@ -70,77 +71,6 @@ LEDGER_SIZE = 100_000
 """Attempts kept in :meth:`JobBook.feedback_ledger` (the oldest are forgotten)."""
 
 
-@dataclass(frozen=True)
-class DispatchOptions:
-    """``hold_seconds``: how long an idle worker's job request is held when the queue is
-    empty. ``heartbeat_timeout``: silence (s) after which a worker counts as hung.
-    ``cancel_grace``: how long a cancelled job's result is awaited (s).
-    ``could_not_run_retries``: requeues of a job whose worker could not run it.
-    ``problems_kept``: problems served at most. ``rejected_retries``: requeues of a job
-    whose solved result failed the coordinator's verification (each time to a worker
-    whose result for it was not refused); after that it is delivered as ``COULD_NOT_RUN``.
-    ``refused_wait``: how long (s) a requeued job waits when no worker whose result for it
-    was not refused is alive, before it is delivered as ``COULD_NOT_RUN``.
-    ``quarantine_after``: refused results after which a worker gets no more jobs.
-    ``forget_workers_after``: a gone worker silent this long (s) leaves the status.
-    ``max_workers``: workers tracked at most (requests of more are refused)."""
-
-    hold_seconds: float = 1.0
-    heartbeat_timeout: float = 3.0
-    cancel_grace: float = 5.0
-    cancel_on_failure: bool = True
-    problems_kept: int = 32
-    could_not_run_retries: int = 2
-    rejected_retries: int = 2
-    refused_wait: float = 30.0
-    quarantine_after: int = 3
-    forget_workers_after: float = 60.0
-    max_workers: int = 1024
-
-
-class _Job:
-    """Mutable state of one job (book-internal)."""
-
-    __slots__ = ("uid", "job", "index", "call", "attempt", "phase", "owner", "next_seq",
-                 "delivered", "cancelled", "cancel_deadline", "could_not_run",
-                 "refused_by", "stuck_since")
-
-    def __init__(self, uid: str, job: MotionJob, index: int, call: _Call) -> None:
-        self.uid, self.job, self.index, self.call = uid, job, index, call
-        self.attempt = job.attempt
-        self.phase = JobPhase.QUEUED
-        self.owner: str | None = None
-        self.next_seq = 0
-        self.delivered = 0
-        self.cancelled = False
-        self.cancel_deadline = 0.0
-        self.could_not_run = 0
-        self.refused_by: set[str] = set()
-        self.stuck_since: float | None = None
-
-    def wire(self) -> MotionJob:
-        """The job as sent to a worker: a requeued attempt gets a seed derived from the
-        job's seed and the attempt, so that it does not redraw the abandoned attempt's
-        samples (which were already delivered as feedback)."""
-        seed = self.job.seed
-        if self.attempt != self.job.attempt:
-            seed = int(np.random.SeedSequence([self.job.seed, self.attempt])
-                       .generate_state(1)[0])
-        return replace(self.job, job_id=self.uid, attempt=self.attempt, seed=seed,
-                       problem_key=self.call.problem_key)
-
-    def as_attempt(self) -> MotionJob:
-        """The caller's job, carrying the current attempt."""
-        return replace(self.job, attempt=self.attempt)
-
-
-@dataclass
-class _Call:
-    call_id: int
-    problem_key: str
-    jobs: list[_Job]
-
-
 class JobBook:
     """See the module docstring. ``coordinator_id`` prefixes the job ids workers see."""
 
@@ -149,8 +79,8 @@ class JobBook:
         self.coordinator_id = coordinator_id
         self.registry = WorkerRegistry(options.heartbeat_timeout, options.max_workers)
         self._counter = 0
-        self._calls: dict[int, _Call] = {}
-        self._jobs: dict[str, _Job] = {}
+        self._calls: dict[int, CallRecord] = {}
+        self._jobs: dict[str, JobRecord] = {}
         self._queue: deque[str] = deque()
         self._waiting: deque[tuple[Any, str, float]] = deque()
         self._ledger: OrderedDict[tuple[str, int], list[int]] = OrderedDict()
@@ -166,10 +96,10 @@ class JobBook:
                   ) -> tuple[int, list[Effect]]:
         """Queue ``jobs`` (one call); returns the call's id and the offers now possible."""
         self._counter += 1
-        call = _Call(self._counter, problem_key, [])
+        call = CallRecord(self._counter, problem_key, [])
         for i, job in enumerate(jobs):
             self._counter += 1
-            st = _Job(f"{self.coordinator_id}.{self._counter}", job, i, call)
+            st = JobRecord(f"{self.coordinator_id}.{self._counter}", job, i, call)
             call.jobs.append(st)
             self._jobs[st.uid] = st
             self._queue.append(st.uid)
@@ -205,7 +135,7 @@ class JobBook:
         self._waiting.append((token, worker_id, now))
         return out + self._match()
 
-    def _acceptable(self, msg: JobResultMessage) -> _Job | None:
+    def _acceptable(self, msg: JobResultMessage) -> JobRecord | None:
         st = self._jobs.get(msg.job_id)
         if (st is None or st.phase is not JobPhase.RUNNING or st.attempt != msg.attempt
                 or st.owner != msg.worker_id
@@ -272,13 +202,13 @@ class JobBook:
         return False, self._fail_refused(st, reason, msg.result.iterations,
                                          msg.result.planning_seconds, now)
 
-    def _eligible(self, st: _Job) -> bool:
+    def _eligible(self, st: JobRecord) -> bool:
         """Whether an alive, unquarantined worker whose result for ``st`` was not refused
         exists (else a requeued job would wait forever)."""
         return any(w.alive and not w.quarantined and w.worker_id not in st.refused_by
                    for w in self.registry.workers())
 
-    def _fail_refused(self, st: _Job, reason: str, iterations: int, seconds: float,
+    def _fail_refused(self, st: JobRecord, reason: str, iterations: int, seconds: float,
                       now: float) -> list[Effect]:
         """Deliver a job whose results were refused as ``COULD_NOT_RUN`` (never a path)."""
         st.phase = JobPhase.DONE
@@ -374,7 +304,7 @@ class JobBook:
         return None if st is None else st.attempt
 
     # -- internals ------------------------------------------------------------------------
-    def _deliver(self, st: _Job, samples: np.ndarray, tags: np.ndarray) -> Deliver:
+    def _deliver(self, st: JobRecord, samples: np.ndarray, tags: np.ndarray) -> Deliver:
         st.next_seq += 1
         st.delivered += len(tags)
         key = (st.uid, st.attempt)
@@ -386,7 +316,7 @@ class JobBook:
         self._ledger[key].append(int(len(tags)))
         return Deliver(st.call.call_id, Feedback(st.index, st.as_attempt(), samples, tags))
 
-    def _deliver_missing(self, st: _Job, result: MotionResult) -> list[Effect]:
+    def _deliver_missing(self, st: JobRecord, result: MotionResult) -> list[Effect]:
         """The attempt's samples not yet delivered, taken from its result."""
         n = result.n_samples
         if st.delivered > n:  # cannot happen with a conforming worker
@@ -396,7 +326,7 @@ class JobBook:
             return []
         return [self._deliver(st, result.samples[st.delivered:], result.tags[st.delivered:])]
 
-    def _release(self, st: _Job) -> None:
+    def _release(self, st: JobRecord) -> None:
         if st.owner is not None:
             w = self.registry.find(st.owner)
             if w is not None and w.owned == st.uid:
@@ -447,7 +377,7 @@ class JobBook:
         self._waiting.extendleft(reversed(held))
         return out
 
-    def _cancel_call(self, call: _Call, now: float) -> list[Effect]:
+    def _cancel_call(self, call: CallRecord, now: float) -> list[Effect]:
         """Withdraw the call's queued jobs, cancel its running ones."""
         out: list[Effect] = []
         to_cancel: list[str] = []

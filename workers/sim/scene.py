@@ -7,8 +7,8 @@ order of :attr:`folifarm.shared.robot.Robot.joint_names`; the two finger joints 
 :data:`folifarm.shared.robot.FINGER_OPENING_M` (open) and never appear in those vectors.
 
 Obstacles are static actors; the cup (``scene.object``) is a dynamic cylinder whose frame is
-the centre of its base, z along its axis. SAPIEN/PhysX cylinders have their axis along local
-x, so every cylinder shape is rotated by ``R_ZX`` (local x to z) before it is added.
+the centre of its base, z along its axis. Shapes and collision groups are made by
+:mod:`folifarm.workers.sim.shapes` (which turns PhysX cylinders' local x axis onto z).
 
 ``sapien`` is imported inside functions only, so importing this module stays cheap. Without
 a GPU only a physics-only scene can be made (``PhysxCpuSystem``); ``render=True`` asks for
@@ -17,26 +17,27 @@ the default render-capable scene and fails (without retrying) where there is no 
 
 from __future__ import annotations
 
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from folifarm.shared.robot import FINGER_OPENING_M, HAND_LINKS, TOOL_FRAME, load_panda
-from folifarm.shared.scene import ManipulatedObject, Scene, Shape
+from folifarm.shared.robot import FINGER_OPENING_M, TOOL_FRAME, load_panda
+from folifarm.shared.scene import ManipulatedObject, Scene
+from folifarm.workers.sim.shapes import (
+    HELD_BIT,
+    add_shape,
+    add_visual,
+    filter_self_collisions,
+    pose_matrix,
+    sapien_pose,
+    shape_local_pose,
+    srdf_disabled_pairs,
+)
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     import sapien
-
-# Rotation taking a shape frame whose axis is local x (PhysX cylinder) to one whose axis is
-# local z (the scene description's convention): X_ZAxisShape_XAxisShape rotation part.
-R_ZX = np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
-# Collision-group bit (word 2) shared by the hand links and a held object, so the held cup
-# never collides with the gripper that holds it.
-_HELD_BIT = 1 << 31
 
 
 @dataclass(frozen=True)
@@ -66,94 +67,6 @@ class SapienSceneOptions:
     joint_friction: float = 0.0
     solver_position_iterations: int = 16
     solver_velocity_iterations: int = 4
-
-
-def _pose(X: ArrayLike) -> sapien.Pose:
-    import sapien
-
-    return sapien.Pose(np.asarray(X, dtype=np.float32))
-
-
-def _matrix(pose: sapien.Pose) -> NDArray[np.float64]:
-    return np.asarray(pose.to_transformation_matrix(), dtype=float)
-
-
-def shape_local_pose(shape: Shape) -> NDArray[np.float64]:
-    """``X_ShapePhysx``: the PhysX shape's frame in the description's shape frame.
-
-    Identity except for cylinders, whose PhysX axis (x) is turned onto the description's z.
-    """
-    X = np.eye(4)
-    if shape.kind == "cylinder":
-        X[:3, :3] = R_ZX
-    return X
-
-
-def _add_shape(builder: Any, shape: Shape, X_ActorShape: NDArray[np.float64], material: Any,
-               density: float, static: bool) -> None:
-    """Add ``shape`` (frame ``X_ActorShape`` in the actor frame) as a collision shape."""
-    pose = _pose(X_ActorShape @ shape_local_pose(shape))
-    if shape.kind == "box":
-        builder.add_box_collision(pose=pose, half_size=[s / 2.0 for s in shape.size],
-                                  material=material, density=density)
-    elif shape.kind == "cylinder":
-        builder.add_cylinder_collision(pose=pose, radius=shape.radius,
-                                       half_length=shape.length / 2.0, material=material,
-                                       density=density)
-    elif shape.kind == "sphere":
-        builder.add_sphere_collision(pose=pose, radius=shape.radius, material=material,
-                                     density=density)
-    elif shape.kind == "mesh":
-        add = (builder.add_nonconvex_collision_from_file if static
-               else builder.add_convex_collision_from_file)
-        add(shape.mesh, pose=pose, scale=list(shape.scale), material=material, density=density)
-    else:  # pragma: no cover - Scene validation rejects other kinds
-        raise ValueError(f"unknown shape kind {shape.kind!r}")
-
-
-def _add_visual(builder: Any, shape: Shape, X_ActorShape: NDArray[np.float64],
-                color: tuple[float, float, float, float]) -> None:
-    """Visual twin of :func:`_add_shape` (only for render-capable scenes)."""
-    pose = _pose(X_ActorShape @ shape_local_pose(shape))
-    if shape.kind == "box":
-        builder.add_box_visual(pose=pose, half_size=[s / 2.0 for s in shape.size],
-                               material=color)
-    elif shape.kind == "cylinder":
-        builder.add_cylinder_visual(pose=pose, radius=shape.radius,
-                                    half_length=shape.length / 2.0, material=color)
-    elif shape.kind == "sphere":
-        builder.add_sphere_visual(pose=pose, radius=shape.radius, material=color)
-    elif shape.kind == "mesh":
-        builder.add_visual_from_file(shape.mesh, pose=pose, scale=list(shape.scale),
-                                     material=color)
-
-
-def srdf_disabled_pairs(srdf: Path) -> list[tuple[str, str]]:
-    """Every ``disable_collisions`` link pair of an SRDF, whatever its ``reason``."""
-    root = ET.parse(srdf).getroot()
-    return [(e.attrib["link1"], e.attrib["link2"]) for e in root.iter("disable_collisions")]
-
-
-def _filter_self_collisions(builder: Any, pairs: list[tuple[str, str]]) -> None:
-    """Give each disabled pair (not parent/child, which PhysX already skips) its own bit in
-    collision-group word 2 of both links; shapes sharing a word-2 bit (word 3 equal) never
-    collide. The hand links also get :data:`_HELD_BIT` (see :meth:`attach_object`)."""
-    by_name = {lb.name: lb for lb in builder.link_builders}
-    for lb in builder.link_builders:
-        lb.collision_groups = [1, 1, 0, 0]
-    bit = 0
-    for a, b in pairs:
-        la, lb = by_name.get(a), by_name.get(b)
-        if la is None or lb is None or la.parent is lb or lb.parent is la:
-            continue
-        if bit >= 31:
-            raise ValueError("too many SRDF disabled pairs for PhysX collision groups")
-        la.collision_groups[2] |= 1 << bit
-        lb.collision_groups[2] |= 1 << bit
-        bit += 1
-    for name in HAND_LINKS:
-        if name in by_name:
-            by_name[name].collision_groups[2] |= _HELD_BIT
 
 
 def _make_scene(options: SapienSceneOptions) -> sapien.Scene:
@@ -237,13 +150,13 @@ class SapienScene:
 
     def tool_pose(self) -> NDArray[np.float64]:
         """``X_WorldTool``: pose of ``panda_hand_tcp`` in the world (4x4, m)."""
-        return _matrix(self._tool_link.get_entity_pose())
+        return pose_matrix(self._tool_link.get_entity_pose())
 
     def object_pose(self) -> NDArray[np.float64] | None:
         """``X_WorldObject`` of the cup (base centre, z along its axis): from the free actor,
         from the tool while held, ``None`` when the cup is not in the scene."""
         if self.cup is not None:
-            return _matrix(self.cup.get_pose())
+            return pose_matrix(self.cup.get_pose())
         if self.X_ToolObject is not None:
             return self.tool_pose() @ self.X_ToolObject
         return None
@@ -296,9 +209,9 @@ class SapienScene:
         obj = self.description.object
         shape = sapien.physx.PhysxCollisionShapeCylinder(
             radius=obj.radius, half_length=obj.height / 2.0, material=self._material())
-        shape.set_local_pose(_pose(X @ obj.X_ObjectShape @ shape_local_pose(obj.shape)))
+        shape.set_local_pose(sapien_pose(X @ obj.X_ObjectShape @ shape_local_pose(obj.shape)))
         shape.set_density(self.options.object_density)
-        shape.set_collision_groups([1, 1, _HELD_BIT, 0])
+        shape.set_collision_groups([1, 1, HELD_BIT, 0])
         self._tool_link.attach(shape)
         self.held_shape = shape
         self.X_ToolObject = X.copy()
@@ -317,7 +230,7 @@ def place_object(sapien_scene: SapienScene, X_WorldObject: ArrayLike) -> Any:
     X = np.asarray(X_WorldObject, dtype=float)
     if s.cup is None:
         s.cup = _build_cup(s.scene, s.description.object, s._material(), s.options)
-    s.cup.set_pose(_pose(X))
+    s.cup.set_pose(sapien_pose(X))
     body = s.cup.find_component_by_type(_rigid_dynamic())
     body.set_linear_velocity([0.0, 0.0, 0.0])
     body.set_angular_velocity([0.0, 0.0, 0.0])
@@ -333,10 +246,10 @@ def _rigid_dynamic() -> type:
 def _build_cup(scene: sapien.Scene, obj: ManipulatedObject, material: Any,
                options: SapienSceneOptions) -> Any:
     builder = scene.create_actor_builder()
-    _add_shape(builder, obj.shape, obj.X_ObjectShape, material, options.object_density,
-               static=False)
+    add_shape(builder, obj.shape, obj.X_ObjectShape, material, options.object_density,
+              static=False)
     if options.render:
-        _add_visual(builder, obj.shape, obj.X_ObjectShape, (0.8, 0.3, 0.2, 1.0))
+        add_visual(builder, obj.shape, obj.X_ObjectShape, (0.8, 0.3, 0.2, 1.0))
     return builder.build(name=obj.name)
 
 
@@ -364,7 +277,7 @@ def build_sapien_scene(scene: Scene, object_pose: ArrayLike | None = None,
     if not options.render:
         for lb in builder.link_builders:
             lb.visual_records = []
-    _filter_self_collisions(builder, srdf_disabled_pairs(panda.files.srdf))
+    filter_self_collisions(builder, srdf_disabled_pairs(panda.files.srdf))
     robot = builder.build(fix_root_link=True)
     robot.set_name(panda.name)
     robot.set_solver_position_iterations(options.solver_position_iterations)
@@ -378,10 +291,10 @@ def build_sapien_scene(scene: Scene, object_pose: ArrayLike | None = None,
     result = SapienScene(sc, robot, scene, options)
     for obstacle in scene.obstacles:
         ob = sc.create_actor_builder()
-        _add_shape(ob, obstacle.shape, np.eye(4), material, 1000.0, static=True)
+        add_shape(ob, obstacle.shape, np.eye(4), material, 1000.0, static=True)
         if options.render:
-            _add_visual(ob, obstacle.shape, np.eye(4), (0.6, 0.6, 0.6, 1.0))
-        ob.set_initial_pose(_pose(obstacle.X_WorldShape))
+            add_visual(ob, obstacle.shape, np.eye(4), (0.6, 0.6, 0.6, 1.0))
+        ob.set_initial_pose(sapien_pose(obstacle.X_WorldShape))
         result.obstacles[obstacle.name] = ob.build_static(name=obstacle.name)
     result.set_arm_qpos(home_configuration())
     if object_pose is not None:

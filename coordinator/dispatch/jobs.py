@@ -1,0 +1,96 @@
+"""The job book's data: its options and the records of calls and their jobs.
+
+:class:`DispatchOptions` sets every limit and deadline of farm dispatch. A
+:class:`CallRecord` is one call (a batch of jobs on one problem); a :class:`JobRecord` is the
+mutable state of one of its jobs (phase, attempt, owner, feedback sequence, refusals). The
+rules that change these records live in :mod:`folifarm.coordinator.dispatch.book`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from folifarm.coordinator.dispatch.events import JobPhase
+from folifarm.shared.motion_job import MotionJob
+
+
+@dataclass(frozen=True)
+class DispatchOptions:
+    """``hold_seconds``: how long an idle worker's job request is held when the queue is
+    empty. ``heartbeat_timeout``: silence (s) after which a worker counts as hung.
+    ``cancel_grace``: how long a cancelled job's result is awaited (s).
+    ``could_not_run_retries``: requeues of a job whose worker could not run it.
+    ``problems_kept``: problems served at most. ``rejected_retries``: requeues of a job
+    whose solved result failed the coordinator's verification (each time to a worker
+    whose result for it was not refused); after that it is delivered as ``COULD_NOT_RUN``.
+    ``refused_wait``: how long (s) a requeued job waits when no worker whose result for it
+    was not refused is alive, before it is delivered as ``COULD_NOT_RUN``.
+    ``quarantine_after``: refused results after which a worker gets no more jobs.
+    ``forget_workers_after``: a gone worker silent this long (s) leaves the status.
+    ``max_workers``: workers tracked at most (requests of more are refused)."""
+
+    hold_seconds: float = 1.0
+    heartbeat_timeout: float = 3.0
+    cancel_grace: float = 5.0
+    cancel_on_failure: bool = True
+    problems_kept: int = 32
+    could_not_run_retries: int = 2
+    rejected_retries: int = 2
+    refused_wait: float = 30.0
+    quarantine_after: int = 3
+    forget_workers_after: float = 60.0
+    max_workers: int = 1024
+
+
+class JobRecord:
+    """Mutable state of one job of a call (owned by the :class:`JobBook
+    <folifarm.coordinator.dispatch.book.JobBook>`, which alone changes it).
+
+    ``attempt`` counts from the caller's ``job.attempt``; ``owner`` is the worker running
+    it; ``next_seq`` and ``delivered`` are the current attempt's next feedback sequence
+    number and samples delivered; ``refused_by`` holds the workers whose result for it
+    failed verification; ``stuck_since`` (s, monotonic) is when it began waiting with no
+    eligible worker; ``cancel_deadline`` (s, monotonic) ends a cancelled job's grace."""
+
+    __slots__ = ("uid", "job", "index", "call", "attempt", "phase", "owner", "next_seq",
+                 "delivered", "cancelled", "cancel_deadline", "could_not_run",
+                 "refused_by", "stuck_since")
+
+    def __init__(self, uid: str, job: MotionJob, index: int, call: CallRecord) -> None:
+        self.uid, self.job, self.index, self.call = uid, job, index, call
+        self.attempt = job.attempt
+        self.phase = JobPhase.QUEUED
+        self.owner: str | None = None
+        self.next_seq = 0
+        self.delivered = 0
+        self.cancelled = False
+        self.cancel_deadline = 0.0
+        self.could_not_run = 0
+        self.refused_by: set[str] = set()
+        self.stuck_since: float | None = None
+
+    def wire(self) -> MotionJob:
+        """The job as sent to a worker: a requeued attempt gets a seed derived from the
+        job's seed and the attempt, so that it does not redraw the abandoned attempt's
+        samples (which were already delivered as feedback)."""
+        seed = self.job.seed
+        if self.attempt != self.job.attempt:
+            seed = int(np.random.SeedSequence([self.job.seed, self.attempt])
+                       .generate_state(1)[0])
+        return replace(self.job, job_id=self.uid, attempt=self.attempt, seed=seed,
+                       problem_key=self.call.problem_key)
+
+    def as_attempt(self) -> MotionJob:
+        """The caller's job, carrying the current attempt."""
+        return replace(self.job, attempt=self.attempt)
+
+
+@dataclass
+class CallRecord:
+    """One call of the book: its id, the problem its jobs plan in, its jobs in order."""
+
+    call_id: int
+    problem_key: str
+    jobs: list[JobRecord]
