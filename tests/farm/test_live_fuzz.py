@@ -9,6 +9,7 @@ import threading
 import msgpack
 import numpy as np
 import pytest
+import zenoh
 
 from folifarm.client import FarmClient
 from folifarm.shared import codec
@@ -23,6 +24,8 @@ from folifarm.shared.messages import (
     WorkerHeartbeat,
 )
 from folifarm.shared.zenoh_config import ZenohFlags, ZenohMode, open_session
+
+from .conftest import wait_until
 
 pytestmark = pytest.mark.slow
 N = 1000
@@ -115,11 +118,14 @@ def test_a_thousand_random_payloads_per_key_while_solving(farm) -> None:
         for key, cls in ((keys.feedback, FeedbackBatch), (keys.cancel, CancelMessage),
                          (keys.heartbeat("fuzz"), WorkerHeartbeat)):
             for payload in _payloads(rng, cls.KIND, _fields(cls)):
-                s.put(key, payload)
+                # BLOCK: a put is never dropped by congestion, so each one reaches the farm
+                s.put(key, payload, congestion_control=zenoh.CongestionControl.BLOCK)
     finally:
         fuzzing.clear()
         s.close()
     t.join(timeout=300)
     assert plans and all(p.success for p in plans)
+    # puts are fire-and-forget: on a loaded machine the last ones are still being decoded
+    wait_until(lambda: farm.backend.malformed > 3 * N, 60, "every bad put counted")
     st = farm.coordinator.status()
     assert len(st.alive_workers) >= 2 and farm.backend.malformed > 3 * N
