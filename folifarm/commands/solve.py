@@ -69,7 +69,10 @@ def _solve(args: argparse.Namespace) -> int:
         saved = save_experience(planner, args.experience, problem)
         print(f"experience: counts saved to {saved}", file=sys.stderr)
     if args.out is not None:
-        Path(args.out).write_text(json.dumps(result.to_json_dict()))
+        # problem_seed: the construction seed, so that `folifarm validate`/`view` rebuild the
+        # same grasps, placements and intersections
+        Path(args.out).write_text(json.dumps({**result.to_json_dict(),
+                                              "problem_seed": args.problem_seed}))
     if args.plot is not None:
         from folifarm.plots import plot_plan, plot_unsolved
 

@@ -68,6 +68,7 @@ def test_failed_solve_reports_reason_plot_and_times(tmp_path: Path, capsys,
     plan = json.loads(out.read_text())
     assert plan["message"] == s["message"] and plan["tasks"] == []
     assert plan["fixed_joints"] == {"panda_finger_joint1": 0.04, "panda_finger_joint2": 0.04}
+    assert plan["problem_seed"] == 0  # what validate/view rebuild the problem with
 
 
 def test_solve_help_explains_limits_and_seed(capsys) -> None:
