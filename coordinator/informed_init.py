@@ -48,7 +48,7 @@ def informed_init(repmap: FoliatedRepMap, options: InformedInitOptions = Informe
     """Seed ``repmap``'s counts from collision checks of component samples (in place)."""
     t0 = time.perf_counter()
     problem = repmap.problem
-    robot = load_panda()
+    robot = load_panda(problem.finger_opening)
     rng = np.random.default_rng(options.seed)
     comps = repmap.roadmap.components
     K, s = comps.n_components, options.samples_per_component

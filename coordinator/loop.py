@@ -114,7 +114,7 @@ def solve_problem(problem: Problem, planner: TaskPlanner, backend: MotionBackend
     sequence (``no_sequence``) or that the wall limit stops before it starts is not
     counted. ``options.wall_limit`` is checked before each round: a round that has begun
     is finished."""
-    robot = load_panda()
+    robot = load_panda(problem.finger_opening)
     t0 = time.perf_counter()
     caps = capabilities(planner)
     gaussians = caps.gaussians()

@@ -24,6 +24,7 @@ from folifarm.shared import codec
 from folifarm.shared.collision import ObjectState
 from folifarm.shared.constraint import ManifoldConstraint
 from folifarm.shared.errors import MessageError, clip
+from folifarm.shared.robot import FINGER_OPENING_M, MAX_FINGER_OPENING_M
 from folifarm.shared.scene import Scene, scene_from_dict
 from folifarm.shared.transforms import inverse
 
@@ -115,6 +116,7 @@ class Problem:
     seed: int = 0
     build_seconds: float = 0.0
     cache_key: str = ""
+    finger_opening: float = FINGER_OPENING_M  # m per finger, locked: load_panda(this)
 
     # -- lookups --------------------------------------------------------------------------
     def foliation_index(self, name: str) -> int:
@@ -183,6 +185,7 @@ class Problem:
             "start": [self.start.manifold.foliation, self.start.manifold.coparam, self.start.q],
             "goal": [self.goal.manifold.foliation, self.goal.manifold.coparam, self.goal.q],
             "seed": self.seed, "build_seconds": self.build_seconds, "cache_key": self.cache_key,
+            "finger_opening": self.finger_opening,
         }
 
     @staticmethod
@@ -217,7 +220,8 @@ class Problem:
                 start=Endpoint(ManifoldRef(int(s[0]), int(s[1])), np.asarray(s[2], float)),
                 goal=Endpoint(ManifoldRef(int(g[0]), int(g[1])), np.asarray(g[2], float)),
                 seed=int(body["seed"]), build_seconds=float(body["build_seconds"]),
-                cache_key=_text(body["cache_key"], "cache_key"))
+                cache_key=_text(body["cache_key"], "cache_key"),
+                finger_opening=_finger(body.get("finger_opening", FINGER_OPENING_M)))
         except MessageError:
             raise
         except KeyError as exc:
@@ -252,6 +256,15 @@ def _text(v: Any, field_: str, max_len: int = 256) -> str:
     if len(v) > max_len:
         raise MessageError(f"problem.{field_}: {len(v)} characters, more than {max_len}")
     return v
+
+
+def _finger(v: Any) -> float:
+    """The optional ``finger_opening`` (m per finger; absent in older bytes: 0.04)."""
+    if isinstance(v, bool) or not isinstance(v, int | float) or not (
+            np.isfinite(v) and 0.0 <= v <= MAX_FINGER_OPENING_M):
+        raise MessageError(f"problem.finger_opening: expected a finite number in "
+                           f"[0, {MAX_FINGER_OPENING_M}] m, got {v!r}")
+    return float(v)
 
 
 def _refuse_files(body: Any) -> None:

@@ -23,6 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 from folifarm.shared.errors import ConfigurationError
 
 FINGER_OPENING_M = 0.04
+MAX_FINGER_OPENING_M = 0.1  # the largest opening load_panda accepts (m per finger)
 TOOL_FRAME = "panda_hand_tcp"
 # Links whose geometry may touch a grasped object (the gripper itself).
 HAND_LINKS = ("panda_hand", "panda_leftfinger", "panda_rightfinger")
@@ -161,8 +162,9 @@ def load_panda(finger_opening: float = FINGER_OPENING_M) -> Robot:
     an opening beyond the finger joint's limit (a data set's convention) is honoured as
     given — the finger geometry is placed there."""
     v = float(finger_opening)
-    if not (np.isfinite(v) and 0.0 <= v <= 0.1):
-        raise ConfigurationError(f"finger opening must be in [0, 0.1] m, got {finger_opening!r}")
+    if not (np.isfinite(v) and 0.0 <= v <= MAX_FINGER_OPENING_M):
+        raise ConfigurationError(f"finger opening must be in [0, {MAX_FINGER_OPENING_M}] m, "
+                                 f"got {finger_opening!r}")
     return _load_panda(round(v, 9))
 
 

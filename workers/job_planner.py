@@ -21,7 +21,7 @@ from folifarm.shared.errors import FolifarmError
 from folifarm.shared.motion_job import MotionJob
 from folifarm.shared.motion_result import MotionResult
 from folifarm.shared.problem import ManifoldRef, Problem
-from folifarm.shared.robot import Robot
+from folifarm.shared.robot import Robot, load_panda
 from folifarm.workers.planner import Cancel, MotionPlanner, PlannerOptions
 from folifarm.workers.sample_log import SampleLog
 
@@ -50,7 +50,9 @@ def check_manifold(problem: Problem, manifold: ManifoldRef) -> None:
 
 class JobPlanners:
     """Motion planners by (problem key, manifold), least recently used dropped beyond
-    ``size``. ``robot``: this process's robot model (not shared across threads)."""
+    ``size``. ``robot``: this process's robot model (not shared across threads), used for
+    problems with its finger opening; a problem with another ``finger_opening`` gets
+    ``load_panda(problem.finger_opening)``."""
 
     def __init__(self, robot: Robot, base: PlannerOptions | None = None,
                  size: int = 64) -> None:
@@ -58,6 +60,12 @@ class JobPlanners:
         self.base = PlannerOptions() if base is None else base
         self.size = size
         self._planners: OrderedDict[tuple[str, ManifoldRef], MotionPlanner] = OrderedDict()
+
+    def robot_for(self, problem: Problem) -> Robot:
+        """The robot model of ``problem`` (its fingers locked at ``problem.finger_opening``)."""
+        if self.robot.finger_opening == problem.finger_opening:
+            return self.robot
+        return load_panda(problem.finger_opening)
 
     def planner_for(self, problem_key: str, problem: Problem, job: MotionJob) -> MotionPlanner:
         """The planner of the job's manifold, set to the job's options and seed."""
@@ -67,7 +75,8 @@ class JobPlanners:
         planner = self._planners.get(key)
         if planner is None:
             m = job.manifold
-            planner = MotionPlanner(self.robot, problem.scene, problem.object_state(m),
+            planner = MotionPlanner(self.robot_for(problem), problem.scene,
+                                    problem.object_state(m),
                                     problem.constraint(m), options)
             self._planners[key] = planner
             while len(self._planners) > self.size:

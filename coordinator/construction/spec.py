@@ -19,7 +19,12 @@ import yaml
 
 from folifarm.shared.errors import ProblemError
 from folifarm.shared.problem import FoliationKind
-from folifarm.shared.robot import home_configuration, load_panda
+from folifarm.shared.robot import (
+    FINGER_OPENING_M,
+    MAX_FINGER_OPENING_M,
+    home_configuration,
+    load_panda,
+)
 from folifarm.shared.scene import Scene, scene_from_dict
 
 KNOWN_ROBOTS = ("panda",)
@@ -95,6 +100,7 @@ class ProblemSpec:
     goal: EndpointSpec
     construction: ConstructionSpec
     raw: dict[str, Any]
+    finger_opening: float = FINGER_OPENING_M  # m per finger, locked (``robot.finger_opening``)
 
     def foliation(self, name: str) -> FoliationSpec:
         for f in self.foliations:
@@ -103,7 +109,8 @@ class ProblemSpec:
         raise KeyError(name)
 
     def cache_key(self, seed: int, version: str) -> str:
-        blob = json.dumps({"spec": self.raw, "seed": seed, "version": version},
+        blob = json.dumps({"spec": self.raw, "seed": seed, "version": version,
+                           "finger_opening": self.finger_opening},
                           sort_keys=True, default=str)
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
@@ -247,9 +254,7 @@ def spec_from_dict(raw: Any, base_dir: Path | None = None) -> ProblemSpec:
     name = raw.get("name")
     if not isinstance(name, str) or not name:
         raise ProblemError("name", "expected a non-empty string")
-    robot = raw.get("robot", "panda")
-    if robot not in KNOWN_ROBOTS:
-        raise ProblemError("robot", f"unknown robot {robot!r} (known: {', '.join(KNOWN_ROBOTS)})")
+    robot, finger_opening = _robot(raw.get("robot", "panda"))
     if "scene" not in raw:
         raise ProblemError("scene", "missing")
     scene = scene_from_dict(raw["scene"], "scene", base_dir)
@@ -298,7 +303,24 @@ def spec_from_dict(raw: Any, base_dir: Path | None = None) -> ProblemSpec:
                              lo=0.0))
     description = raw.get("description", "")
     return ProblemSpec(name, str(description), robot, scene, tuple(foliations), tuple(pairs),
-                       start, goal, cons, raw)
+                       start, goal, cons, raw, finger_opening)
+
+
+def _robot(v: Any) -> tuple[str, float]:
+    """``robot:`` as a name (``panda``) or a map ``{name: panda, finger_opening: m}``:
+    the robot's name and its fingers' locked opening (m per finger)."""
+    f = "robot"
+    if isinstance(v, dict):
+        _unknown(v, {"name", "finger_opening"}, f)
+        name = v.get("name", "panda")
+        f = "robot.name"
+        opening = _num(v.get("finger_opening", FINGER_OPENING_M), "robot.finger_opening",
+                       lo=0.0, hi=MAX_FINGER_OPENING_M)
+    else:
+        name, opening = v, FINGER_OPENING_M
+    if name not in KNOWN_ROBOTS:
+        raise ProblemError(f, f"unknown robot {name!r} (known: {', '.join(KNOWN_ROBOTS)})")
+    return str(name), opening
 
 
 def _yaml_error(path: Path, exc: yaml.YAMLError) -> tuple[str, str]:

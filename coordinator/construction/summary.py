@@ -17,7 +17,7 @@ def problem_summary(problem: Problem, build_seconds: float, cached: bool) -> dic
     constraint; ``fixed_joints``: the robot's locked joints (the fingers' opening, m)."""
     from folifarm.shared.robot import load_panda
 
-    robot = load_panda()
+    robot = load_panda(problem.finger_opening)
 
     def endpoint(ep: Any) -> dict[str, Any]:
         fol = problem.foliations[ep.manifold.foliation]

@@ -96,7 +96,8 @@ class _World:
 
 
 class ResultVerifier:
-    """See the module docstring. ``robot``: the model (loaded on first use by default)."""
+    """See the module docstring. ``robot``: the model for problems with its finger opening
+    (otherwise, and by default, ``load_panda(problem.finger_opening)`` on first use)."""
 
     def __init__(self, options: VerifyOptions | None = None, robot: Robot | None = None) -> None:
         self.options = options or VerifyOptions()
@@ -128,9 +129,10 @@ class ResultVerifier:
     def _world(self, key: str, problem: Problem, m: ManifoldRef) -> _World:
         w = self._worlds.get((key, m))
         if w is None:
-            if self._robot is None:
-                self._robot = load_panda()
-            w = self._worlds[(key, m)] = _World(self._robot, problem, m)
+            robot = self._robot
+            if robot is None or robot.finger_opening != problem.finger_opening:
+                robot = load_panda(problem.finger_opening)
+            w = self._worlds[(key, m)] = _World(robot, problem, m)
             while len(self._worlds) > self.options.worlds_kept:
                 self._worlds.popitem(last=False)
         else:

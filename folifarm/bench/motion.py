@@ -92,7 +92,7 @@ class Run:
 
 def dense_valid(problem: Problem, task: MotionTask, path: NDArray[np.float64]) -> bool:
     """Independent re-check of ``path`` by linear interpolation every 0.005 rad."""
-    robot = load_panda()
+    robot = load_panda(problem.finger_opening)
     world = CollisionWorld(robot, problem.scene, task.object_state, clearance=0.0)
     if len(path) == 0 or not np.all(np.isfinite(path)):
         return False
@@ -123,8 +123,8 @@ def fit_gaussians(paths: list[NDArray[np.float64]], chunk: int = 8,
 
 def _folifarm(problem: Problem, task: MotionTask, opts: PlannerOptions,
               gaussians: list[Gaussian], name: str) -> Run:
-    planner = MotionPlanner(load_panda(), problem.scene, task.object_state, task.constraint,
-                            opts)
+    planner = MotionPlanner(load_panda(problem.finger_opening), problem.scene,
+                            task.object_state, task.constraint, opts)
     r = planner.plan(task.q_start, task.q_goal, gaussians)
     return Run(name, task.label, task.family, r.solved, r.planning_seconds, r.path_length,
                r.n_samples, dense_valid(problem, task, r.path) if r.solved else None,
@@ -272,7 +272,8 @@ def run_motion_bench(options: BenchOptions) -> dict[str, Any]:
                                 broadphase=options.broadphase)
     paths: dict[str, list[NDArray[np.float64]]] = {f: [] for f in FAMILIES}
     for t in tqdm(training, desc="training", disable=not options.progress, leave=False):
-        r = MotionPlanner(load_panda(), problems[t.problem].scene, t.object_state,
+        prob = problems[t.problem]
+        r = MotionPlanner(load_panda(prob.finger_opening), prob.scene, t.object_state,
                           t.constraint, train_opts).plan(t.q_start, t.q_goal)
         if r.solved:
             paths[t.family].append(r.path)

@@ -137,8 +137,8 @@ def candidate_tasks(problem: Problem, family: str, rng: np.random.Generator,
 
 def world_for(problem: Problem, task: MotionTask, clearance: float,
               broadphase: bool = True) -> PlanningWorld:
-    return PlanningWorld(load_panda(), problem.scene, task.object_state, task.constraint,
-                         clearance=clearance, broadphase=broadphase)
+    return PlanningWorld(load_panda(problem.finger_opening), problem.scene, task.object_state,
+                         task.constraint, clearance=clearance, broadphase=broadphase)
 
 
 def build_tasks(problems: dict[str, Problem], n: int, seed: int, clearance: float,

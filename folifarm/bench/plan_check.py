@@ -28,7 +28,7 @@ GRASP_POSITION_TOL = 2e-3  # m: the tool at X_WorldObject @ X_ObjectHand at an i
 
 def check_plan(plan: dict[str, Any], problem: Problem) -> str:
     """``""`` when the plan is valid, else one line saying what is wrong first."""
-    robot = load_panda()
+    robot = load_panda(problem.finger_opening)
     steps = plan.get("tasks") or []
     if not steps:
         return "no steps"

@@ -20,7 +20,7 @@ from folifarm.shared.transforms import inverse
 
 def check_plan(plan: dict, problem: Problem) -> None:
     """Every waypoint collision-free and on its task's manifold; steps meet end to end."""
-    robot = load_panda()
+    robot = load_panda(problem.finger_opening)
     assert plan["robot"] == "panda" and plan["joint_names"] == robot.joint_names
     assert plan["tool_frame"] == "panda_hand_tcp"
     steps = plan["tasks"]
@@ -100,6 +100,37 @@ def test_mtg_repmap_solves_four_of_five_seeds(name: str, tmp_path: Path, capsys,
             solved += 1
             check_plan(json.loads(out.read_text()), problem)
     assert solved >= 4
+
+
+@pytest.mark.slow
+def test_finger_opening_of_a_problem_file(tmp_path: Path, capsys, built_problems) -> None:
+    """``robot: {name: panda, finger_opening: 0.05}``: the problem is built, planned and
+    checked with the fingers at 0.05 m, and the plan's ``fixed_joints`` say so."""
+    import yaml
+
+    from folifarm.coordinator.construction.builder import resolve_problem_file
+
+    raw = yaml.safe_load(resolve_problem_file("simple").read_text())
+    raw["name"] = "simple-wide"
+    raw["robot"] = {"name": "panda", "finger_opening": 0.05}
+    raw["foliations"][1]["grasps"]["count"] = 24
+    path = tmp_path / "simple-wide.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    problem = load_problem(str(path), workers=1)
+    assert problem.finger_opening == 0.05
+    # the opening is part of the cache key: the same file at 0.04 is another problem
+    raw["robot"] = {"name": "panda", "finger_opening": 0.04}
+    narrow = tmp_path / "simple-narrow.yaml"
+    narrow.write_text(yaml.safe_dump(raw))
+    assert load_problem(str(narrow), workers=1).cache_key != problem.cache_key
+    out = tmp_path / "plan.json"
+    rc = main(["solve", str(path), "--local", "--seed", "1", "--json", "--out", str(out),
+               "--max-loops", "30"])
+    captured = capsys.readouterr()
+    assert rc == 0, captured.err
+    plan = json.loads(out.read_text())
+    assert plan["fixed_joints"] == {"panda_finger_joint1": 0.05, "panda_finger_joint2": 0.05}
+    check_plan(plan, problem)
 
 
 def test_bad_solve_input(capsys) -> None:

@@ -52,6 +52,7 @@ def test_doc_example_decodes_to_what_it_says() -> None:
     ns = doc_example()
     p = Problem.from_bytes(ns["problem_bytes"], allow_files=False)
     assert p.name == "my-reach" and p.robot == "panda" and p.cache_key == "my-reach"
+    assert "finger_opening" not in ns["problem"] and p.finger_opening == 0.04  # optional
     (fol,) = p.foliations
     assert fol.kind is FoliationKind.PLACEMENT and fol.coparams.shape == (1, 4, 4)
     np.testing.assert_array_equal(fol.coparams[0][:3, 3], [0.5, -0.23, 0.005])

@@ -119,3 +119,21 @@ def test_problem_round_trip(built_problems) -> None:
     np.testing.assert_array_equal(again.goal.q, problem.goal.q)
     with pytest.raises(MessageError, match="malformed problem"):
         Problem.from_wire({"name": "x"})
+
+
+def test_finger_opening_on_the_wire(built_problems) -> None:
+    """``finger_opening`` round-trips; bytes without it (older senders) decode to 0.04 m;
+    a bad value is refused naming the field."""
+    from dataclasses import replace
+
+    problem: Problem = built_problems("simple")
+    assert problem.finger_opening == 0.04
+    wide = replace(problem, finger_opening=0.05)
+    assert Problem.from_bytes(wide.to_bytes()).finger_opening == 0.05
+    body = wide.to_wire()
+    del body["finger_opening"]
+    assert Problem.from_bytes(codec.pack("problem", body)).finger_opening == 0.04
+    for bad in (0.2, -0.01, float("nan"), "wide", True):
+        body["finger_opening"] = bad
+        with pytest.raises(MessageError, match=r"problem\.finger_opening"):
+            Problem.from_bytes(codec.pack("problem", body))

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from enum import StrEnum
 from typing import Any
 
@@ -166,7 +166,8 @@ class _Run:
 
     # -- scene --------------------------------------------------------------------------
     def build(self, q: NDArray[np.float64], X_WorldObject: NDArray[np.float64]) -> None:
-        self.sim = build_sapien_scene(self.problem.scene, X_WorldObject, self.o.scene)
+        options = replace(self.o.scene, finger_opening=self.problem.finger_opening)
+        self.sim = build_sapien_scene(self.problem.scene, X_WorldObject, options)
         self.sim.set_arm_qpos(q)
 
     def _body_name(self, contact: Any, k: int) -> str | None:

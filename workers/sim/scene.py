@@ -4,7 +4,8 @@ Frames and units: the world frame is the robot base frame (``panda_link0`` at th
 positions in metres, angles in radians, poses as 4x4 homogeneous matrices ``X_AB`` (frame B
 in frame A, see :mod:`folifarm.shared.transforms`). Arm configurations are 7-vectors in the
 order of :attr:`folifarm.shared.robot.Robot.joint_names`; the two finger joints are driven to
-:data:`folifarm.shared.robot.FINGER_OPENING_M` (open) and never appear in those vectors.
+:attr:`SapienSceneOptions.finger_opening` (the problem's, default
+:data:`folifarm.shared.robot.FINGER_OPENING_M`) and never appear in those vectors.
 
 Obstacles are static actors; the cup (``scene.object``) is a dynamic cylinder whose frame is
 the centre of its base, z along its axis. Shapes and collision groups are made by
@@ -52,6 +53,8 @@ class SapienSceneOptions:
     the cup's and obstacles' material. ``ground_z``: height (m) of an extra ground plane,
     or ``None`` for none. ``joint_friction``: PhysX joint friction coefficient (unitless).
     ``solver_*_iterations``: the articulation's PhysX solver iterations.
+    ``finger_opening``: where the finger drives hold each finger (m; the problem's
+    ``finger_opening``, which the planner's model locks the fingers at).
     """
 
     timestep: float = 1.0 / 500.0
@@ -67,6 +70,7 @@ class SapienSceneOptions:
     joint_friction: float = 0.0
     solver_position_iterations: int = 16
     solver_velocity_iterations: int = 4
+    finger_opening: float = FINGER_OPENING_M
 
 
 def _make_scene(options: SapienSceneOptions) -> sapien.Scene:
@@ -119,7 +123,7 @@ class SapienScene:
         q = np.asarray(q, dtype=float).reshape(-1)
         full = np.asarray(self.robot.get_qpos(), dtype=float).copy()
         full[self._arm_index] = q
-        full[self._finger_index] = FINGER_OPENING_M
+        full[self._finger_index] = self.options.finger_opening
         self.robot.set_qpos(full.astype(np.float32))
         self.robot.set_qvel(np.zeros_like(full, dtype=np.float32))
         self.set_drive_target(q)
@@ -141,7 +145,7 @@ class SapienScene:
             j.set_drive_target(float(v))
             j.set_drive_velocity_target(float(w))
         for j in self._finger_joints:
-            j.set_drive_target(FINGER_OPENING_M)
+            j.set_drive_target(self.options.finger_opening)
         self._target = q.copy()
 
     def drive_target(self) -> NDArray[np.float64]:

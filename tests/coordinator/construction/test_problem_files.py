@@ -45,6 +45,18 @@ CASES = {
         lambda r: r["foliations"][1]["constraint"].update(slide_on="floor"),
         "foliations[1].constraint.slide_on"),
     "unknown key": (lambda r: r.update(colour="red"), "problem.colour"),
+    "finger opening too wide": (
+        lambda r: r.update(robot={"name": "panda", "finger_opening": 0.2}),
+        "robot.finger_opening: 0.2 is outside [0.0, 0.1]"),
+    "finger opening NaN": (
+        lambda r: r.update(robot={"name": "panda", "finger_opening": float("nan")}),
+        "robot.finger_opening: is NaN or inf"),
+    "finger opening not a number": (
+        lambda r: r.update(robot={"name": "panda", "finger_opening": "wide"}),
+        "robot.finger_opening: expected a number"),
+    "unknown robot key": (lambda r: r.update(robot={"name": "panda", "gripper": 1}),
+                          "robot.gripper"),
+    "unknown robot in a robot map": (lambda r: r.update(robot={"name": "ur5"}), "robot.name"),
     "goal foliation missing": (lambda r: r["goal"].update(foliation="elsewhere"),
                                "goal.foliation"),
     # the cup's centre 1 mm inside the table's edge (y = 0.8): it would overhang by 34 mm
