@@ -113,7 +113,6 @@ def test_finger_opening_of_a_problem_file(tmp_path: Path, capsys, built_problems
     raw = yaml.safe_load(resolve_problem_file("simple").read_text())
     raw["name"] = "simple-wide"
     raw["robot"] = {"name": "panda", "finger_opening": 0.05}
-    raw["foliations"][1]["grasps"]["count"] = 24
     path = tmp_path / "simple-wide.yaml"
     path.write_text(yaml.safe_dump(raw))
     problem = load_problem(str(path), workers=1)
