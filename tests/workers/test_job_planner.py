@@ -72,3 +72,15 @@ def test_reset_refuses_to_change_the_planning_world(simple, robot) -> None:
     planner = JobPlanners(robot).planner_for("pk", simple, _job(simple, 0))
     with pytest.raises(ValueError, match="clearance"):
         planner.reset(PlannerOptions(clearance=0.05))
+
+
+def test_planners_use_the_problems_finger_opening(simple) -> None:
+    """A problem with another ``finger_opening`` is planned with that model, not the
+    process's default one."""
+    from folifarm.shared.robot import load_panda
+
+    planners = JobPlanners(load_panda())
+    assert planners.robot_for(simple) is planners.robot
+    wide = replace(simple, finger_opening=0.05)
+    planner = planners.planner_for("wide", wide, _job(wide, 1))
+    assert planner.robot.finger_opening == 0.05

@@ -155,3 +155,13 @@ def test_long_paths_are_sampled(simple, planned, robot) -> None:
     assert verdict.ok and verdict.checked == 2 + int(np.ceil(0.5 * (n - 2)))
     with pytest.raises(ValueError):
         VerifyOptions(sample_rate=1.5)
+
+
+def test_verifier_uses_the_problems_finger_opening(robot, simple) -> None:
+    """The coordinator re-checks a problem's results with its fingers' opening."""
+    from dataclasses import replace
+
+    v = ResultVerifier(robot=robot)
+    assert v._world("a", simple, simple.start.manifold).robot is robot
+    wide = replace(simple, finger_opening=0.05)
+    assert v._world("b", wide, wide.start.manifold).robot.finger_opening == 0.05
