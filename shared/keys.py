@@ -16,6 +16,7 @@ key                                   kind         served by    payload
 ``<p>/alive/coordinator``             liveliness   (coord.)     token of the coordinator
 ``<p>/plan``                          queryable    coordinator  PlanRequest → PlanReply
 ``<p>/status``                        queryable    coordinator  (none) → FarmStatus
+``<p>/validate/<worker id>``          queryable    each worker  ValidateRequest → ValidateReply
 ====================================  ===========  ===========  ===================================
 
 Every reply is sent on the query's own key (a reply's key must intersect the query's).
@@ -116,3 +117,14 @@ class Keys:
     @property
     def status(self) -> str:
         return f"{self.prefix}/status"
+
+    # -- execution checks (workers) -------------------------------------------------------
+    def validate(self, worker_id: str) -> str:
+        """The queryable of ``worker_id``'s execution checks (SAPIEN, issue 13 item 4)."""
+        if not valid_chunk(worker_id):
+            raise ValueError(f"worker id {worker_id!r} is not a valid key chunk")
+        return f"{self.prefix}/validate/{worker_id}"
+
+    @property
+    def validate_any(self) -> str:
+        return f"{self.prefix}/validate/*"

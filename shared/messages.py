@@ -44,6 +44,10 @@ class ErrorCode(StrEnum):
     INTERRUPTED = "interrupted"
     """The same request was in flight when a previous coordinator process stopped
     (``--state``): it was not resumed; send it again to plan it anew."""
+    BUSY = "busy"
+    """A worker's execution-check queue is full (``<p>/validate/<id>``): ask another."""
+    SIM_FAILED = "sim_failed"
+    """An execution check could not run its simulation (not a verdict on the plan)."""
 
 
 @dataclass(frozen=True)

@@ -101,6 +101,9 @@ class WorkerOptions:
     lease_ms: int = 2000
     planner: PlannerOptions | None = None
     """Base planner options (the job sets ``rho``, ``time_limit`` and ``seed``)."""
+    validation_slots: int = 1
+    """Execution checks run at once beside the job loop (``<p>/validate/<id>``, each in its
+    own simulation process: :mod:`.validation_server`); 0: serve none."""
 
 
 class Worker:
@@ -143,6 +146,12 @@ class Worker:
             self._publisher = session.declare_publisher(
                 self.keys.feedback, congestion_control=zenoh.CongestionControl.BLOCK)
             cancel_sub = session.declare_subscriber(self.keys.cancel, self._on_cancel)
+            checks = None
+            if self.options.validation_slots > 0:  # beside the job loop, never in it
+                from folifarm.workers.validation_server import ValidationServer
+
+                checks = ValidationServer(session, self.keys, self.worker_id, self._problem,
+                                          slots=self.options.validation_slots)
             beat = threading.Thread(target=self._heartbeats, args=(stop,), daemon=True,
                                     name="heartbeat")
             beat.start()
@@ -151,6 +160,8 @@ class Worker:
                 job = self._next_job(stop)
                 if job is not None:
                     self._run_job(job, stop)
+            if checks is not None:
+                checks.close()
             cancel_sub.undeclare()
             token.undeclare()
         finally:

@@ -5,34 +5,64 @@ from __future__ import annotations
 import argparse
 import json
 
+from folifarm.commands.zenoh_args import add_zenoh_arguments
 from folifarm.shared.errors import FolifarmError
+
+
+def _limits(args: argparse.Namespace):
+    from folifarm.shared.validation import ValidationLimits
+
+    for name in ("tilt_margin", "max_final_error", "max_tracking_error", "max_grasp_offset"):
+        if not getattr(args, name) > 0:
+            raise FolifarmError(f"--{name.replace('_', '-')} must be positive")
+    for name in ("velocity_scale", "acceleration_scale"):
+        if not 0 < getattr(args, name) <= 1:
+            raise FolifarmError(f"--{name.replace('_', '-')} must be in (0, 1]")
+    return ValidationLimits(args.tilt_margin, args.max_final_error, args.max_tracking_error,
+                            args.max_grasp_offset, args.velocity_scale, args.acceleration_scale)
+
+
+def _on_farm(args: argparse.Namespace, plan_path: str, problem, limits):
+    """The report of a check on one of the farm's workers (``--connect``)."""
+    from pathlib import Path
+
+    from folifarm.client import FarmClient
+    from folifarm.commands.zenoh_args import flags_from_args
+    from folifarm.validation_client import FarmValidator, PlanCheck
+
+    with FarmClient.connect(flags=flags_from_args(args)) as client:
+        def workers() -> list[str]:
+            return [w.worker_id for w in client.status().alive_workers]
+
+        validator = FarmValidator(client.session, client.keys, workers, timeout=args.timeout)
+        reply = validator.check(PlanCheck(Path(plan_path).read_bytes(), problem,
+                                          limits=limits, label=plan_path))
+    return reply.report, f"worker {reply.worker_id}"
 
 
 def _validate(args: argparse.Namespace) -> int:
     from folifarm.coordinator.construction import load_problem
     from folifarm.shared.plan_file import load_plan
-    from folifarm.shared.timing import TimingOptions
-    from folifarm.workers.sim.execute import ExecutionOptions, execute_plan
 
-    for name in ("tilt_margin", "max_final_error", "max_tracking_error", "max_grasp_offset"):
-        if not getattr(args, name) > 0:
-            raise FolifarmError(f"--{name.replace('_', '-')} must be positive")
+    limits = _limits(args)
     plan = load_plan(args.plan)
     problem = load_problem(args.problem or plan.problem,
                            seed=plan.problem_seed if args.problem_seed is None
-                           else args.problem_seed)
-    options = ExecutionOptions(
-        timing=TimingOptions(args.velocity_scale, args.acceleration_scale),
-        tilt_margin_deg=args.tilt_margin, max_final_error_m=args.max_final_error,
-        max_tracking_error_rad=args.max_tracking_error, max_grasp_offset_m=args.max_grasp_offset)
-    report = execute_plan(problem, plan, options)
+                           else args.problem_seed, progress=not args.json)
+    if args.connect or args.zenoh_config:
+        report, where = _on_farm(args, args.plan, problem, limits)
+    else:
+        from folifarm.workers.sim.execute import ExecutionOptions, execute_plan
+
+        report = execute_plan(problem, plan, ExecutionOptions.from_limits(limits))
+        where = "here"
     if args.json:
         print(json.dumps(report.to_json_dict()))
     else:
         verdict = "executes" if report.executed else "FAILS"
         print(f"{args.plan}: {verdict} under physics ({problem.name}, {len(plan.steps)} tasks, "
               f"{report.trajectory_seconds:.2f} s of trajectory, {report.wall_seconds:.2f} s "
-              f"wall)")
+              f"wall, {where})")
         print(f"  max tracking error   {report.max_tracking_error_rad:.4f} rad")
         print(f"  max cup tilt (held)  {report.max_object_tilt_deg:.2f} deg")
         print(f"  final cup error      {report.object_final_position_error_m * 100:.2f} cm")
@@ -51,7 +81,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "gravity compensation, hold the cup during grasp tasks, and check the tracking error, "
         "the held cup's tilt, its final distance from the goal placement and contacts with the "
         "environment. Exit code 0 when the plan executes within the tolerances, 1 when a check "
-        "fails (the failure names the field, task and time), 2 on bad input.")
+        "fails (the failure names the field, task and time), 2 on bad input. With --connect "
+        "the check runs on one of the farm's workers (the plan and its problem are sent; the "
+        "report is the same; 3: no worker answered).")
     p.add_argument("plan", metavar="PLAN.json", help="a plan written by `folifarm solve --out`")
     p.add_argument("--json", action="store_true", help="print the report as one JSON object")
     p.add_argument("--problem", default=None,
@@ -70,4 +102,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="fraction of the Panda's joint velocity limits (default 1)")
     p.add_argument("--acceleration-scale", type=float, default=1.0,
                    help="fraction of the Panda's joint acceleration limits (default 1)")
+    p.add_argument("--timeout", type=float, default=600.0, metavar="S",
+                   help="with --connect: seconds to wait for a worker's report (default 600)")
+    add_zenoh_arguments(p)
     p.set_defaults(func=_validate)

@@ -20,33 +20,29 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass, field, replace
-from enum import StrEnum
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from folifarm.shared.plan_file import Plan, PlanStep, StepKind
+from folifarm.shared.plan_file import Plan, PlanError, PlanStep, StepKind
 from folifarm.shared.problem import Problem
 from folifarm.shared.robot import TOOL_FRAME
 from folifarm.shared.timing import TimingOptions, task_start_times, time_plan
 from folifarm.shared.transforms import inverse
+from folifarm.shared.validation import (  # noqa: F401  (re-exported: the report's types)
+    Check,
+    ContactEvent,
+    ExecutionReport,
+    Failure,
+    ValidationLimits,
+)
 from folifarm.workers.sim.scene import (
     SapienScene,
     SapienSceneOptions,
     build_sapien_scene,
 )
-
-
-class Check(StrEnum):
-    """What an execution check can fail on (the report field it concerns)."""
-
-    TRACKING = "max_tracking_error_rad"
-    TILT = "max_object_tilt_deg"
-    FINAL_POSITION = "object_final_position_error_m"
-    CONTACTS = "unexpected_contacts"
-    GRASP = "max_grasp_offset_m"
 
 
 @dataclass(frozen=True)
@@ -71,56 +67,24 @@ class ExecutionOptions:
     settle_seconds: float = 0.5
     contact_impulse: float = 1e-5
 
-
-@dataclass(frozen=True)
-class ContactEvent:
-    """Unexpected contact of ``body`` (an arm link or the cup) with ``obstacle``: first seen in
-    task ``task`` at ``time`` (s from the plan's start), ``steps`` simulated steps in contact
-    during that task, ``max_impulse`` (N s) and ``max_penetration_m`` over them."""
-
-    task: int
-    time: float
-    body: str
-    obstacle: str
-    steps: int
-    max_impulse: float
-    max_penetration_m: float
+    @classmethod
+    def from_limits(cls, limits: ValidationLimits) -> ExecutionOptions:
+        """The options of a check with ``limits`` (what a farm request carries)."""
+        return cls(timing=TimingOptions(limits.velocity_scale, limits.acceleration_scale),
+                   tilt_margin_deg=limits.tilt_margin_deg,
+                   max_final_error_m=limits.max_final_error_m,
+                   max_tracking_error_rad=limits.max_tracking_error_rad,
+                   max_grasp_offset_m=limits.max_grasp_offset_m)
 
 
-@dataclass(frozen=True)
-class Failure:
-    """One failed check: which ``check``, ``value`` against ``limit``, at task ``task`` and
-    ``time`` (s from the plan's start) where it was worst or first seen."""
-
-    check: Check
-    value: float
-    limit: float
-    task: int
-    time: float
-    message: str
-
-
-@dataclass(frozen=True)
-class ExecutionReport:
-    """Result of :func:`execute_plan` (field names as in the ``--json`` output)."""
-
-    executed: bool
-    max_tracking_error_rad: float
-    max_object_tilt_deg: float
-    object_final_position_error_m: float
-    unexpected_contacts: tuple[ContactEvent, ...]
-    trajectory_seconds: float
-    sim_seconds: float
-    wall_seconds: float
-    max_grasp_offset_m: float
-    failures: tuple[Failure, ...]
-    task_start_seconds: tuple[float, ...]
-
-    def to_json_dict(self) -> dict[str, Any]:
-        d = asdict(self)
-        d["unexpected_contacts"] = [asdict(c) for c in self.unexpected_contacts]
-        d["failures"] = [{**asdict(f), "check": f.check.value} for f in self.failures]
-        return d
+def check_plan_fits(problem: Problem, plan: Plan) -> None:
+    """Raise :class:`PlanError` naming the first task whose foliation ``problem`` lacks (a
+    plan of another problem, or a corrupted one)."""
+    names = {f.name for f in problem.foliations}
+    for i, step in enumerate(plan.steps):
+        if step.foliation not in names:
+            raise PlanError(f"tasks[{i}].foliation", f"no foliation {step.foliation!r} in "
+                            f"problem {problem.name!r} (the plan names {plan.problem!r})")
 
 
 def _tilt_deg(X: NDArray[np.float64]) -> float:
@@ -263,6 +227,7 @@ def execute_plan(problem: Problem, plan: Plan, options: ExecutionOptions | None 
     """Execute ``plan`` (steps of ``problem``) under physics and check it (see module doc)."""
     o = options or ExecutionOptions()
     wall0 = time.perf_counter()
+    check_plan_fits(problem, plan)
     steps = plan.steps
     trajs = time_plan([s.path for s in steps], o.timing)
     starts = task_start_times(trajs)
