@@ -65,6 +65,9 @@ class PaperOptions:
     prefix: str | None = None
     progress: bool = True
     plots: bool = True
+    validate: bool = False
+    """Check every returned plan under physics on the farm's workers after the runs
+    (:mod:`folifarm.bench.paper_validate`)."""
 
 
 PROFILES: dict[str, PaperOptions] = {
@@ -271,7 +274,8 @@ def _checked(summary: dict[str, Any], plan: dict[str, Any] | None, problem: Any
         return {**summary, "plan_check": ""}
     from folifarm.bench.plan_check import check_plan
 
-    return {**summary, "plan_check": check_plan(plan, problem) or "ok"}
+    # "plan": kept by --validate's PlanSaver (record_of reads only the summary's fields)
+    return {**summary, "plan_check": check_plan(plan, problem) or "ok", "plan": plan}
 
 
 # -- the bench ----------------------------------------------------------------------------
@@ -341,16 +345,29 @@ def run_paper_bench(options: PaperOptions, out: Path,
          "total_runs": len(specs), "finished_runs": len(specs) - len(pending_runs(specs, done))
          if summary_only else len(specs)}, indent=2, default=str))
     wanted = {s.key for s in specs}
-    if todo:
+    from folifarm.bench import paper_validate as pv  # --validate: the hooks below only
+
+    checks = options.validate and not summary_only and bool(pv.pending(out, wanted))
+    if todo or checks:
         executor = executor_factory() if executor_factory else _default_executor(options, out)
+        if options.validate:
+            executor = pv.PlanSaver(executor, out)
         try:
-            _run_all(todo, options, executor, _Writer(runs_path), commit, machine,
-                     tqdm(total=len(specs), initial=len(specs) - len(todo), desc="bench paper",
-                          unit="run", disable=not options.progress, smoothing=0.1))
+            if todo:
+                _run_all(todo, options, executor, _Writer(runs_path), commit, machine,
+                         tqdm(total=len(specs), initial=len(specs) - len(todo),
+                              desc="bench paper", unit="run", disable=not options.progress,
+                              smoothing=0.1))
+            if options.validate and not summary_only:
+                pv.validate_runs(out, wanted, executor, progress=options.progress)
         finally:
             executor.close()
     records = [r for r in read_runs(runs_path) if run_key(r) in wanted]
-    return write_outputs(records, out, options, commit=commit, machine=machine)
+    validated = options.validate or (out / pv.VALIDATION_FILE).is_file()
+    if validated:
+        records = pv.merge_validation(out, records)
+    summary = write_outputs(records, out, options, commit=commit, machine=machine)
+    return pv.add_to_summary(out, summary, records) if validated else summary
 
 
 def _default_executor(options: PaperOptions, out: Path) -> Any:

@@ -125,6 +125,8 @@ def _run_paper(args: argparse.Namespace) -> int:
             raise FolifarmError("--time-limits: every limit must be a positive number of "
                                 "seconds")
         changes["time_limits"] = args.time_limits
+    if args.validate:
+        changes["validate"] = True
     for name in ("runs", "workers", "in_flight", "max_loops", "connect", "prefix"):
         if getattr(args, name) is not None:
             changes[name] = getattr(args, name)
@@ -198,6 +200,11 @@ def _add_paper(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--prefix", default=None, help="key prefix of that farm")
     p.add_argument("--out", metavar="DIR", required=True,
                    help="output folder (created; an existing one is resumed)")
+    p.add_argument("--validate", action="store_true",
+                   help="after the runs, check every returned plan under physics (SAPIEN, "
+                   "`folifarm validate`) on the farm's workers in parallel: plans kept in "
+                   "OUT/plans, outcomes in OUT/validation.jsonl, each run's `validation` in "
+                   "runs.jsonl, counts in summary.json/summary.md")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-plots", action="store_true", help="skip the plots")
     p.add_argument("--summary-only", action="store_true",
