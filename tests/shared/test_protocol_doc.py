@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from folifarm.shared import codec, messages
+from folifarm.shared import codec, messages, validation
 from folifarm.shared.errors import MessageError
 from folifarm.shared.motion_job import MotionJob
 from folifarm.shared.motion_result import MotionResult, MotionStatus
@@ -21,7 +21,7 @@ from folifarm.shared.wire import WireMessage
 DOC = Path(__file__).resolve().parents[2] / "docs" / "protocol.md"
 MAPS = {c.__name__: c for c in (MotionJob, MotionResult, messages.WorkerStatus,
                                 messages.ProblemInFlight)}
-SENT = {c.KIND: c for c in vars(messages).values()
+SENT = {c.KIND: c for m in (messages, validation) for c in vars(m).values()
         if isinstance(c, type) and issubclass(c, WireMessage) and c.KIND}
 
 
@@ -65,6 +65,10 @@ def _example(cls: type) -> WireMessage:
             "c", (ws,), 0, 0, (messages.ProblemInFlight("r", "p", "mtg", 1.0),), 0, 0, 0),
         messages.PlanRequest: messages.PlanRequest(problem_bytes=b"p", seed=5),
         messages.PlanReply: messages.PlanReply({"success": False}, {"tasks": []}),
+        validation.ValidateRequest: validation.ValidateRequest("r", b"{}", problem_key="k"),
+        validation.ValidateReply: validation.ValidateReply("r", "w", "simple", (
+            validation.ExecutionReport(True, 0.0, 0.0, 0.0, (), 1.0, 1.5, 0.2, 0.0, (),
+                                       (0.0,)))),
     }
     return examples[cls]
 
