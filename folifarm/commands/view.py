@@ -13,7 +13,7 @@ from folifarm.shared.errors import FolifarmError
 def _view(args: argparse.Namespace) -> int:
     from folifarm.coordinator.construction import load_problem
     from folifarm.shared.plan_file import load_plan
-    from folifarm.viewer.data import ViewOptions, view_data
+    from folifarm.viewer.data import ViewOptions, finger_opening_of, view_data
     from folifarm.viewer.page import write_page
 
     if args.out is None and args.png is None and not args.serve:
@@ -24,7 +24,8 @@ def _view(args: argparse.Namespace) -> int:
         raise FolifarmError("--time must be a fraction of the plan in [0, 1]")
     plan = load_plan(args.plan)
     problem = load_problem(args.problem or plan.problem, seed=plan.problem_seed)
-    data = view_data(plan, problem.scene, ViewOptions(fps=args.fps))
+    data = view_data(plan, problem.scene, ViewOptions(fps=args.fps),
+                     finger_opening=finger_opening_of(plan, problem.finger_opening))
     page = Path(args.out) if args.out is not None else None
     if page is None:
         import tempfile

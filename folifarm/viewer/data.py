@@ -5,7 +5,8 @@ quaternion (x, y, z, qx, qy, qz, qw; three.js order). The robot's visual meshes 
 Panda's own (``example-robot-data`` DAE files, loaded by Pinocchio/Coal at view time, never
 downloaded); every task is timed with TOPP-RA (:mod:`folifarm.shared.timing`) exactly as
 ``folifarm validate`` times it, and the cup follows the plan kinematically (standing at the
-task's ``X_WorldObject``, or held at ``X_ObjectHand`` during grasp tasks).
+task's ``X_WorldObject``, or held at ``X_ObjectHand`` during grasp tasks). The fingers are
+drawn at the plan's opening (its ``fixed_joints``, else the problem's ``finger_opening``).
 """
 
 from __future__ import annotations
@@ -18,8 +19,8 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from folifarm.shared.plan_file import Plan, StepKind
-from folifarm.shared.robot import FINGER_OPENING_M, panda_files
+from folifarm.shared.plan_file import Plan, PlanError, StepKind
+from folifarm.shared.robot import FINGER_OPENING_M, MAX_FINGER_OPENING_M, panda_files
 from folifarm.shared.scene import Scene
 from folifarm.shared.timing import TimingOptions, task_start_times, time_plan
 from folifarm.shared.transforms import inverse, matrix_to_quat_wxyz
@@ -42,15 +43,44 @@ def _pose7(X: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.array([X[0, 3], X[1, 3], X[2, 3], x, y, z, w])
 
 
-class _PandaVisual:
-    """The full Panda model (arm + fingers) with its visual geometry."""
+FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
 
-    def __init__(self) -> None:
+
+def finger_opening_of(plan: Plan, default: float = FINGER_OPENING_M) -> float:
+    """The finger opening a plan was planned with (m per finger): its ``fixed_joints``
+    entry of ``panda_finger_joint1`` (plan-format.md), else ``default`` (the problem's
+    ``finger_opening`` for plans written before plans carried it)."""
+    fixed = plan.raw.get("fixed_joints")
+    if fixed is None:
+        return float(default)
+    if not isinstance(fixed, dict):
+        raise PlanError("fixed_joints", "expected an object of joint name -> value")
+    for name in FINGER_JOINTS:
+        if name in fixed:
+            v = fixed[name]
+            if isinstance(v, bool) or not isinstance(v, int | float) or not (
+                    np.isfinite(v) and 0.0 <= v <= MAX_FINGER_OPENING_M):
+                raise PlanError(f"fixed_joints.{name}", f"expected a finger opening in [0, "
+                                f"{MAX_FINGER_OPENING_M}] m, got {v!r}")
+            return float(v)
+    return float(default)
+
+
+class _PandaVisual:
+    """The full Panda model (arm + fingers at ``finger_opening`` m each) with its visual
+    geometry."""
+
+    def __init__(self, finger_opening: float = FINGER_OPENING_M) -> None:
         files = panda_files()
         self.model, _, self.visual = pin.buildModelsFromUrdf(
             str(files.urdf), package_dirs=[str(files.package_dir)])
         self.data = self.model.createData()
         self.vdata = pin.GeometryData(self.visual)
+        self.q_rest = np.zeros(self.model.nq)
+        for name in FINGER_JOINTS:
+            if self.model.existJointName(name):
+                j = self.model.joints[self.model.getJointId(name)]
+                self.q_rest[j.idx_q] = finger_opening
 
     def meshes(self) -> list[dict[str, Any]]:
         out = []
@@ -68,7 +98,7 @@ class _PandaVisual:
     def poses(self, Q: NDArray[np.float64]) -> NDArray[np.float64]:
         """``[frames, geometries, 7]`` world poses of the visual geometries for arm configs Q."""
         out = np.empty((len(Q), len(self.visual.geometryObjects), 7))
-        full = np.full(self.model.nq, FINGER_OPENING_M)
+        full = self.q_rest.copy()
         for k, q in enumerate(Q):
             full[:7] = q
             pin.forwardKinematics(self.model, self.data, full)
@@ -106,8 +136,10 @@ def _coparam_label(step: Any) -> str:
     return f"cup at ({X[0, 3]:.2f}, {X[1, 3]:.2f}, {X[2, 3]:.2f}) m"
 
 
-def view_data(plan: Plan, scene: Scene, options: ViewOptions | None = None) -> dict[str, Any]:
-    """Everything the page needs, as one JSON-able dict (arrays base64 little-endian)."""
+def view_data(plan: Plan, scene: Scene, options: ViewOptions | None = None,
+              finger_opening: float = FINGER_OPENING_M) -> dict[str, Any]:
+    """Everything the page needs, as one JSON-able dict (arrays base64 little-endian);
+    the fingers at ``finger_opening`` (m per finger: :func:`finger_opening_of`)."""
     o = options or ViewOptions()
     steps = plan.steps
     trajs = time_plan([s.path for s in steps], o.timing)
@@ -120,7 +152,7 @@ def view_data(plan: Plan, scene: Scene, options: ViewOptions | None = None) -> d
     cup = np.empty((n, 7))
     from folifarm.shared.robot import load_panda
 
-    robot = load_panda()
+    robot = load_panda(finger_opening)
     for k, (t, i) in enumerate(zip(times, task_of, strict=True)):
         q, _, _ = trajs[i].sample(t - starts[i])
         Q[k] = q[0]
@@ -129,7 +161,7 @@ def view_data(plan: Plan, scene: Scene, options: ViewOptions | None = None) -> d
             cup[k] = _pose7(robot.fk(Q[k]) @ inverse(step.X_ObjectHand))
         else:
             cup[k] = _pose7(step.X_WorldObject)
-    panda = _PandaVisual()
+    panda = _PandaVisual(finger_opening)
     raw = plan.raw
     return {
         "title": f"{plan.problem} · {raw.get('planner', '?')} · seed {raw.get('seed', '?')}",
@@ -143,6 +175,7 @@ def view_data(plan: Plan, scene: Scene, options: ViewOptions | None = None) -> d
                 "goal": _pose7(next(s.X_WorldObject for s in reversed(steps)
                                     if s.X_WorldObject is not None)).tolist()},
         "obstacles": [_obstacle(ob) for ob in scene.obstacles],
+        "finger_opening": finger_opening,
         "tasks": [{"kind": s.kind.value, "foliation": s.foliation, "manifold": s.manifold,
                    "coparam": _coparam_label(s), "start": float(starts[i]),
                    "end": float(starts[i + 1])} for i, s in enumerate(steps)],
