@@ -16,14 +16,19 @@ access-control list per role (``folifarm up --secure DIR`` makes it when ``DIR``
   ======== ================================================================================
   role     allowed (ingress from the session unless said otherwise)
   ======== ================================================================================
-  client   query ``<p>/plan``, ``<p>/status``; replies to it on those keys (egress)
+  client   query ``<p>/plan``, ``<p>/status``, ``<p>/validate/*``; replies to it on those
+           keys (egress)
   worker   query ``<p>/jobs/next``, ``<p>/jobs/result``, ``<p>/problem/*`` (+ replies);
            put ``<p>/jobs/feedback``, ``<p>/workers/heartbeat/*``; the liveliness token
-           ``<p>/alive/worker/*``; subscribe to ``<p>/jobs/cancel`` (+ its puts, egress)
+           ``<p>/alive/worker/*``; subscribe to ``<p>/jobs/cancel`` (+ its puts, egress);
+           declare the queryable ``<p>/validate/*`` and reply on it (+ its queries, egress)
   ======== ================================================================================
 
-  Nothing else: no session may declare a queryable (``<p>/plan`` and the rest are the
-  coordinator's, in the router process), publish a cancel, or query as another role.
+  Nothing else: no session may declare a queryable but a worker's execution checks
+  (``<p>/plan`` and the rest are the coordinator's, in the router process), publish a
+  cancel, or query as another role. Workers share one password, so a worker session may
+  serve any ``<p>/validate/<id>`` (an execution check's report is as trusted as the
+  workers; motion results are verified by the coordinator).
 * ``worker.json5`` / ``client.json5`` — client-mode configs connecting over TLS (the CA
   verifies the router's certificate) with their role's user and password.
 
@@ -120,6 +125,15 @@ def access_control(keys: Keys) -> dict:
          "messages": ["declare_subscriber"], "key_exprs": [keys.cancel]},
         {"id": "worker-cancels", "permission": "allow", "flows": ["egress"],
          "messages": ["put"], "key_exprs": [keys.cancel]},
+        # execution checks: each worker serves <p>/validate/<id>, clients query it
+        {"id": "client-validate", "permission": "allow", "flows": ["ingress"],
+         "messages": ["query"], "key_exprs": [keys.validate_any]},
+        {"id": "client-validate-replies", "permission": "allow", "flows": ["egress"],
+         "messages": ["reply"], "key_exprs": [keys.validate_any]},
+        {"id": "worker-validate-queryable", "permission": "allow", "flows": ["ingress"],
+         "messages": ["declare_queryable", "reply"], "key_exprs": [keys.validate_any]},
+        {"id": "worker-validate-queries", "permission": "allow", "flows": ["egress"],
+         "messages": ["query"], "key_exprs": [keys.validate_any]},
     ]
     return {
         "enabled": True, "default_permission": "deny", "rules": rules,
@@ -127,10 +141,12 @@ def access_control(keys: Keys) -> dict:
                      {"id": "workers", "usernames": ["worker"]}],
         "policies": [
             {"id": "client-policy", "subjects": ["clients"],
-             "rules": ["client-queries", "client-replies"]},
+             "rules": ["client-queries", "client-replies", "client-validate",
+                       "client-validate-replies"]},
             {"id": "worker-policy", "subjects": ["workers"],
              "rules": ["worker-queries", "worker-replies", "worker-puts", "worker-token",
-                       "worker-cancel-subscription", "worker-cancels"]},
+                       "worker-cancel-subscription", "worker-cancels",
+                       "worker-validate-queryable", "worker-validate-queries"]},
         ],
     }
 

@@ -165,3 +165,35 @@ def test_folifarm_up_secure_end_to_end(tmp_path, built_problems) -> None:
     finally:
         up.send_signal(signal.SIGTERM)
         up.wait(timeout=30)
+
+
+def test_execution_checks_pass_the_access_control(secure_farm, tmp_path) -> None:
+    """A client checks a plan on the secure farm's worker (``<p>/validate/<id>``); a
+    client-role session cannot serve checks."""
+    from folifarm.validation_client import FarmValidator, PlanCheck, ValidationError
+
+    farm, d, ep, prefix = secure_farm
+    with FarmClient.connect(flags=ZenohFlags(config_file=str(d / "client.json5"),
+                                             prefix=prefix)) as c:
+        plan = c.solve("simple", planner="mtg", seed=1, timeout=300)
+        assert plan.success
+        from folifarm.coordinator.construction import load_problem
+
+        def workers() -> list[str]:
+            return [w.worker_id for w in c.status().alive_workers]
+
+        v = FarmValidator(c.session, c.keys, workers, timeout=120)
+        raw = json.dumps(plan.to_json_dict()).encode()
+        reply = v.check(PlanCheck(raw, load_problem("simple")))
+        assert reply.report.executed and reply.worker_id == workers()[0]
+        rogue = _open(d, "client")
+        try:
+            q = rogue.declare_queryable(c.keys.validate("rogue"),
+                                        lambda q: q.reply(str(q.key_expr), b"ROGUE"))
+            time.sleep(0.5)
+            v2 = FarmValidator(c.session, c.keys, lambda: ["rogue"], timeout=3, tries=1)
+            with pytest.raises(ValidationError, match="did not answer"):
+                v2.check(PlanCheck(raw, load_problem("simple")))
+            q.undeclare()
+        finally:
+            rogue.close()
