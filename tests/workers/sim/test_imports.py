@@ -18,7 +18,10 @@ def _sapien_imported(code: str) -> str:
 @pytest.mark.parametrize("module", ["folifarm.shared", "folifarm.shared.problem",
                                     "folifarm.shared.timing", "folifarm.shared.plan_file",
                                     "folifarm.coordinator.loop", "folifarm.coordinator.service",
-                                    "folifarm.workers.process", "folifarm.cli"])
+                                    "folifarm.workers.process", "folifarm.cli",
+                                    "folifarm.shared.validation",
+                                    "folifarm.workers.validation_server",
+                                    "folifarm.validation_client"])
 def test_module_does_not_import_sapien(module: str) -> None:
     assert _sapien_imported(f"import sys, {module}\nfrom folifarm.cli import build_parser\n"
                             "build_parser()") == "False"
