@@ -182,3 +182,59 @@ def test_bench_paper_validate_records_each_run(tmp_path: Path, built_problems) -
     assert "Execution check under physics" in (out / "summary.md").read_text()
     assert sorted(p.name for p in (out / "plans").iterdir()) == sorted(
         f"simple--{r['planner']}--s0--t2--plain.json" for r in records if r["success"])
+
+
+def _children(pid: int) -> set[int]:
+    out: set[int] = set()
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            out |= {int(c) for c in (task / "children").read_text().split()}
+        except OSError:
+            continue
+    return out
+
+
+@pytest.mark.slow
+def test_a_killed_simulation_costs_one_check_not_the_worker(farm1, plan_file) -> None:
+    """SIGKILL the worker's simulation process mid-check: that check is answered
+    ``sim_failed``, the worker keeps its jobs loop and heartbeats, the next check runs in a
+    fresh simulation process."""
+    import os
+    import signal
+    import time
+
+    from folifarm.coordinator.construction import load_problem
+
+    from .conftest import wait_until
+
+    path, _ = plan_file
+    validator = _validator(farm1)
+    problem = load_problem("simple")
+    check = PlanCheck(path.read_bytes(), problem)
+    assert validator.check(check).report.executed  # the simulation process is up
+    (proc,) = farm1.processes
+    before = _children(proc.pid)
+    assert before, "the worker has no simulation process"
+    result: list = []
+    t = threading.Thread(target=lambda: result.append(_try(validator, check)))
+    t.start()
+    time.sleep(0.3)  # mid-check (a check of simple takes about a second)
+    for pid in before:
+        os.kill(pid, signal.SIGKILL)
+    t.join(120)
+    (r,) = result
+    assert isinstance(r, ValidationError) and r.code is ErrorCode.SIM_FAILED, r
+    assert "died" in str(r)
+    assert proc.is_alive()
+    wid = farm1.backend.status().alive_workers[0].worker_id
+    wait_until(lambda: any(w.worker_id == wid and w.seconds_since_heartbeat < 1.0
+                           for w in farm1.backend.status().alive_workers), 10, "heartbeat")
+    assert validator.check(check).report.executed
+    assert _children(proc.pid) and not (_children(proc.pid) & before)
+
+
+def _try(validator: FarmValidator, check: PlanCheck):
+    try:
+        return validator.check(check)
+    except ValidationError as exc:
+        return exc
