@@ -163,6 +163,9 @@ class FarmValidator:
                 out = CheckOutcome(c, self.check(c), None, time.perf_counter() - t0)
             except ValidationError as exc:
                 out = CheckOutcome(c, None, exc, time.perf_counter() - t0)
+            except Exception as exc:  # the farm went away (status, session): this check's
+                err = ValidationError(f"{type(exc).__name__}: {exc}", None)  # answer only
+                out = CheckOutcome(c, None, err, time.perf_counter() - t0)
             if on_done is not None:
                 on_done(out)
             return out
