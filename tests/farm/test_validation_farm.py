@@ -238,3 +238,32 @@ def _try(validator: FarmValidator, check: PlanCheck):
         return validator.check(check)
     except ValidationError as exc:
         return exc
+
+
+@pytest.mark.slow
+def test_motion_jobs_run_while_the_same_worker_checks_a_plan(farm1, plan_file) -> None:
+    """The check runs beside the job loop: a one-worker farm plans motion jobs to the end
+    while its worker is busy with a (slowed-down, several seconds) execution check."""
+    import time
+
+    from folifarm.coordinator.construction import load_problem
+    from folifarm.shared.validation import ValidationLimits
+
+    from .conftest import quick_jobs
+
+    path, _ = plan_file
+    problem = load_problem("simple")
+    validator = _validator(farm1)
+    slow = PlanCheck(path.read_bytes(), problem,
+                     limits=ValidationLimits(velocity_scale=0.1, acceleration_scale=0.1))
+    done: list[float] = []
+    t = threading.Thread(target=lambda: (validator.check(slow), done.append(
+        time.monotonic())))
+    t.start()
+    time.sleep(1.0)  # the check is running in the worker's simulation process
+    outcomes = farm1.backend.solve_jobs(problem, quick_jobs(problem, 3),
+                                        lambda *a: None)
+    jobs_done = time.monotonic()
+    t.join(300)
+    assert all(o.result is not None and o.result.solved for o in outcomes)
+    assert done and jobs_done < done[0], "the motion jobs waited for the check"
