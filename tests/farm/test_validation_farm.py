@@ -267,3 +267,34 @@ def test_motion_jobs_run_while_the_same_worker_checks_a_plan(farm1, plan_file) -
     t.join(300)
     assert all(o.result is not None and o.result.solved for o in outcomes)
     assert done and jobs_done < done[0], "the motion jobs waited for the check"
+
+
+@pytest.mark.slow
+def test_a_killed_worker_leaves_no_simulation_process(plan_file) -> None:
+    """SIGKILL a worker whose (idle) simulation process is up: the simulation process exits
+    too (the end of its pipe; mid-check, its lifeline), so checks leave no orphans."""
+    import os
+    import signal
+
+    from folifarm.coordinator.construction import load_problem
+
+    from .conftest import wait_until
+
+    path, _ = plan_file
+    farm = make_farm(1)
+    try:
+        assert _validator(farm).check(PlanCheck(path.read_bytes(),
+                                                load_problem("simple"))).report.executed
+        (proc,) = farm.processes
+        sims = _children(proc.pid)
+        assert sims
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.join(10)
+
+        def gone() -> bool:
+            return all(not Path(f"/proc/{p}").exists() or
+                       Path(f"/proc/{p}/stat").read_text().split()[2] == "Z" for p in sims)
+
+        wait_until(gone, 15, "the simulation process to exit")
+    finally:
+        farm.close()
