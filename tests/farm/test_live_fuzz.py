@@ -23,6 +23,7 @@ from folifarm.shared.messages import (
     PlanRequest,
     WorkerHeartbeat,
 )
+from folifarm.shared.validation import ValidateRequest
 from folifarm.shared.zenoh_config import ZenohFlags, ZenohMode, open_session
 
 from .conftest import wait_until
@@ -102,7 +103,10 @@ def test_a_thousand_random_payloads_per_key_while_solving(farm) -> None:
     try:
         queries = [(keys.plan, PlanRequest), (keys.job_next, JobRequest),
                    (keys.job_result, JobResultMessage), (keys.status, None),
-                   (keys.problem("abc"), None)]
+                   (keys.problem("abc"), None),
+                   # a worker's execution checks (served by the worker, not the coordinator)
+                   (keys.validate(farm.backend.status().alive_workers[0].worker_id),
+                    ValidateRequest)]
         for key, cls in queries:
             kind = cls.KIND if cls else "x"
             for payload in _payloads(rng, kind, _fields(cls) if cls else ["a"]):
