@@ -253,7 +253,8 @@ class ValidationServer:
         if len(report.unexpected_contacts) > MAX_REPORTED:
             report = replace(report, unexpected_contacts=report.unexpected_contacts[
                 :MAX_REPORTED])
-        self.checks_done += 1
+        with self._lock:
+            self.checks_done += 1
         return ValidateReply(request.request_id, self.worker_id, clip(problem.name, 120),
                              report)
 

@@ -45,6 +45,8 @@ def _validate(args: argparse.Namespace) -> int:
     from folifarm.shared.plan_file import load_plan
 
     limits = _limits(args)
+    if not args.timeout > 0:
+        raise FolifarmError("--timeout must be a positive number of seconds")
     plan = load_plan(args.plan)
     problem = load_problem(args.problem or plan.problem,
                            seed=plan.problem_seed if args.problem_seed is None
