@@ -142,16 +142,18 @@ class Worker:
         session = open_session(flags, wait_for_router=True)
         self._session = session
         try:
-            token = session.liveliness().declare_token(self.keys.worker_alive(self.worker_id))
-            self._publisher = session.declare_publisher(
-                self.keys.feedback, congestion_control=zenoh.CongestionControl.BLOCK)
-            cancel_sub = session.declare_subscriber(self.keys.cancel, self._on_cancel)
+            # execution checks: beside the job loop, never in it; declared before the token,
+            # so that a worker the coordinator lists as alive already serves them
             checks = None
-            if self.options.validation_slots > 0:  # beside the job loop, never in it
+            if self.options.validation_slots > 0:
                 from folifarm.workers.validation_server import ValidationServer
 
                 checks = ValidationServer(session, self.keys, self.worker_id, self._problem,
                                           slots=self.options.validation_slots)
+            token = session.liveliness().declare_token(self.keys.worker_alive(self.worker_id))
+            self._publisher = session.declare_publisher(
+                self.keys.feedback, congestion_control=zenoh.CongestionControl.BLOCK)
+            cancel_sub = session.declare_subscriber(self.keys.cancel, self._on_cancel)
             beat = threading.Thread(target=self._heartbeats, args=(stop,), daemon=True,
                                     name="heartbeat")
             beat.start()
