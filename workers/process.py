@@ -101,6 +101,9 @@ class WorkerOptions:
     lease_ms: int = 2000
     planner: PlannerOptions | None = None
     """Base planner options (the job sets ``rho``, ``time_limit`` and ``seed``)."""
+    validation_slots: int = 1
+    """Execution checks run at once beside the job loop (``<p>/validate/<id>``, each in its
+    own simulation process: :mod:`.validation_server`); 0: serve none."""
 
 
 class Worker:
@@ -139,6 +142,14 @@ class Worker:
         session = open_session(flags, wait_for_router=True)
         self._session = session
         try:
+            # execution checks: beside the job loop, never in it; declared before the token,
+            # so that a worker the coordinator lists as alive already serves them
+            checks = None
+            if self.options.validation_slots > 0:
+                from folifarm.workers.validation_server import ValidationServer
+
+                checks = ValidationServer(session, self.keys, self.worker_id, self._problem,
+                                          slots=self.options.validation_slots)
             token = session.liveliness().declare_token(self.keys.worker_alive(self.worker_id))
             self._publisher = session.declare_publisher(
                 self.keys.feedback, congestion_control=zenoh.CongestionControl.BLOCK)
@@ -151,6 +162,8 @@ class Worker:
                 job = self._next_job(stop)
                 if job is not None:
                     self._run_job(job, stop)
+            if checks is not None:
+                checks.close()
             cancel_sub.undeclare()
             token.undeclare()
         finally:
