@@ -25,7 +25,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from folifarm.coordinator.baseline_graph import BaselineGraph, build_baseline_graph
-from folifarm.coordinator.tasks import NoTaskSequenceError, Task, TaskFeedback, TaskSequence
+from folifarm.coordinator.tasks import (
+    NoTaskSequenceError,
+    Task,
+    TaskFeedback,
+    TaskSequence,
+    tie_breaks,
+)
 from folifarm.shared.problem import Problem
 
 
@@ -61,7 +67,9 @@ class MDPPlanner:
     name = "mdp"
 
     def __init__(self, problem: Problem, options: MDPOptions | None = None,
-                 graph: BaselineGraph | None = None) -> None:
+                 graph: BaselineGraph | None = None, seed: int | None = None) -> None:
+        """``seed``: breaks ties between equal greedy choices at random (``None``: by edge
+        order); see :func:`~folifarm.coordinator.tasks.tie_breaks`."""
         self.problem = problem
         self.options = options or MDPOptions()
         self.graph = graph if graph is not None else build_baseline_graph(problem)
@@ -77,6 +85,7 @@ class MDPPlanner:
         self._dead[g.goal_node] = False
         self._seg_start = g.indptr[:-1][self._has_succ]
         self.last_sweeps = 0
+        self._ties = tie_breaks(g.n_edges, seed, 1e-9)
 
     # -- value iteration ------------------------------------------------------------------
     def value_iteration(self) -> NDArray[np.float64]:
@@ -108,6 +117,8 @@ class MDPPlanner:
         g = self.graph
         V = self.value_iteration()
         q = self.probabilities * (1.0 + V[g.edge_dst])
+        if self._ties is not None:
+            q += self._ties
         seen = np.zeros(g.n_nodes, dtype=bool)
         node = g.start_node
         edges: list[int] = []

@@ -22,7 +22,13 @@ from numpy.typing import NDArray
 from scipy.sparse.csgraph import dijkstra
 
 from folifarm.coordinator.baseline_graph import BaselineGraph, build_baseline_graph
-from folifarm.coordinator.tasks import NoTaskSequenceError, Task, TaskFeedback, TaskSequence
+from folifarm.coordinator.tasks import (
+    NoTaskSequenceError,
+    Task,
+    TaskFeedback,
+    TaskSequence,
+    tie_breaks,
+)
 from folifarm.shared.problem import Problem
 
 
@@ -56,16 +62,22 @@ class MTGPlanner:
     name = "mtg"
 
     def __init__(self, problem: Problem, options: MTGOptions | None = None,
-                 graph: BaselineGraph | None = None) -> None:
+                 graph: BaselineGraph | None = None, seed: int | None = None) -> None:
+        """``seed``: breaks ties between equal-weight paths at random (``None``: by edge
+        order); see :func:`~folifarm.coordinator.tasks.tie_breaks`."""
         self.problem = problem
         self.options = options or MTGOptions()
         self.graph = graph if graph is not None else build_baseline_graph(problem)
         self.weights: NDArray[np.float64] = np.zeros(self.graph.n_edges)
+        self._ties = tie_breaks(self.graph.n_edges, seed, 1e-3 * self.options.hop_epsilon)
 
     def plan(self) -> TaskSequence:
         """Dijkstra start → goal over ``weights + hop_epsilon`` (SPEC §5)."""
         g = self.graph
-        adj = g.adjacency(self.weights + self.options.hop_epsilon)
+        w = self.weights + self.options.hop_epsilon
+        if self._ties is not None:
+            w += self._ties
+        adj = g.adjacency(w)
         dist, pred = dijkstra(adj, directed=True, indices=g.start_node,
                               return_predecessors=True)
         if not np.isfinite(dist[g.goal_node]):

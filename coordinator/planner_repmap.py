@@ -60,6 +60,7 @@ from folifarm.coordinator.tasks import (
     Task,
     TaskFeedback,
     TaskSequence,
+    tie_breaks,
 )
 
 
@@ -99,9 +100,12 @@ class MDPRepMapOptions:
 class _RepMapPlanner:
     name = ""
 
-    def __init__(self, repmap: FoliatedRepMap) -> None:
+    def __init__(self, repmap: FoliatedRepMap, seed: int | None = None,
+                 tie_scale: float = 0.0) -> None:
         self.repmap = repmap
         self.graph = RepMapGraph(repmap)
+        #: per-edge tie-breaks added to the search costs (``None``: ties by edge order)
+        self._ties = tie_breaks(len(self.graph.edges), seed, tie_scale)
         #: the last round's node path (start … goal): it bounds the next search
         self._path: list[int] | None = None
 
@@ -149,9 +153,11 @@ class MTGRepMapPlanner(_RepMapPlanner):
 
     name = "mtg-repmap"
 
-    def __init__(self, repmap: FoliatedRepMap, options: MTGRepMapOptions = MTGRepMapOptions()
-                 ) -> None:
-        super().__init__(repmap)
+    def __init__(self, repmap: FoliatedRepMap, options: MTGRepMapOptions = MTGRepMapOptions(),
+                 seed: int | None = None) -> None:
+        """``seed``: breaks ties between equal-weight paths at random (``None``: by edge
+        order); see :func:`~folifarm.coordinator.tasks.tie_breaks`."""
+        super().__init__(repmap, seed, 1e-3 * options.hop_cost)
         self.options = options
 
     def edge_weights(self) -> NDArray[np.float64]:
@@ -167,6 +173,8 @@ class MTGRepMapPlanner(_RepMapPlanner):
         if proven is not None:
             w[proven] = 0.0
         w += self.options.hop_cost
+        if self._ties is not None:
+            w += self._ties
         return w
 
     def plan(self) -> TaskSequence:
@@ -180,9 +188,11 @@ class MDPRepMapPlanner(_RepMapPlanner):
 
     name = "mdp-repmap"
 
-    def __init__(self, repmap: FoliatedRepMap, options: MDPRepMapOptions = MDPRepMapOptions()
-                 ) -> None:
-        super().__init__(repmap)
+    def __init__(self, repmap: FoliatedRepMap, options: MDPRepMapOptions = MDPRepMapOptions(),
+                 seed: int | None = None) -> None:
+        """``seed``: breaks ties between equal-cost paths at random (``None``: by edge
+        order); see :func:`~folifarm.coordinator.tasks.tie_breaks`."""
+        super().__init__(repmap, seed, -1e-4 * np.log(options.gamma))
         self.options = options
         #: ``V(n)`` of every node after the last :meth:`plan` (0: the goal is unreachable)
         self.values = np.zeros(repmap.n_nodes)
@@ -256,7 +266,10 @@ class MDPRepMapPlanner(_RepMapPlanner):
         nodes beyond that bound)."""
         start, goal = self.repmap.start_node, self.repmap.goal_node
         hint = None if self._path is None else self._path[::-1]
-        path, dist = self.graph.shortest_path(self.edge_costs(), goal, start, hint)
+        costs = self.edge_costs()
+        if self._ties is not None:
+            costs += self._ties
+        path, dist = self.graph.shortest_path(costs, goal, start, hint)
         self.values = self.options.goal_reward * np.exp(-dist)  # exp(−inf) = 0
         self._path = path[::-1]
         return self.graph.sequence(self._path)

@@ -37,11 +37,11 @@ def make_task_planner(name: str, problem: Problem, roadmap=None, informed_init: 
     if base == "mtg":
         from folifarm.coordinator.planner_mtg import MTGPlanner
 
-        return MTGPlanner(problem)
+        return MTGPlanner(problem, seed=seed)
     if base == "mdp":
         from folifarm.coordinator.planner_mdp import MDPPlanner
 
-        return MDPPlanner(problem)
+        return MDPPlanner(problem, seed=seed)
     from folifarm.coordinator.foliated_repmap import FoliatedRepMap
     from folifarm.coordinator.informed_init import InformedInitOptions
     from folifarm.coordinator.informed_init import informed_init as seed_counts
@@ -51,6 +51,7 @@ def make_task_planner(name: str, problem: Problem, roadmap=None, informed_init: 
     repmap = FoliatedRepMap(problem, roadmap if roadmap is not None else load_default_roadmap())
     if informed_init and not name.endswith(UNIFORM_SUFFIX):
         seed_counts(repmap, InformedInitOptions(seed=seed))
-    planner = MTGRepMapPlanner(repmap) if base == "mtg-repmap" else MDPRepMapPlanner(repmap)
+    planner = (MTGRepMapPlanner(repmap, seed=seed) if base == "mtg-repmap"
+               else MDPRepMapPlanner(repmap, seed=seed))
     planner.name = name
     return planner

@@ -96,6 +96,20 @@ class TaskFeedback:
     path: NDArray[np.float64] | None = field(default=None, repr=False)
 
 
+def tie_breaks(n: int, seed: int | None, scale: float) -> NDArray[np.float64] | None:
+    """``n`` values ``scale · U[0, 1)`` drawn from ``seed`` (``None``: no tie-breaking).
+
+    Added to a planner's edge costs (or values) so that equal choices (every untouched edge
+    costs the same) are broken at random per seed instead of by edge index: without it every
+    seed of a planner proposes the same first sequence, and ``--runs`` repeats one sample of
+    the planner's luck (issue 10: ``mdp-repmap`` on ``simple`` always tried ``slide[4]``
+    first, a grasp whose slide times out). ``scale`` must be far below any real cost
+    difference (a fraction of a hop cost)."""
+    if seed is None:
+        return None
+    return scale * np.random.default_rng([seed, 0x7E]).random(n)
+
+
 class NoTaskSequenceError(FolifarmError):
     """The task planner has no sequence from start to goal (this round)."""
 
