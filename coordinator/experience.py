@@ -7,7 +7,7 @@ roadmap key, array shapes, runs and samples so far) and the count arrays of
 :class:`FoliatedRepMap` — ``c_valid_i``, ``c_obj_i``, ``c_const_i`` (``[n_coparams_i, K]``
 per foliation ``i``), ``c_robot`` (``[K]``), ``c_solved_i`` (solved tasks through each
 node: their sections are proven, ``_RepMapPlanner.proven_edges``) — plus ``c_fail_i``, the
-failure evidence of ``mdp-repmap`` (float).
+failure evidence of both RepMap planners (float).
 
 What is experience: the counts that *motion planning* reported (every tagged sample of
 every task, SPEC §5). Informed-initialisation seeds are not experience — they are rebuilt
@@ -16,12 +16,14 @@ from the scene on every run — so a file's counts are the same whichever RepMap
 (``mtg``, ``mdp``) keep no counts, only per-edge weights of their own graph that the paper
 does not carry between runs; they are refused.
 
-Usage (in-process, around :func:`~folifarm.coordinator.loop.solve_problem`)::
+Usage (in-process, around :func:`~folifarm.coordinator.loop.solve_problem`; the solve
+command, the coordinator and the bench all go through :func:`experience_around`)::
 
     planner = make_task_planner(name, problem, roadmap)
-    load_experience(planner, directory, problem)   # False: no file yet
-    result = solve_problem(problem, planner, backend, options)
-    save_experience(planner, directory, problem)
+    with experience_around(planner, directory, problem) as use:  # load_experience
+        print(use.loaded)                                        # False: no file yet
+        result = solve_problem(problem, planner, backend, options)
+    print(use.saved)                                             # save_experience
 
 :func:`save_experience` adds what *this* run counted (the counts now minus those at
 :func:`load_experience`) to the file as it is on disk then, under a lock (threads and
@@ -44,6 +46,7 @@ import re
 import threading
 import zipfile
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -268,6 +271,33 @@ def save_experience(planner: Any, directory: str | os.PathLike, problem: Problem
         _write(path, header, total)
     planner._experience_baseline = now
     return path
+
+
+@dataclass
+class ExperienceUse:
+    """What :func:`experience_around` did: ``loaded`` (a file's counts were added before
+    planning), ``saved`` (the file written after it; ``None``: not saved)."""
+
+    directory: Path | None
+    loaded: bool = False
+    saved: Path | None = None
+
+
+@contextlib.contextmanager
+def experience_around(planner: Any, directory: str | os.PathLike | None, problem: Problem, *,
+                      save: bool = True, require: bool = False) -> Iterator[ExperienceUse]:
+    """Load ``problem``'s experience from ``directory`` into ``planner`` on entry and, when
+    the block ends without an exception and ``save``, add this run's counts to the file on
+    exit. ``directory`` ``None``: no experience (does nothing). ``require``: a missing file
+    is an :class:`ExperienceError` (a run that must reuse an earlier one's counts)."""
+    use = ExperienceUse(None if directory is None else Path(directory))
+    if use.directory is not None:
+        use.loaded = load_experience(planner, use.directory, problem)
+        if require and not use.loaded:
+            raise ExperienceError(f"no experience for {problem.name!r} in {use.directory}")
+    yield use
+    if use.directory is not None and save:
+        use.saved = save_experience(planner, use.directory, problem)
 
 
 def experience_summary(directory: str | os.PathLike, problem: Problem) -> dict[str, Any] | None:

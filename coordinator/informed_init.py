@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from folifarm.coordinator.foliated_repmap import FoliatedRepMap
-from folifarm.shared.collision import CollisionWorld, ObjectState
+from folifarm.shared.collision import PLANNING_CLEARANCE, CollisionWorld, ObjectState
 from folifarm.shared.problem import ManifoldRef
 from folifarm.shared.robot import load_panda
 from folifarm.shared.tags import SampleTag
@@ -29,7 +29,7 @@ from folifarm.shared.tags import SampleTag
 class InformedInitOptions:
     samples_per_component: int = 4
     coparams_per_foliation: int = 6
-    clearance: float = 0.003
+    clearance: float = PLANNING_CLEARANCE
     seed: int = 0
 
 

@@ -70,12 +70,19 @@ class MTGRepMapOptions:
     (untouched regions prefer fewer hops); ``task_cost``: weight of an inter-manifold edge,
     i.e. of one more task (re-grasp) in the sequence, in units of one invalid sample
     (``v_plus``): a detour through another manifold must save more than that (informed
-    initialisation seeds scores of a few units; one failed task adds hundreds)."""
+    initialisation seeds scores of a few units; one failed task adds hundreds).
+    ``failure_cost``: score added (similarity-weighted) at every node of a failed task's
+    section, in the same units: a departure from the paper, whose MTG score has no failure
+    term — a failed task's invalid samples are mostly arm-vs-scene hits, which go to
+    ``C_robot`` (shared by every manifold) and so penalise every grasp through those
+    components alike; without it ``mtg-repmap`` proposed the same failing drag of the hard
+    ``sequential`` loop after loop (seed 1: drag[2] 7 times in a row)."""
 
     v_minus: float = V_MINUS
     v_plus: float = V_PLUS
     hop_cost: float = 1e-3
     task_cost: float = 10.0
+    failure_cost: float = 100.0
 
 
 @dataclass(frozen=True)
@@ -108,6 +115,9 @@ class _RepMapPlanner:
         self._ties = tie_breaks(len(self.graph.edges), seed, tie_scale)
         #: the last round's node path (start … goal): it bounds the next search
         self._path: list[int] | None = None
+        #: failed tasks through each node, per foliation ``[n_coparams, K]`` (experience
+        #: files keep it)
+        self.c_fail = tuple(np.zeros_like(c, dtype=float) for c in repmap.c_valid)
 
     def observe(self, task: Task, samples: NDArray[np.float64], tags: NDArray[np.uint8]) -> None:
         """Count a batch of tagged samples planned in ``task``'s manifold (SPEC §5)."""
@@ -116,8 +126,13 @@ class _RepMapPlanner:
 
     def update(self, task: Task, feedback: TaskFeedback) -> None:
         """Counts come through :meth:`observe`; a solved task's section becomes proven
-        (:meth:`proven_edges`) until a task through it fails; after a failure the next
-        round crosses the task's node pairs through their other intersections, if any."""
+        (:meth:`proven_edges`) until a task through it fails; a failed task counts one
+        failure at every node of its section (:attr:`c_fail`; each planner turns it into a
+        cost), and the next round crosses the task's node pairs through their other
+        intersections, if any."""
+        if not feedback.solved and len(task.components):
+            m = task.manifold
+            self.c_fail[m.foliation][m.coparam, np.unique(task.components)] += 1.0
         if feedback.solved:
             if len(task.components):
                 self.repmap.add_solved(task.manifold, task.components)
@@ -165,6 +180,8 @@ class MTGRepMapPlanner(_RepMapPlanner):
         so = MTGScoreOptions(self.options.v_minus, self.options.v_plus)
         scores = self._flat([mtg_node_scores(r.similarity[i], r.c_valid[i], r.c_obj[i],
                                              r.c_const[i], r.c_robot, so)
+                             + self.options.failure_cost * similarity_sum(r.similarity[i],
+                                                                          self.c_fail[i])
                              for i in range(r.n_foliations)])
         g = self.graph
         w = g.pair_sums(scores)
@@ -196,21 +213,12 @@ class MDPRepMapPlanner(_RepMapPlanner):
         self.options = options
         #: ``V(n)`` of every node after the last :meth:`plan` (0: the goal is unreachable)
         self.values = np.zeros(repmap.n_nodes)
-        #: failed tasks through each node, per foliation ``[n_coparams, K]``
-        self.c_fail = tuple(np.zeros_like(c, dtype=float) for c in repmap.c_valid)
-
-    def update(self, task: Task, feedback: TaskFeedback) -> None:
-        """Besides the counts (:meth:`observe`), a failed task counts one failure at every
-        node of its section (:attr:`c_fail`). Each failure, similarity-weighted, halves
-        (``failure_weight`` = 1) the probability of the edges at that node — the baseline
-        MDP's ``p ← p (1 − S/2)`` (SPEC §5) on RepMap nodes. Without it the count ratio
-        ``(1 + s⁺)/(1 + s⁺ + s⁻)`` barely moves when a task fails (a time-out reports mostly
-        valid samples: it even rises), so the same failing route is proposed loop after
-        loop. A departure from the paper's formulas, which only count tags."""
-        if not feedback.solved and len(task.components):
-            m = task.manifold
-            self.c_fail[m.foliation][m.coparam, np.unique(task.components)] += 1.0
-        super().update(task, feedback)
+        # The failures of :attr:`c_fail`, similarity-weighted, halve (``failure_weight`` =
+        # 1) the probability of the edges at their node — the baseline MDP's
+        # ``p ← p (1 − S/2)`` (SPEC §5) on RepMap nodes. Without it the count ratio
+        # ``(1 + s⁺)/(1 + s⁺ + s⁻)`` barely moves when a task fails (a time-out reports
+        # mostly valid samples: it even rises), so the same failing route is proposed loop
+        # after loop. A departure from the paper's formulas, which only count tags.
 
     def _node_scores(self) -> tuple[NDArray[np.float64], NDArray[np.float64],
                                     NDArray[np.float64]]:

@@ -106,6 +106,7 @@ class Coordinator:
     def plan(self, request: PlanRequest) -> PlanReply:
         """Plan one request in this thread (what ``<p>/plan`` runs); raises
         :class:`FolifarmError` for bad input."""
+        from folifarm.coordinator.experience import experience_around
         from folifarm.coordinator.loop import LoopOptions, solve_problem
         from folifarm.coordinator.planners import make_task_planner
 
@@ -118,19 +119,12 @@ class Coordinator:
             planner = make_task_planner(request.planner, problem, self._roadmap_for(request),
                                         informed_init=True, seed=request.seed)
             experience = self.experience_dir if uses_roadmap(request.planner) else None
-            if experience is not None:
-                from folifarm.coordinator.experience import load_experience
-
-                load_experience(planner, experience, problem)
             options = LoopOptions(max_loops=request.max_loops, time_limit=request.time_limit,
                                   rho=request.rho, seed=request.seed,
                                   wall_limit=request.wall_limit)
-            result = solve_problem(problem, planner, self.backend, options)
-            result = replace(result, total_seconds=time.perf_counter() - t0)
-            if experience is not None:
-                from folifarm.coordinator.experience import save_experience
-
-                save_experience(planner, experience, problem)
+            with experience_around(planner, experience, problem):
+                result = solve_problem(problem, planner, self.backend, options)
+                result = replace(result, total_seconds=time.perf_counter() - t0)
         finally:
             with self._lock:
                 self._inflight.pop(rid, None)

@@ -31,6 +31,12 @@ from folifarm.shared.robot import BASE_LINK, HAND_LINKS, Robot
 from folifarm.shared.scene import Scene, Shape
 from folifarm.shared.tags import SampleTag
 
+#: collision margin (m) of the motion planner's checks, and so of everything that must agree
+#: with them: construction keeps an intersection only if its configurations are free with
+#: this margin (with a smaller one, 2 mm against the planner's 3 mm, the tight ``sequential``
+#: kept grasp configurations that every motion job then refused as ``invalid_start``)
+PLANNING_CLEARANCE = 0.003
+
 
 class ObjectMode(Enum):
     ABSENT = "absent"

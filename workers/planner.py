@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from folifarm.shared.collision import ObjectState
+from folifarm.shared.collision import PLANNING_CLEARANCE, ObjectState
 from folifarm.shared.constraint import ManifoldConstraint
 from folifarm.shared.motion_result import MotionResult
 from folifarm.shared.robot import Robot
@@ -73,7 +73,7 @@ class PlannerOptions:
     projection_iterations: int = 30
     max_iterations: int = 1_000_000
     time_limit: float = 2.0
-    clearance: float = 0.003
+    clearance: float = PLANNING_CLEARANCE
     seed: int = 0
     resolution: float = DEFAULT_RESOLUTION
     lazy_shortcuts: int = 40

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from folifarm.shared.collision import ObjectState
+from folifarm.shared.collision import PLANNING_CLEARANCE, ObjectState
 from folifarm.shared.constraint import ManifoldConstraint
 from folifarm.shared.robot import Robot
 from folifarm.shared.scene import scene_from_dict
@@ -36,7 +36,8 @@ def warm_up(robot: Robot, seed: int = 0) -> None:
     constraint = ManifoldConstraint.for_grasp(X_ObjectHand, 0.1, slide_height=0.0,
                                               height_tolerance=0.02)
     world = PlanningWorld(robot, scene_from_dict(_SCENE),
-                          ObjectState.held(inverse(X_ObjectHand)), constraint, clearance=0.003)
+                          ObjectState.held(inverse(X_ObjectHand)), constraint,
+                          clearance=PLANNING_CLEARANCE)
     rng = np.random.default_rng(seed)
     Q = robot.random_configurations(rng, 8)
     for q in Q:

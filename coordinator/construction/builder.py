@@ -47,7 +47,7 @@ from folifarm.shared.robot import load_panda
 from folifarm.shared.scene import Scene, scene_from_dict
 from folifarm.shared.similarity import similarity_matrix
 
-CONSTRUCTION_VERSION = "1"
+CONSTRUCTION_VERSION = "2"  # 2: default clearance 0.003 m, the motion planner's
 
 
 def shipped_problems() -> list[str]:

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from folifarm.shared.collision import PLANNING_CLEARANCE
 from folifarm.shared.errors import ProblemError
 from folifarm.shared.problem import FoliationKind
 from folifarm.shared.robot import (
@@ -84,7 +85,7 @@ class ConstructionSpec:
     max_solutions: int = 2
     pregrasp_distance: float = 0.09
     approach_step: float = 0.01
-    clearance: float = 0.002
+    clearance: float = PLANNING_CLEARANCE  # m: the motion planner's margin (see collision.py)
     dedup_tolerance: float = 0.01
 
 
@@ -298,7 +299,8 @@ def spec_from_dict(raw: Any, base_dir: Path | None = None) -> ProblemSpec:
                                lo=0.0, hi=0.3),
         approach_step=_num(c.get("approach_step", 0.01), "construction.approach_step",
                            lo=1e-3, hi=0.1),
-        clearance=_num(c.get("clearance", 0.002), "construction.clearance", lo=0.0, hi=0.05),
+        clearance=_num(c.get("clearance", PLANNING_CLEARANCE), "construction.clearance",
+                       lo=0.0, hi=0.05),
         dedup_tolerance=_num(c.get("dedup_tolerance", 0.01), "construction.dedup_tolerance",
                              lo=0.0))
     description = raw.get("description", "")

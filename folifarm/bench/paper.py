@@ -30,6 +30,7 @@ import traceback
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import asdict, dataclass, field, replace
+from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
@@ -79,13 +80,23 @@ PROFILES: dict[str, PaperOptions] = {
 }
 
 
+class Phase(StrEnum):
+    """Which run of an experience pair a run is (``runs.jsonl``'s ``phase``): ``PLAIN`` a
+    run without experience, ``FIRST`` an empty experience folder whose counts are saved
+    after the run, ``SECOND`` loading what the first saved."""
+
+    PLAIN = ""
+    FIRST = "first"
+    SECOND = "second"
+
+
 @dataclass(frozen=True, order=True)
 class RunSpec:
     problem: str
     planner: str
     seed: int
     time_limit: float
-    phase: str = ""  # "" (a plain run), "first" or "second" (experience pairs)
+    phase: Phase = Phase.PLAIN
 
     @property
     def key(self) -> tuple[str, str, int, float, str]:
@@ -107,8 +118,9 @@ def plan_runs(options: PaperOptions) -> list[RunSpec]:
             for seed in range(options.runs):
                 for planner in options.planners:
                     specs.append(RunSpec(problem, planner, seed, float(tl),
-                                         "first" if pair(problem, planner, tl) else ""))
-    specs += [replace(s, phase="second") for s in specs if s.phase == "first"]
+                                         Phase.FIRST if pair(problem, planner, tl)
+                                         else Phase.PLAIN))
+    specs += [replace(s, phase=Phase.SECOND) for s in specs if s.phase is Phase.FIRST]
     return specs
 
 
@@ -209,25 +221,21 @@ class EmbeddedExecutor:
 
         problem = self._problem(spec.problem)
         roadmap = self._roadmap_obj() if uses_roadmap(spec.planner) else None
+        from folifarm.coordinator.experience import experience_around
+
         planner = make_task_planner(spec.planner, problem, roadmap, seed=spec.seed)
         exp_dir = None
-        if spec.phase:
-            from folifarm.coordinator.experience import load_experience
-
+        if spec.phase is not Phase.PLAIN:
             exp_dir = self.experience_dir(spec)
-            if spec.phase == "first" and exp_dir.exists():
+            if spec.phase is Phase.FIRST and exp_dir.exists():
                 shutil.rmtree(exp_dir)  # a first run redone after a crash starts empty
             exp_dir.mkdir(parents=True, exist_ok=True)
-            loaded = load_experience(planner, exp_dir, problem)
-            if spec.phase == "second" and not loaded:
-                raise FolifarmError(f"no experience from the first run in {exp_dir}")
-        result = solve_problem(problem, planner, self.farm.backend, LoopOptions(
-            max_loops=options.max_loops, time_limit=spec.time_limit, seed=spec.seed,
-            wall_limit=options.wall_limit))
-        if exp_dir is not None and spec.phase == "first":
-            from folifarm.coordinator.experience import save_experience
-
-            save_experience(planner, exp_dir, problem)
+        # a second run must load the first's counts and does not save its own
+        with experience_around(planner, exp_dir, problem, save=spec.phase is Phase.FIRST,
+                               require=spec.phase is Phase.SECOND):
+            result = solve_problem(problem, planner, self.farm.backend, LoopOptions(
+                max_loops=options.max_loops, time_limit=spec.time_limit, seed=spec.seed,
+                wall_limit=options.wall_limit))
         return _checked(result.summary(), result.to_json_dict() if result.success else None,
                         problem)
 
@@ -247,7 +255,7 @@ class RemoteExecutor:
         self.workers = len(self.client.wait_for_workers(1, timeout=30).alive_workers)
 
     def run(self, spec: RunSpec, options: PaperOptions) -> dict[str, Any]:
-        if spec.phase:
+        if spec.phase is not Phase.PLAIN:
             raise FolifarmError("experience pairs need the embedded farm (drop --connect)")
         timeout = 3600.0 if options.wall_limit is None else 4 * options.wall_limit + 120
         reply = self.client.request(spec.problem, planner=spec.planner,
@@ -275,18 +283,49 @@ def _checked(summary: dict[str, Any], plan: dict[str, Any] | None, problem: Any
 
 
 # -- the bench ----------------------------------------------------------------------------
+class OutputGoneError(FolifarmError):
+    """The bench's output folder was moved, deleted or replaced while it ran."""
+
+
+def _identity(directory: Path) -> tuple[int, int] | None:
+    try:
+        st = directory.stat()
+    except OSError:
+        return None
+    return (st.st_dev, st.st_ino)
+
+
 @dataclass
 class _Writer:
+    """Appends records to ``runs.jsonl``; refuses (:class:`OutputGoneError`) once the output
+    folder is no longer the one the bench started in (a run's experience folder would
+    otherwise recreate it, and the finished runs would silently start over in it)."""
+
     path: Path
-    base: dict[str, Any] = field(default_factory=dict)
     lock: threading.Lock = field(default_factory=threading.Lock)
+    folder: tuple[int, int] | None = None
+
+    def __post_init__(self) -> None:
+        self.folder = _identity(self.path.parent)
+
+    def check(self) -> None:
+        if _identity(self.path.parent) != self.folder:
+            raise OutputGoneError(
+                f"the output folder {self.path.parent} was moved or deleted while the bench "
+                "ran; the finished runs are in runs.jsonl wherever it went (rerun with --out "
+                "pointing there to resume)")
 
     def write(self, record: dict[str, Any]) -> None:
         line = json.dumps(record, sort_keys=True) + "\n"
-        with self.lock, self.path.open("a") as f:
-            f.write(line)
-            f.flush()
-            os.fsync(f.fileno())
+        with self.lock:
+            self.check()
+            try:
+                with self.path.open("a") as f:
+                    f.write(line)
+                    f.flush()
+                    os.fsync(f.fileno())
+            except OSError as exc:
+                raise OutputGoneError(f"cannot append to {self.path}: {exc}") from None
 
 
 def record_of(spec: RunSpec, summary: dict[str, Any] | None, *, options: PaperOptions,
@@ -301,7 +340,7 @@ def record_of(spec: RunSpec, summary: dict[str, Any] | None, *, options: PaperOp
     status = "error" if error else ("invalid_plan" if invalid else s.get("status", "error"))
     return {
         "problem": spec.problem, "planner": spec.planner, "seed": spec.seed,
-        "time_limit": spec.time_limit, "phase": spec.phase,
+        "time_limit": spec.time_limit, "phase": spec.phase.value,
         "success": bool(s.get("success", False)) and not invalid,
         "status": status, "plan_check": check,
         "loops": int(s.get("loops", 0)),
@@ -365,7 +404,7 @@ def _run_all(todo: list[RunSpec], options: PaperOptions, executor: Any, writer: 
     first has finished (it loads what the first saved)."""
     in_flight = max(1, options.in_flight or getattr(executor, "workers", 1))
     queue = list(todo)
-    first_pending = {replace(s, phase="first").key for s in todo if s.phase == "first"}
+    first_pending = {s.key for s in todo if s.phase is Phase.FIRST}
     running: dict[Future, RunSpec] = {}
 
     def one(spec: RunSpec) -> dict[str, Any]:
@@ -381,7 +420,8 @@ def _run_all(todo: list[RunSpec], options: PaperOptions, executor: Any, writer: 
                              commit=commit, machine=machine, error=msg)
 
     def ready(spec: RunSpec) -> bool:
-        return spec.phase != "second" or replace(spec, phase="first").key not in first_pending
+        return (spec.phase is not Phase.SECOND
+                or replace(spec, phase=Phase.FIRST).key not in first_pending)
 
     with ThreadPoolExecutor(max_workers=in_flight, thread_name_prefix="bench-run") as pool:
         try:
@@ -397,7 +437,7 @@ def _run_all(todo: list[RunSpec], options: PaperOptions, executor: Any, writer: 
                     spec = running.pop(fut)
                     record = fut.result()
                     writer.write(record)
-                    if spec.phase == "first":
+                    if spec.phase is Phase.FIRST:
                         first_pending.discard(spec.key)
                     bar.set_postfix_str(f"{spec.problem}/{spec.planner} "
                                         f"{'ok' if record['success'] else record['status']}",

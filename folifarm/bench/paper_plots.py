@@ -92,6 +92,8 @@ def plot_times(summary: dict[str, Any], records: Sequence[dict[str, Any]], path:
 
 def plot_success_vs_time_limit(summary: dict[str, Any], path: Path) -> Path:
     plt = _plt()
+    from matplotlib.ticker import NullLocator
+
     rows = summary["rows"]
     problems, planners = _order(rows, "problem"), _order(rows, "planner")
     fig, axes = plt.subplots(1, len(problems), figsize=(max(5.0, 3.6 * len(problems)), 3.8),
@@ -103,6 +105,13 @@ def plot_success_vs_time_limit(summary: dict[str, Any], path: Path) -> Path:
             if pts:
                 ax.plot(*zip(*pts, strict=True), marker="o", label=pl)
         ax.set_xscale("log")
+        # ticks at the measured limits only: on a short log range matplotlib labels the
+        # minor ticks too (3x10^-1, 4x10^-1, ...) and the labels overlap
+        limits = sorted({float(r["time_limit"]) for r in rows if r["problem"] == pr})
+        ax.xaxis.set_minor_locator(NullLocator())
+        ax.set_xticks(limits, [f"{t:g}" for t in limits])
+        if len(limits) == 1:
+            ax.set_xlim(limits[0] / 1.5, limits[0] * 1.5)
         ax.set_ylim(-3, 103)
         ax.set_xlabel("motion time limit per task (s)")
         ax.set_ylabel("success (%)")

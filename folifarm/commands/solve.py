@@ -38,36 +38,33 @@ def _solve(args: argparse.Namespace) -> int:
         roadmap = Roadmap.load(args.roadmap)
     planner = make_task_planner(args.planner, problem, roadmap,
                                 informed_init=not args.no_informed_init, seed=args.seed)
-    if args.experience is not None:
-        from folifarm.coordinator.experience import load_experience
-
-        if load_experience(planner, args.experience, problem):
-            print(f"experience: loaded the counts of earlier runs from {args.experience}",
-                  file=sys.stderr)
     options = LoopOptions(max_loops=args.max_loops, time_limit=args.time_limit, seed=args.seed,
                           wall_limit=args.solve_time_limit)
-    if args.local:
-        from folifarm.local_backend import LocalBackend
+    from folifarm.coordinator.experience import experience_around
 
-        backend = LocalBackend()
-        try:
-            result = solve_problem(problem, planner, backend, options, _progress)
-        finally:
-            backend.close()
-    else:
-        try:
-            from folifarm.farm import solve_embedded
-        except ImportError:
-            raise FolifarmError("the embedded worker farm is not available in this build; "
-                                "use --local") from None
-        result = solve_embedded(problem, planner, options, getattr(args, "workers", None),
-                                _progress)
-    result = replace(result, total_seconds=process_seconds())
-    if args.experience is not None:
-        from folifarm.coordinator.experience import save_experience
+    with experience_around(planner, args.experience, problem) as exp:
+        if exp.loaded:
+            print(f"experience: loaded the counts of earlier runs from {args.experience}",
+                  file=sys.stderr)
+        if args.local:
+            from folifarm.local_backend import LocalBackend
 
-        saved = save_experience(planner, args.experience, problem)
-        print(f"experience: counts saved to {saved}", file=sys.stderr)
+            backend = LocalBackend()
+            try:
+                result = solve_problem(problem, planner, backend, options, _progress)
+            finally:
+                backend.close()
+        else:
+            try:
+                from folifarm.farm import solve_embedded
+            except ImportError:
+                raise FolifarmError("the embedded worker farm is not available in this build; "
+                                    "use --local") from None
+            result = solve_embedded(problem, planner, options, getattr(args, "workers", None),
+                                    _progress)
+        result = replace(result, total_seconds=process_seconds())
+    if exp.saved is not None:
+        print(f"experience: counts saved to {exp.saved}", file=sys.stderr)
     if args.out is not None:
         # problem_seed: the construction seed, so that `folifarm validate`/`view` rebuild the
         # same grasps, placements and intersections

@@ -19,8 +19,9 @@ robot: panda
 scene:
   obstacles:
     - {name: table, box: [1.2, 1.6, 0.05], xyz: [0.4, 0.0, -0.025]}
-    - {name: wall_a, box: [0.40, 0.06, 0.12], xyz: [0.40, -0.15, 0.06]}
-    - {name: wall_b, box: [0.40, 0.06, 0.12], xyz: [0.60, 0.15, 0.06]}
+    - {name: wall_a, box: [0.45, 0.06, 0.25], xyz: [0.375, -0.15, 0.125]}
+    - {name: wall_b, box: [0.45, 0.06, 0.25], xyz: [0.625, 0.15, 0.125]}
+    - {name: far_wall, box: [0.04, 0.90, 0.25], xyz: [0.83, 0.0, 0.125]}
   supports:
     - {name: table_top, top_of: table}
   object: {name: cup, radius: 0.035, height: 0.10}

@@ -17,8 +17,8 @@ scene:
   obstacles:
     - {name: table, box: [1.2, 1.6, 0.05], xyz: [0.4, 0.0, -0.025]}
     - {name: lower_board, box: [0.50, 0.60, 0.02], xyz: [0.60, 0.0, 0.09]}
-    - {name: upper_board, box: [0.30, 0.60, 0.02], xyz: [0.70, 0.0, 0.30]}
-    - {name: top_board, box: [0.30, 0.60, 0.02], xyz: [0.70, 0.0, 0.56]}
+    - {name: upper_board, box: [0.30, 0.60, 0.02], xyz: [0.70, 0.0, 0.28]}
+    - {name: top_board, box: [0.30, 0.60, 0.02], xyz: [0.70, 0.0, 0.50]}
     - {name: back_wall, box: [0.02, 0.60, 0.60], xyz: [0.86, 0.0, 0.30]}
     - {name: left_wall, box: [0.50, 0.02, 0.60], xyz: [0.60, 0.31, 0.30]}
     - {name: right_wall, box: [0.50, 0.02, 0.60], xyz: [0.60, -0.31, 0.30]}
@@ -38,7 +38,7 @@ foliations:
   - name: intermediate_placement
     kind: placement
     support: lower_level
-    poses: [{xy: [0.47, 0.0]}]
+    poses: [{xy: [0.49, 0.0]}]
   - name: deliver
     kind: grasp
     grasps: {count: 100, heights: [0.06, 0.08], pitches_deg: [0.0, 20.0], yaw_range_deg: [120.0, 240.0]}

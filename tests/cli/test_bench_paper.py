@@ -12,7 +12,9 @@ import pytest
 
 from folifarm.bench.paper import (
     PROFILES,
+    OutputGoneError,
     PaperOptions,
+    Phase,
     RunSpec,
     pending_runs,
     plan_runs,
@@ -28,6 +30,7 @@ from folifarm.bench.paper_stats import (
     wilson_interval,
 )
 from folifarm.cli import main
+from folifarm.shared.errors import FolifarmError
 
 
 def _rec(problem: str, planner: str, seed: int, success: bool, wall: float, loops: int,
@@ -106,9 +109,10 @@ def test_run_plan_and_record() -> None:
                    planners=("mtg", "mtg-repmap"), runs=2, time_limits=(0.3, 2.0),
                    experience_problems=("crossing",))
     specs = plan_runs(opts)
-    plain = [s for s in specs if s.phase != "second"]
+    plain = [s for s in specs if s.phase is not Phase.SECOND]
     assert len(plain) == 2 * 2 * 2 * 2 and len(set(specs)) == len(specs)
-    pairs = [s for s in specs if s.phase]
+    pairs = [s for s in specs if s.phase is not Phase.PLAIN]
+    assert all(isinstance(s.phase, Phase) for s in specs)
     assert {(s.problem, s.planner, s.time_limit) for s in pairs} == {("crossing", "mtg-repmap",
                                                                        2.0)}
     assert len(pairs) == 4  # the two seeds' first (plain) runs at 2 s and their second runs
@@ -129,9 +133,9 @@ class _FakeExecutor:
         self.log = log
 
     def run(self, spec: RunSpec, options: PaperOptions) -> dict:
-        if spec.phase == "second":  # its first run must have finished before
+        if spec.phase is Phase.SECOND:  # its first run must have finished before
             assert RunSpec(spec.problem, spec.planner, spec.seed, spec.time_limit,
-                           "first") in self.log
+                           Phase.FIRST) in self.log
         self.log.append(spec)
         if spec.planner == "boom":
             raise RuntimeError("planner exploded")
@@ -169,6 +173,25 @@ def test_resume_does_not_redo_finished_runs(tmp_path: Path) -> None:
     (part / "runs.jsonl").write_text("".join(json.dumps(r) + "\n" for r in done))
     s = run_paper_bench(opts, part, lambda: pytest.fail("executor started"), summary_only=True)
     assert sum(r["runs"] for r in s["rows"]) == 5 and s["commit"] == "c"
+
+
+def test_an_output_folder_gone_mid_run_is_a_clear_error(tmp_path: Path) -> None:
+    out = tmp_path / "bench"
+    opts = PaperOptions(profile="test", problems=("simple",), planners=("mtg", "mdp"),
+                        runs=2, experience_problems=(), progress=False, plots=False,
+                        in_flight=1)
+
+    class _Mover(_FakeExecutor):
+        def run(self, spec: RunSpec, options: PaperOptions) -> dict:
+            if not self.log:  # someone moves the folder away; a run's mkdir recreates it
+                out.rename(tmp_path / "moved")
+                (out / "experience").mkdir(parents=True)
+            return super().run(spec, options)
+
+    with pytest.raises(OutputGoneError, match="was moved or deleted while the bench ran"):
+        run_paper_bench(opts, out, lambda: _Mover([]))
+    assert not (out / "runs.jsonl").exists()  # nothing silently started over in the new one
+    assert issubclass(OutputGoneError, FolifarmError)  # the CLI prints it as one line
 
 
 def test_a_raising_run_is_recorded_as_an_error(tmp_path: Path) -> None:
@@ -235,6 +258,17 @@ def test_plan_check_accepts_a_real_plan_and_rejects_a_broken_one(built_problems)
     broken = json.loads(json.dumps(plan))
     broken["tasks"][-1]["path"][-1][0] += 0.1
     assert "goal" in check_plan(broken, problem)
+    # the step's object pose / grasp must be the problem's manifold's, not the plan's word
+    broken = json.loads(json.dumps(plan))
+    broken["tasks"][grasp]["X_ObjectHand"][0][3] += 0.01
+    assert check_plan(broken, problem) == (
+        f"step {grasp} ({plan['tasks'][grasp]['manifold']}): X_ObjectHand is not the problem's")
+    broken = json.loads(json.dumps(plan))
+    broken["tasks"][grasp]["manifold"] = "nowhere[0]"
+    assert "unknown manifold" in check_plan(broken, problem)
+    broken = json.loads(json.dumps(plan))
+    broken["joint_names"] = broken["joint_names"][::-1]
+    assert "joint_names" in check_plan(broken, problem)
 
 
 @pytest.mark.slow  # ~7-15 s: a real farm, two solves of `simple` sharing experience

@@ -5,63 +5,19 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
 import pytest
 
+from folifarm.bench.plan_check import check_plan as independent_check
 from folifarm.cli import main
 from folifarm.coordinator.construction import load_problem
 from folifarm.coordinator.planners import PLANNER_NAMES
-from folifarm.shared.collision import CollisionWorld, ObjectState
-from folifarm.shared.constraint import ManifoldConstraint
 from folifarm.shared.problem import Problem
-from folifarm.shared.robot import load_panda
-from folifarm.shared.transforms import inverse
 
 
 def check_plan(plan: dict, problem: Problem) -> None:
-    """Every waypoint collision-free and on its task's manifold; steps meet end to end."""
-    robot = load_panda(problem.finger_opening)
-    assert plan["robot"] == "panda" and plan["joint_names"] == robot.joint_names
-    assert plan["tool_frame"] == "panda_hand_tcp"
-    steps = plan["tasks"]
-    assert steps and plan["n_tasks"] == len(steps)
-    np.testing.assert_allclose(steps[0]["path"][0], problem.start.q, atol=1e-9)
-    np.testing.assert_allclose(steps[-1]["path"][-1], problem.goal.q, atol=1e-9)
-    fols = {f.name: f for f in problem.foliations}
-    for a, b in zip(steps, steps[1:], strict=False):
-        np.testing.assert_allclose(a["path"][-1], b["path"][0], atol=1e-9)
-    for step in steps:
-        path = np.asarray(step["path"])
-        assert path.shape[1] == 7 and np.all(np.isfinite(path))
-        if step["kind"] == "placement":
-            world = CollisionWorld(robot, problem.scene,
-                                   ObjectState.standing(np.asarray(step["X_WorldObject"])))
-            assert all(world.is_free(q) for q in path)
-        elif step["kind"] == "grasp":
-            fol = fols[step["foliation"]]
-            X_ObjectHand = np.asarray(step["X_ObjectHand"])
-            c = fol.constraint
-            ignore = (c.slide_obstacle,) if c.slide_obstacle else ()
-            world = CollisionWorld(robot, problem.scene,
-                                   ObjectState.held(inverse(X_ObjectHand), ignore))
-            cons = ManifoldConstraint.for_grasp(X_ObjectHand, step["tilt_tolerance_rad"],
-                                                c.slide_height, c.height_tolerance)
-            assert step["tilt_tolerance_rad"] == c.tilt_tolerance
-            for q in path:
-                assert world.is_free(q)
-                assert cons.satisfied_at(robot.fk(q), slack=1e-6)
-        else:
-            X = np.asarray(step["X_WorldObject"])
-            free = CollisionWorld(robot, problem.scene, ObjectState.standing(X))
-            contact = CollisionWorld(robot, problem.scene,
-                                     ObjectState.standing(X, allow_hand_contact=True))
-            # the grasp end is the one where the tool is at X_WorldObject @ X_ObjectHand
-            X_target = X @ np.asarray(step["X_ObjectHand"])
-            d = [np.linalg.norm(robot.fk(q)[:3, 3] - X_target[:3, 3]) for q in path[[0, -1]]]
-            grasp_end = 0 if d[0] < d[1] else len(path) - 1
-            assert min(d) < 2e-3
-            for k, q in enumerate(path):
-                assert (contact if k == grasp_end else free).is_free(q)
+    """The project's independent plan checker (:mod:`folifarm.bench.plan_check`) finds no
+    defect: every waypoint collision-free and on its task's manifold, steps end to end."""
+    assert independent_check(plan, problem) == ""
 
 
 @pytest.mark.slow

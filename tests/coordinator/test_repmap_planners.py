@@ -422,3 +422,19 @@ def test_a_proven_section_that_fails_is_no_longer_proven() -> None:
     planner.update(task, TaskFeedback(False, q, tags))  # e.g. the next run's attempt
     assert planner.proven_edges() is None
     assert planner.plan().tasks[1].manifold != task.manifold
+
+
+def test_mtg_failure_that_reports_only_robot_collisions_still_moves_on() -> None:
+    """A failed task whose invalid samples are all arm-vs-scene hits (``C_robot``, shared by
+    every manifold) used to leave every grasp's score alike, so ``mtg-repmap`` proposed the
+    same failing grasp again (the hard ``sequential``: one drag, loop after loop)."""
+    prob = problem()
+    planner = MTGRepMapPlanner(FoliatedRepMap(prob, tiny_roadmap()))
+    task = planner.plan().tasks[1]
+    q = np.repeat(MEANS[[2]], 50, axis=0)
+    tags = np.full(50, SampleTag.ROBOT_ENV_COLLISION, np.uint8)
+    planner.observe(task, q, tags)
+    planner.update(task, TaskFeedback(False, q, tags))
+    assert all(c.sum() == 0 for c in planner.repmap.c_obj)  # nothing manifold-specific
+    assert planner.c_fail[task.manifold.foliation][task.manifold.coparam].sum() > 0
+    assert planner.plan().tasks[1].manifold != task.manifold
