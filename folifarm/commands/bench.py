@@ -1,5 +1,5 @@
 """``folifarm bench``: benchmarks. Each benchmark is a sub-command (``motion``, ``farm``,
-``paper``), each with its own ``_add_*`` function."""
+``paper``, ``mbm``, ``plan-time``), each with its own ``_add_*`` function."""
 
 from __future__ import annotations
 
@@ -273,6 +273,44 @@ def _add_mbm(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_run_mbm)
 
 
+def _run_plan_time(args: argparse.Namespace) -> int:
+    from folifarm.bench.plan_time import (
+        PlanTimeOptions,
+        format_table,
+        run_plan_time_bench,
+        write_report,
+    )
+    from folifarm.coordinator.planners import PLANNER_NAMES, uses_roadmap
+
+    planners = tuple(x for x in args.planners.split(",") if x)
+    bad = [x for x in planners if x not in PLANNER_NAMES or not uses_roadmap(x)]
+    if not planners or bad:
+        raise FolifarmError(f"--planners: {', '.join(bad) or 'none given'} (RepMap planners: "
+                            f"{', '.join(x for x in PLANNER_NAMES if uses_roadmap(x))})")
+    report = run_plan_time_bench(PlanTimeOptions(problem=args.problem, planners=planners,
+                                                 samples=args.samples, rounds=args.rounds,
+                                                 seed=args.seed))
+    print(format_table(report))
+    if args.json:
+        write_report(report, args.json)
+    return 0
+
+
+def _add_plan_time(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("plan-time", help="the RepMap task planners' plan() time with no "
+                       "counts and after many counted samples")
+    p.add_argument("--problem", default="crossing", help="shipped problem (default crossing)")
+    p.add_argument("--planners", default="mtg-repmap,mdp-repmap",
+                   help="comma-separated RepMap planners (default mtg-repmap,mdp-repmap)")
+    p.add_argument("--samples", type=_positive_int, default=1_000_000,
+                   help="synthetic samples counted (default 1000000)")
+    p.add_argument("--rounds", type=_positive_int, default=5,
+                   help="plan() calls after the first, for the median (default 5)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the synthetic samples")
+    p.add_argument("--json", metavar="OUT", help="write the report as JSON here")
+    p.set_defaults(func=_run_plan_time)
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``bench`` and its benchmark sub-commands to the ``folifarm`` parser."""
     p = subparsers.add_parser("bench", help="benchmarks (motion planner, farm, the "
@@ -283,3 +321,4 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     _add_farm(sub)
     _add_paper(sub)
     _add_mbm(sub)
+    _add_plan_time(sub)

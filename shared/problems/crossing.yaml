@@ -1,26 +1,32 @@
 # Crossing foliated structure at the authors' scale (paper Sec. V, SPEC §2), the benchmark
-# version. What makes it hard:
-# * 6 x 8 grid of cells 0.10 m apart (x 0.25..0.75, y -0.35..0.35); the cells under the two
-#   walls are dropped, every other cell is a placement manifold, intersected with every one
-#   of the 100 sliding grasps (25 approach yaws all around the cup x 2 heights x 2 pitches).
-# * The walls are 0.12 m tall (the hand holds the cup 6.5-8 cm above the table, so it cannot
-#   pass over them) and form an S-shaped maze: start and goal are 0.7 m apart on opposite
-#   sides, the cup must go round the far end of wall_a and the near end of wall_b (two
-#   U-turns) and the hand must stay clear of the walls on the way.
-# * The middle corridor is 0.24 m wide between the wall faces, little more than the Panda
-#   hand is wide, so many slides through it fail motion planning within the budget.
-# Measured (issue 10, mtg --local, 2 s per task): seeds 0-3 took 1, 1, 8 and 11 loops. The
-# cup's yaw is free while it slides, so one grasp can sometimes go all the way in a single
-# slide; the difficulty is that the long slides fail often, and learning which cells and
-# grasps give short feasible slides (re-grasping) is what pays.
+# version (`crossing-small` is the smoke test). What makes it hard:
+# * 6 x 8 grid of cells 0.10 m apart (x 0.25..0.75, y -0.35..0.35); the 10 cells under the
+#   two maze walls are dropped, every other cell (38) is a placement manifold, intersected
+#   with every one of the 100 sliding grasps (25 approach yaws all around the cup x 2
+#   heights x 2 pitches; 85 kept, 1314 intersections at construction seed 0).
+# * The walls are 0.25 m tall: the hand holds the cup 6.5-8 cm above the table and cannot
+#   pass over them, so the hand, not only the cup, must go round. They form an S-shaped
+#   maze closed on the far side by far_wall (x 0.81): start and goal are 0.7 m apart on
+#   opposite sides, and the cup must pass the 0.17 m gap between wall_a's end and
+#   far_wall, then go back along the middle corridor (0.24 m between wall faces) and round
+#   wall_b's near end (x < 0.34, next to the robot): two U-turns, four 90-degree turns.
+# * The gaps are narrower than the Panda hand is wide (about 0.20 m across the fingers):
+#   a slide can carry the cup into a gap cell only with the hand trailing on one side, so
+#   which side the hand grasps from decides which walls a slide can pass, and long slides
+#   through both gaps mostly time out; re-grasping on free cells (gap cells included) is
+#   what works.
+# Measured (issue 10, this geometry, `folifarm bench paper`, 2 s per motion task, 2 loaded
+# cores): see BENCHMARKS.md. Before this redesign (0.12 m walls, no far wall, wide gaps)
+# 6 of 12 sampled start->goal direct slides solved within 2 s; with it 2 of 12 (0.25 m walls,
+# before the gaps were narrowed to 0.17 m).
 name: crossing
 description: Slide the cup through an S-shaped maze of tall walls, re-grasping on free grid cells.
 robot: panda
 scene:
   obstacles:
     - {name: table, box: [1.2, 1.6, 0.05], xyz: [0.4, 0.0, -0.025]}
-    - {name: wall_a, box: [0.45, 0.06, 0.25], xyz: [0.375, -0.15, 0.125]}
-    - {name: wall_b, box: [0.45, 0.06, 0.25], xyz: [0.625, 0.15, 0.125]}
+    - {name: wall_a, box: [0.50, 0.06, 0.25], xyz: [0.39, -0.15, 0.125]}
+    - {name: wall_b, box: [0.51, 0.06, 0.25], xyz: [0.595, 0.15, 0.125]}
     - {name: far_wall, box: [0.04, 0.90, 0.25], xyz: [0.83, 0.0, 0.125]}
   supports:
     - {name: table_top, top_of: table}

@@ -1,15 +1,18 @@
-# Sequential foliated structure (paper Sec. V, SPEC §2), the benchmark version. What makes it
-# hard:
-# * The lower level is tight: 0.19 m between the lower board's top (z 0.10) and the upper
-#   board's underside (z 0.29), and the cup starts 0.17 m deep under the upper board. The hand
-#   holds the cup 6-8 cm above the board, so the wrist and forearm must reach in nearly flat:
-#   only some of the 100 drag grasps fit (the rest have no intersection or their drag fails).
-# * The drag is 0.25 m out along the lower board to an intermediate placement just in front
-#   of the upper board; from there the cup is delivered upright (tilt <= 0.1 rad) onto the
-#   upper board, so it must first rise above the upper board's front edge (z 0.31) and then
-#   move 0.25 m in, under a top board 0.24 m above the upper level.
-# Measured (issue 10, --local, 2 s per task, seed 0): 27 of the 100 drag grasps are kept;
-# mtg needed 63 loops (130 s, one failed task per loop), mtg-repmap 5 loops (12 s).
+# Sequential foliated structure (paper Sec. V, SPEC §2), the benchmark version
+# (`sequential-small` is the smoke test). What makes it hard:
+# * The lower level is tight: 0.17 m between the lower board's top (z 0.10) and the upper
+#   board's underside (z 0.27), and the cup starts 0.17 m deep under the upper board. The
+#   hand holds the cup 6-8 cm above the board, so the wrist and forearm must reach in nearly
+#   flat: only 17 of the 100 drag grasps fit at all (construction seed 0), and about half
+#   of the drags of those that fit time out at 2 s.
+# * The drag is 0.23 m out along the lower board to an intermediate placement just in front
+#   of the upper board (cup edge 1.5 cm from the board's front edge); from there the cup is
+#   delivered upright (tilt <= 0.1 rad) onto the upper board, so it must rise almost
+#   straight up past the upper board's front edge (z 0.29) and then move 0.23 m in, under a
+#   top board only 0.20 m above the upper level: 35 of 100 deliver grasps are kept, and
+#   3 of 10 sampled deliveries solved within 2 s (9 of 10 before this redesign, which had a
+#   0.19 m lower level, a 0.26 m upper one and the intermediate placement 2 cm further out).
+# Measured with `folifarm bench paper`, 2 s per motion task: see BENCHMARKS.md.
 name: sequential
 description: Drag the cup out of a tight shelf level, re-grasp, deliver it upright over the upper board's edge.
 robot: panda
