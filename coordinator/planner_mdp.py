@@ -8,7 +8,8 @@ Every :mod:`baseline_graph` edge (a task inside one manifold) has a success prob
     V(n) = γ · (max_{n→v} p · (1 + V(v)) − 1),
 
 at most ``sweeps`` sweeps, until ``max |ΔV| < tolerance``, warm-started from the previous
-call's values. The plan is the greedy policy by ``p · (1 + V)`` from ``start``; a repeated
+call's values. The plan is the greedy policy by ``p · (1 + V)`` from ``start`` (ties broken
+by the planner's seed); a repeated
 node (or a dead end) means no plan this round (:class:`NoTaskSequenceError`).
 
 Feedback on edge ``e``, ``S`` the similarity of each edge of ``e``'s shape to ``e``:

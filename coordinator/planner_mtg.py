@@ -3,7 +3,8 @@ RepMap (SPEC §5, "Baselines without the RepMap"; paper Sec. II).
 
 Dijkstra from ``start`` to ``goal`` over the :mod:`baseline_graph` edges, every edge a task
 inside one manifold. Weights start at 0 (plus ``hop_epsilon`` per edge so that ties go to
-the fewest hops). Feedback:
+the fewest hops; the remaining ties are broken by the planner's seed,
+:func:`~folifarm.coordinator.tasks.tie_breaks`). Feedback:
 
 - success: the executed edge's weight ``+= success_increment`` (0.01); the planning loop
   caches the task's path by its key, so replanning through it costs no motion planning;

@@ -5,7 +5,8 @@ Both keep the experience counts in a :class:`FoliatedRepMap` (fed by :meth:`obse
 every tagged sample of every task, as the samples stream in) and search one sparse graph
 (:class:`RepMapGraph`):
 
-* MTG: node scores ``S @ (v⁻ C_valid + v⁺ (C_obj + C_const)) + v⁺ C_robot``, edge weight
+* MTG: node scores ``S @ (v⁻ C_valid + v⁺ (C_obj + C_const)) + v⁺ C_robot`` (plus
+  ``failure_cost · S @ c_fail``, the failed tasks: a departure, see the options), edge weight
   ``s_m + s_n + hop_cost``; an intersection edge costs ``task_cost`` (one more task in the
   sequence), so a detour through other manifolds must be paid for by the counts.
   Dijkstra from the start node to the goal node.

@@ -200,7 +200,8 @@ def check_targets(summary: dict[str, Any], hard: Sequence[str] = ("sequential", 
                     met = tb is not None and tm is not None and tm <= 0.5 * tb
                     what = "median <= 0.5x baseline (both >= 95 %)"
                 else:
-                    met = sm >= 0.95 and sm - sb >= 0.2
+                    # 1e-12: 1.0 - 0.8 is 0.19999999999999996 (5/5 vs 4/5 is 20 points)
+                    met = sm >= 0.95 and sm - sb >= 0.2 - 1e-12
                     what = ">= 95 % success and >= 20 points above the baseline"
                 add(f"{problem}: {base}-repmap {what}",
                     f"{_pct(sm)} vs {_pct(sb)}; median {_s(tm)} vs {_s(tb)}", met)

@@ -104,6 +104,16 @@ def test_summary_arithmetic_on_hand_made_runs(tmp_path: Path) -> None:
     assert t["met"] is True  # 3 s vs 34 s
 
 
+def test_twenty_points_above_the_baseline_is_met_at_exactly_twenty() -> None:
+    rows = [{"problem": "sequential", "planner": pl, "time_limit": 2.0, "success_rate": sr,
+             "median_seconds": t, "failed_task_fraction": 0.5}
+            for pl, sr, t in (("mdp", 0.8, 30.0), ("mdp-repmap", 1.0, 15.0))]
+    targets = {t["target"]: t for t in check_targets({"rows": rows, "experience": []},
+                                                     hard=("sequential",))}
+    t = targets["sequential: mdp-repmap >= 95 % success and >= 20 points above the baseline"]
+    assert t["met"] is True  # 1.0 - 0.8 == 0.19999999999999996 in floating point
+
+
 def test_run_plan_and_record() -> None:
     opts = replace(PROFILES["quick"], problems=("simple", "crossing"),
                    planners=("mtg", "mtg-repmap"), runs=2, time_limits=(0.3, 2.0),
