@@ -3,8 +3,12 @@
 Each request (a MoveIt planning scene and a joint goal, :mod:`folifarm.shared.moveit_scene`)
 is planned with the free-arm :class:`MotionPlanner` and with OMPL's RRTConnect (Python
 bindings) checking segments every 0.005 rad with the same :class:`PlanningWorld` checker,
-(MPLib's planner, the issue's optional third peer, is not wired in yet: the report says
-whether ``mplib`` is installed). The robot is
+and, where MPLib loads (:mod:`folifarm.bench.mplib_peer`, its own interpreter), with MPLib's
+RRTConnect: ``mplib`` is its raw path (no simplification; OMPL's waypoints, the segments it
+checked at OMPL's default resolution), ``mplib-simplified`` that path after MPLib's
+``simplify_path`` (seconds: planning + simplification) and ``mplib-topp`` the time-parameterised
+output MPLib's ``plan_qpos`` returns (positions every 0.1 s along its spline through the raw
+waypoints; seconds: planning + TOPP). The robot is
 the Panda with the request's finger opening (MotionBenchMaker: 0.065 m per finger, wider
 than the URDF's 0.04 m limit; honoured and reported). A request outside the model's joint
 limits is refused with its reason and counts as attempted, not solved, for every planner.
@@ -57,6 +61,8 @@ class MbmOptions:
     seed: int = 0
     progress: bool = True
     broadphase: bool = True
+    mplib: bool = True  # run the MPLib peer where it loads
+    mplib_python: str | None = None  # its interpreter (default: $FOLIFARM_MPLIB_PYTHON, this)
 
 
 @dataclass(frozen=True)
@@ -109,7 +115,10 @@ def dense_valid(scene: Scene, finger_opening: float, path: NDArray[np.float64]) 
     return True
 
 
-def _folifarm(scene: Scene, robot, req, options: MbmOptions) -> tuple[bool, float, NDArray]:
+Outcome = list[tuple[str, bool, float, NDArray]]  # (planner name, solved, seconds, path)
+
+
+def _folifarm(scene: Scene, robot, req, options: MbmOptions) -> Outcome:
     from folifarm.workers.planner import MotionPlanner, PlannerOptions
 
     planner = MotionPlanner(robot, scene, ObjectState(), None,
@@ -117,10 +126,10 @@ def _folifarm(scene: Scene, robot, req, options: MbmOptions) -> tuple[bool, floa
                                            clearance=options.clearance, seed=options.seed,
                                            broadphase=options.broadphase))
     r = planner.plan(req.q_start, req.q_goal)
-    return r.solved, r.planning_seconds, r.path
+    return [("folifarm", r.solved, r.planning_seconds, r.path)]
 
 
-def _ompl(scene: Scene, robot, req, options: MbmOptions) -> tuple[bool, float, NDArray]:
+def _ompl(scene: Scene, robot, req, options: MbmOptions) -> Outcome:
     from folifarm.bench.ompl_peer import OmplPlanner
     from folifarm.workers.world import PlanningWorld
 
@@ -129,13 +138,49 @@ def _ompl(scene: Scene, robot, req, options: MbmOptions) -> tuple[bool, float, N
     peer = OmplPlanner(world)
     peer.si.setStateValidityCheckingResolution(DENSE_RESOLUTION / peer.space.getMaximumExtent())
     r = peer.plan(req.q_start, req.q_goal, options.time_limit)
-    return r.solved, r.seconds, r.path
+    return [("ompl-rrtconnect", r.solved, r.seconds, r.path)]
 
 
-def mplib_available() -> bool:
-    import importlib.util
+MPLIB_NAMES = ("mplib", "mplib-simplified", "mplib-topp")
 
-    return importlib.util.find_spec("mplib") is not None
+
+class _Mplib:
+    """The MPLib peer's three figures from one planning call."""
+
+    def __init__(self, peer) -> None:  # noqa: ANN001 - MplibPeer, imported lazily
+        self.peer = peer
+        self.fingers: list[dict[str, Any]] = []
+
+    def __call__(self, scene: Scene, robot, req, options: MbmOptions) -> Outcome:
+        info = self.peer.set_scene(scene, req.finger_opening)
+        if not self.fingers or info["fingers_set"] != self.fingers[-1]["fingers_set"]:
+            self.fingers.append({k: info[k] for k in ("fingers_set",
+                                                       "fingers_if_fix_joint_limits")})
+        r = self.peer.plan(req.q_start, req.q_goal, options.time_limit)
+        if not r.solved:
+            return [(n, False, r.seconds, np.zeros((0, 7))) for n in MPLIB_NAMES]
+        return [("mplib", True, r.seconds, r.path),
+                ("mplib-simplified", True, r.seconds + r.simplify_seconds, r.simplified),
+                ("mplib-topp", r.topp.shape[0] > 0, r.seconds + r.topp_seconds, r.topp)]
+
+
+def _start_mplib(options: MbmOptions) -> tuple[_Mplib | None, dict[str, Any]]:
+    """The MPLib peer where it loads, and what the report says about it."""
+    from folifarm.bench.mplib_peer import RRT_RANGE, TOPP_STEP, MplibPeer, MplibUnavailableError
+
+    if not options.mplib:
+        return None, {"available": False, "reason": "not asked (--no-mplib)"}
+    try:
+        peer = MplibPeer(options.mplib_python)
+    except MplibUnavailableError as exc:
+        return None, {"available": False, "reason": str(exc)}
+    return _Mplib(peer), {
+        "available": True, "version": peer.info["version"], "python": peer.python,
+        "numpy": peer.info["numpy"], "planner": "OMPL RRTConnect via OMPLPlanner.plan",
+        "range": RRT_RANGE, "topp_step": TOPP_STEP,
+        "motion_resolution": "OMPL default (MPLib does not set it)", "seeded": False,
+        "fix_joint_limits": "not used: plan_qpos's default clip would set the fingers to "
+        "the URDF's 0.04 m; the full configuration is set with the request's opening"}
 
 
 def _stats(runs: list[MbmRun]) -> dict[str, Any]:
@@ -155,9 +200,15 @@ def _stats(runs: list[MbmRun]) -> dict[str, Any]:
 def run_mbm_bench(options: MbmOptions) -> dict[str, Any]:
     """Plan every selected request with every planner; the JSON-ready report."""
     from folifarm.bench.ompl_peer import seed_ompl
+    from folifarm.bench.paper import git_commit, machine_description
 
     seed_ompl(options.seed)
-    planners = {"folifarm": _folifarm, "ompl-rrtconnect": _ompl}
+    mplib, mplib_info = _start_mplib(options)
+    planners: dict[str, Any] = {"folifarm": _folifarm, "ompl-rrtconnect": _ompl}
+    names = ["folifarm", "ompl-rrtconnect"]
+    if mplib is not None:
+        planners["mplib"] = mplib
+        names += MPLIB_NAMES
     jobs = [(s, k) for s in options.scenarios for k in options.requests]
     dirs = {s: scenario_dir(options.root, s) for s in options.scenarios}
     runs: list[MbmRun] = []
@@ -174,14 +225,17 @@ def run_mbm_bench(options: MbmOptions) -> dict[str, Any]:
             check_request(robot, req)
         except ConfigurationError as exc:
             refused.append({"scenario": scenario, "request": k, "reason": str(exc)})
-            runs += [MbmRun(n, scenario, k, False, 0.0, 0.0, False, str(exc)) for n in planners]
+            runs += [MbmRun(n, scenario, k, False, 0.0, 0.0, False, str(exc)) for n in names]
             continue
-        for name, plan in planners.items():
-            solved, seconds, path = plan(scene, robot, req, options)
-            runs.append(MbmRun(name, scenario, k, solved, seconds,
-                               path_length(path) if solved else 0.0,
-                               dense_valid(scene, req.finger_opening, path) if solved else False))
-    names = list(planners)
+        for plan in planners.values():
+            for name, solved, seconds, path in plan(scene, robot, req, options):
+                runs.append(MbmRun(name, scenario, k, solved, seconds,
+                                   path_length(path) if solved else 0.0,
+                                   dense_valid(scene, req.finger_opening, path) if solved
+                                   else False))
+    if mplib is not None:
+        mplib.peer.close()
+        mplib_info["fingers"] = mplib.fingers
     return {
         "planners": {n: _stats([r for r in runs if r.planner == n]) for n in names},
         "by_scenario": {s: {n: _stats([r for r in runs if r.planner == n and r.scenario == s])
@@ -193,10 +247,11 @@ def run_mbm_bench(options: MbmOptions) -> dict[str, Any]:
         "clearance": options.clearance,
         "broadphase": options.broadphase,
         "dense_resolution": DENSE_RESOLUTION,
-        "mplib": "installed, not run (peer not wired in)" if mplib_available()
-        else "not installed",
+        "mplib": mplib_info,
         "refused": refused,
         "seed": options.seed,
+        "commit": git_commit(),
+        "machine": machine_description(),
         "wall_seconds": time.perf_counter() - t_start,
         "runs": [r.__dict__ for r in runs],
     }
@@ -221,10 +276,20 @@ def format_table(report: dict[str, Any]) -> str:
     lines.append(f"finger opening(s): {report['finger_openings']} m per finger; time limit "
                  f"{report['time_limit']} s; dense re-check every {report['dense_resolution']}"
                  f" rad; checker: {'two-tier' if report['broadphase'] else 'Coal only'}; "
-                 f"mplib: {report['mplib']}")
+                 f"mplib: {_mplib_line(report['mplib'])}")
     for r in report["refused"]:
         lines.append(f"refused {r['scenario']} #{r['request']}: {r['reason']}")
     return "\n".join(lines)
+
+
+def _mplib_line(info: dict[str, Any]) -> str:
+    if not info.get("available"):
+        return f"not run ({info.get('reason')})"
+    fingers = info.get("fingers", [])
+    return (f"{info['version']} in {info['python']} (numpy {info['numpy']}), range "
+            f"{info['range']} rad, fingers set {[f['fingers_set'] for f in fingers]} "
+            "(plan_qpos's fix_joint_limits would give "
+            f"{[f['fingers_if_fix_joint_limits'] for f in fingers]})")
 
 
 def write_report(report: dict[str, Any], path: str | Path) -> None:

@@ -232,7 +232,9 @@ def _run_mbm(args: argparse.Namespace) -> int:
                                       requests=requests, time_limit=args.time_limit,
                                       clearance=args.clearance, seed=args.seed,
                                       progress=not args.no_progress,
-                                      broadphase=not args.no_broadphase))
+                                      broadphase=not args.no_broadphase,
+                                      mplib=not args.no_mplib,
+                                      mplib_python=args.mplib_python))
     print(format_table(report))
     if args.json:
         write_report(report, args.json)
@@ -250,11 +252,14 @@ def _add_mbm(sub: argparse._SubParsersAction) -> None:
     from folifarm.bench.mbm import SCENARIOS
 
     p = sub.add_parser(
-        "mbm", help="MotionBenchMaker Panda requests: folifarm vs OMPL RRTConnect (0.005 rad)",
+        "mbm", help="MotionBenchMaker Panda requests: folifarm vs OMPL RRTConnect (0.005 rad) "
+        "and MPLib",
         description="Plan MotionBenchMaker requests (MoveIt scene + joint goal, the request's "
         "finger opening) with folifarm's free-arm planner and OMPL RRTConnect checking every "
-        "0.005 rad with the same checker; every path is re-checked at 0.005 rad in a fresh "
-        "zero-clearance Coal world. Requests outside the joint limits are refused and listed.")
+        "0.005 rad with the same checker, and MPLib's RRTConnect (raw, simplified and its "
+        "time-parameterised output) where MPLib loads; every path is re-checked at 0.005 "
+        "rad in a fresh zero-clearance Coal world. Requests outside the joint limits are "
+        "refused and listed.")
     p.add_argument("dir", help="folder with <scenario>_panda/ sub-folders (unpacked "
                    "panda-problems tarball, e.g. shared/mbm/ unpacked)")
     p.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), metavar="NAME",
@@ -270,6 +275,12 @@ def _add_mbm(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-broadphase", action="store_true",
                    help="Coal alone as the planners' collision checker (default: two-tier)")
+    p.add_argument("--mplib-python", metavar="PYTHON",
+                   help="interpreter with MPLib installed (MPLib 0.2.1 needs numpy<2, so "
+                   "usually its own venv: python -m venv .venv-mplib && .venv-mplib/bin/pip "
+                   "install mplib); default $FOLIFARM_MPLIB_PYTHON or this interpreter. "
+                   "Where MPLib does not load there, it is skipped and the report says why")
+    p.add_argument("--no-mplib", action="store_true", help="do not run the MPLib peer")
     p.set_defaults(func=_run_mbm)
 
 

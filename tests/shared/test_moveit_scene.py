@@ -1,8 +1,8 @@
 """MoveIt planning scenes, MotionBenchMaker requests, finger opening, two-tier on MBM.
 
-``tests/data/mbm/`` holds four files of MotionBenchMaker's Panda set (KavrakiLab/vamp,
-Apache License 2.0, ``LICENSE.txt`` there): cage scene/request 1 and table_under_pick
-scene/request 3.
+``tests/data/mbm/`` holds six files of MotionBenchMaker's Panda set (KavrakiLab/vamp,
+Apache License 2.0, ``LICENSE.txt`` there): cage scene/request 1, table_pick scene/request 1
+(used by the MPLib peer's tests) and table_under_pick scene/request 3.
 """
 
 from __future__ import annotations
