@@ -218,6 +218,21 @@ class TwoTierChecker:
             out[i] = int(self._coal_tag(Q[i], U[i]))
         return out
 
+    def first_collision(self, Q: NDArray[np.float64]) -> tuple[int, SampleTag]:
+        """``(k, tag)``: rows ``0 .. k-1`` of ``Q`` ``[n, nq]`` are free and row ``k`` has
+        ``tag`` (``k == n`` and ``VALID`` when all are free). One broadphase call for the
+        batch; Coal in row order on the uncertain rows, stopping at the first collision.
+        ``checks`` counts the rows up to and including row ``k``."""
+        Q = np.asarray(Q, dtype=float)
+        U = self.broadphase.uncertain(Q)
+        for i in np.flatnonzero(U.any(axis=1)).tolist():
+            tag = self._coal_tag(Q[i], U[i])
+            if tag is not SampleTag.VALID:
+                self.checks += i + 1
+                return i, tag
+        self.checks += len(Q)
+        return len(Q), SampleTag.VALID
+
     def all_free(self, Q: NDArray[np.float64]) -> bool:
         """Whether every row of ``Q`` is collision-free (rows checked in the given order,
         stopping at the first collision)."""

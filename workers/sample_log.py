@@ -29,6 +29,12 @@ class SampleLog:
             self._q.append(q)
             self._t.append(int(tag))
 
+    def extend(self, Q: NDArray[np.float64], tags: list[int]) -> None:
+        """Append the rows of ``Q`` with their tags, in order (one lock)."""
+        with self._lock:
+            self._q.extend(Q)
+            self._t.extend(int(t) for t in tags)
+
     def __len__(self) -> int:
         with self._lock:
             return len(self._t)

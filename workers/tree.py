@@ -1,6 +1,8 @@
 """A joint-space search tree with linear nearest-neighbour queries and subtree removal.
 
-Nodes are rows of a preallocated ``[capacity, dof]`` array (rad) that doubles when full.
+Nodes are rows of a preallocated ``[capacity, dof]`` array (rad) that doubles when full;
+the nearest-neighbour scan over them is compiled (numba: one pass, no temporary arrays;
+it was 37 % of the free-arm planner's time on MotionBenchMaker requests as NumPy).
 Each node knows its parent, its children and whether the edge to its parent has been
 checked densely (the planner checks edges lazily, only on candidate solution paths).
 A removed subtree's rows are moved far away so that :meth:`nearest` never returns them.
@@ -9,9 +11,25 @@ A removed subtree's rows are moved far away so that :meth:`nearest` never return
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 _FAR = 1e6  # rad: where removed nodes are parked
+
+
+@njit(cache=True, nogil=True)
+def nearest_row(Q, n, q):
+    """Index of the row of ``Q[:n]`` closest to ``q`` (squared L2; first of equals)."""
+    best, arg = np.inf, 0
+    m = q.shape[0]
+    for i in range(n):
+        s = 0.0
+        for j in range(m):
+            t = Q[i, j] - q[j]
+            s += t * t
+        if s < best:
+            best, arg = s, i
+    return arg
 
 
 class Tree:
@@ -66,8 +84,27 @@ class Tree:
 
     def nearest(self, q: NDArray[np.float64]) -> int:
         """Index of the live node closest to ``q`` (joint-space L2)."""
-        d = self.Q[:self.n] - q
-        return int(np.einsum("ij,ij->i", d, d).argmin())
+        return int(nearest_row(self.Q, self.n, np.asarray(q, dtype=np.float64)))
+
+    def add_chain(self, Q: NDArray[np.float64], parent: int) -> int:
+        """Append the rows of ``Q`` ``[m, dof]`` as a chain below node ``parent`` (row 0 its
+        child, row 1 row 0's, ...; no Jacobians: the free arm); returns the last index."""
+        m = len(Q)
+        while self.n + m > len(self.Q):
+            self._grow()
+        i = self.n
+        idx = np.arange(i, i + m)
+        self.Q[i:i + m] = Q
+        self.parent[i] = parent
+        self.parent[i + 1:i + m] = idx[:-1]
+        self.verified[i:i + m] = False
+        self.alive[i:i + m] = True
+        self.children[parent].append(i)
+        self.children.extend([[k + 1] for k in range(i, i + m - 1)])
+        self.children.append([])
+        self.n += m
+        self.n_alive += m
+        return i + m - 1
 
     def branch(self, i: int) -> list[int]:
         """Node indices from the root to node ``i``."""

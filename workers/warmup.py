@@ -1,7 +1,8 @@
 """Compile (or load from numba's on-disk cache) the worker's kernels before it takes jobs.
 
 The two-tier collision check (:mod:`folifarm.shared.sphere_kernel`) and the compiled
-projection (:mod:`folifarm.workers.projection_kernel`) are numba functions: their first call
+projection (:mod:`folifarm.workers.projection_kernel`) and the search tree's nearest-neighbour
+scan (:mod:`folifarm.workers.tree`) are numba functions: their first call
 in a process compiles them or loads them from the cache, which holds the GIL for up to
 seconds. Done inside a job it would stall the worker's heartbeat thread and make the first
 job slow, so a worker calls :func:`warm_up` once, before it announces itself. The scene is
@@ -18,6 +19,7 @@ from folifarm.shared.constraint import ManifoldConstraint
 from folifarm.shared.robot import Robot
 from folifarm.shared.scene import scene_from_dict
 from folifarm.shared.transforms import inverse, make_pose
+from folifarm.workers.tree import Tree
 from folifarm.workers.world import PlanningWorld
 
 _SCENE = {"obstacles": [{"name": "table", "box": [1.2, 1.6, 0.05], "xyz": [0.4, 0.0, -0.025]},
@@ -42,5 +44,7 @@ def warm_up(robot: Robot, seed: int = 0) -> None:
     for q in Q:
         world.is_valid(q)
     world.configurations_valid(Q)
+    world.first_collision(Q)
+    Tree(Q[0]).nearest(Q[1])
     if world.projector is not None:
         world.projector.project(Q[0])

@@ -169,6 +169,22 @@ class PlanningWorld:
                 return SampleTag.OBJECT_COLLISION
         return SampleTag.VALID
 
+    def first_collision(self, Q: NDArray[np.float64]) -> tuple[int, SampleTag]:
+        """``(k, tag)`` for rows of ``Q`` ``[n, dof]`` that are within limits and on the
+        manifold (the caller knows): rows ``0 .. k-1`` are collision-free and row ``k`` has
+        the collision ``tag`` (``k == n``, ``VALID`` when all are free). The same tags as
+        :meth:`collision_tag` row by row, with one broadphase call for the batch; rows after
+        ``k`` are not counted as checked."""
+        if self.two_tier is not None:
+            k, tag = self.two_tier.first_collision(Q)
+            self.collision_checks += min(k + 1, len(Q))
+            return k, tag
+        for k, q in enumerate(Q):
+            tag = self.collision_tag(q)
+            if tag is not SampleTag.VALID:
+                return k, tag
+        return len(Q), SampleTag.VALID
+
     def is_valid(self, q: NDArray[np.float64]) -> bool:
         return self.classify(q) is SampleTag.VALID
 

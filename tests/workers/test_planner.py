@@ -76,6 +76,32 @@ def test_unconstrained_mode_on_a_placement_manifold(pillar_task):
     assert not np.any(r.tags == SampleTag.CONSTRAINT_VIOLATION)
 
 
+def test_free_arm_samples_are_tagged_right_and_steps_are_the_sequential_ones(pillar_task):
+    """The free arm's batched straight steps: every logged sample carries the tag a fresh
+    Coal world gives it, and the steps are those of repeated :meth:`Search._step`."""
+    t = pillar_task
+    standing = ObjectState.standing(placement((0.35, 0.3)))
+    q_a = np.array([-0.6, 0.4, 0.0, -2.0, 0.0, 2.4, 0.785])
+    q_b = np.array([0.6, 0.4, 0.0, -2.0, 0.0, 2.4, 0.785])
+    free = type(t)(t.robot, t.scene, standing, None, q_a, q_b)
+    p = planner_for(free, seed=5, time_limit=20.0)
+    r = p.plan(q_a, q_b)
+    assert r.status is MotionStatus.SOLVED, r.message
+    world = CollisionWorld(t.robot, t.scene, standing, clearance=0.003)
+    tags = {SampleTag(x) for x in r.tags}
+    assert SampleTag.VALID in tags and len(tags) >= 2  # some steps were stopped
+    for k in np.random.default_rng(1).choice(r.n_samples, size=80, replace=False):
+        assert world.classify(r.samples[k]) is SampleTag(r.tags[k])
+    s = p.search(SampleLog(7), time.perf_counter() + 10.0)
+    line, q = s._line(q_a, q_b), q_a
+    for row in line:
+        d = q_b - q
+        q, _ = s._step(q, d, float(np.linalg.norm(d)), None)
+        np.testing.assert_allclose(row, q, atol=1e-12)
+    assert np.linalg.norm(q_b - line[-1]) <= p.options.step_size < np.linalg.norm(
+        q_b - line[-2])
+
+
 def test_samples_and_tags_are_recorded_and_correct(pillar_task):
     t = pillar_task
     r = planner_for(t, seed=4, time_limit=20.0).plan(t.q_start, t.q_goal)

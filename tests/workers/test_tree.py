@@ -30,3 +30,27 @@ def test_removed_subtree_is_never_nearest():
     assert t.nearest(np.array([2.0, 0])) == 0
     with pytest.raises(ValueError):
         t.remove_subtree(0)
+
+
+def test_compiled_nearest_matches_numpy_argmin():
+    rng = np.random.default_rng(4)
+    t = Tree(rng.uniform(-3, 3, 7), capacity=8)
+    for _ in range(300):
+        t.add(rng.uniform(-3, 3, 7), int(rng.integers(t.n)))
+    q5 = t.Q[5].copy()
+    t.remove_subtree(5)
+    for q in rng.uniform(-3, 3, (50, 7)):
+        d = t.Q[:t.n] - q
+        assert t.nearest(q) == int(np.einsum("ij,ij->i", d, d).argmin())
+    assert t.alive[t.nearest(q5)]  # a removed node is never the nearest
+
+
+def test_add_chain_links_rows_in_order():
+    t = Tree(np.zeros(2), capacity=2)
+    a = t.add(np.array([1.0, 0]), 0)
+    last = t.add_chain(np.array([[1.0, 1], [1.0, 2], [1.0, 3]]), a)  # grows past capacity
+    assert t.n == 5 and last == 4 and t.n_alive == 5
+    assert t.branch(last) == [0, a, 2, 3, 4]
+    assert t.children[a] == [2] and t.children[2] == [3] and t.children[4] == []
+    assert not t.verified[2:5].any() and t.alive[2:5].all()
+    assert t.remove_subtree(3) == 2 and t.children[2] == [] and t.n_alive == 3

@@ -7,7 +7,7 @@ import numpy as np
 from folifarm.shared.collision import ObjectState
 from folifarm.shared.scene import scene_from_dict
 from folifarm.shared.tags import SampleTag
-from folifarm.workers.world import PlanningWorld, bisection_order
+from folifarm.workers.world import NO_OBJECT, PlanningWorld, bisection_order
 
 from .conftest import CUP, TABLE
 
@@ -117,3 +117,23 @@ def test_the_cached_bisection_order_is_read_only() -> None:
     assert order[0] == 0.5
     with pytest.raises(ValueError):
         order[0] = 0.0
+
+
+def test_first_collision_agrees_with_collision_tag_row_by_row(pillar_task):
+    """The batched free-arm tagging (one broadphase call, Coal in order) stops at the row
+    and with the tag that :meth:`collision_tag` gives row by row, two-tier and Coal alone."""
+    scene = pillar_task.scene
+    rng = np.random.default_rng(11)
+    for broadphase in (True, False):
+        w = PlanningWorld(pillar_task.robot, scene, NO_OBJECT, None, clearance=0.003,
+                          broadphase=broadphase)
+        stops = set()
+        for _ in range(40):
+            Q = pillar_task.robot.random_configurations(rng, 12)
+            tags = [w.collision_tag(q) for q in Q]
+            k = next((i for i, t in enumerate(tags) if t is not SampleTag.VALID), len(Q))
+            before = w.collision_checks
+            assert w.first_collision(Q) == (k, tags[k] if k < len(Q) else SampleTag.VALID)
+            assert w.collision_checks - before == min(k + 1, len(Q))
+            stops.add(k == len(Q))
+        assert stops == {True, False}
