@@ -58,6 +58,7 @@ class Search:
         self.deadline = deadline
         self.should_cancel = cancel_check(cancel)
         self.iterations = 0
+        self._lower, self._upper = robot.lower, robot.upper  # joint box (rad), read once
         self.shortened = False  # whether the search returned an already shortcut path
 
     def run(self, start: ArrayLike, goal: ArrayLike, sampler: BiasedSampler, t0: float
@@ -223,8 +224,10 @@ class Search:
         if dist <= step:
             return np.empty((0, len(q_a)))
         k = max(math.ceil((dist - step) / (0.9 * step) - 1e-12), 1)
-        t = (0.9 * step / dist) * np.arange(1, k + 1)
-        return np.clip(q_a + np.outer(t, d), self.robot.lower, self.robot.upper)
+        t = (0.9 * step / dist) * np.arange(1.0, k + 1.0)
+        Q = t[:, None] * d
+        Q += q_a
+        return np.clip(Q, self._lower, self._upper, out=Q)
 
     def _line_prefix(self, Q: NDArray[np.float64]) -> int:
         """How many leading rows of ``Q`` (straight steps) are valid: tagged in chunks that

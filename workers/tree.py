@@ -100,7 +100,7 @@ class Tree:
         self.verified[i:i + m] = False
         self.alive[i:i + m] = True
         self.children[parent].append(i)
-        self.children.extend([[k + 1] for k in range(i, i + m - 1)])
+        self.children.extend([k] for k in range(i + 1, i + m))
         self.children.append([])
         self.n += m
         self.n_alive += m

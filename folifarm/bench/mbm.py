@@ -202,6 +202,7 @@ def run_mbm_bench(options: MbmOptions) -> dict[str, Any]:
     from folifarm.bench.ompl_peer import seed_ompl
     from folifarm.bench.paper import git_commit, machine_description
 
+    commit, machine = git_commit(), machine_description()  # the code as it starts
     seed_ompl(options.seed)
     mplib, mplib_info = _start_mplib(options)
     planners: dict[str, Any] = {"folifarm": _folifarm, "ompl-rrtconnect": _ompl}
@@ -250,8 +251,8 @@ def run_mbm_bench(options: MbmOptions) -> dict[str, Any]:
         "mplib": mplib_info,
         "refused": refused,
         "seed": options.seed,
-        "commit": git_commit(),
-        "machine": machine_description(),
+        "commit": commit,
+        "machine": machine,
         "wall_seconds": time.perf_counter() - t_start,
         "runs": [r.__dict__ for r in runs],
     }
