@@ -3,9 +3,11 @@
 Nodes are rows of a preallocated ``[capacity, dof]`` array (rad) that doubles when full;
 the nearest-neighbour scan over them is compiled (numba: one pass, no temporary arrays;
 it was 37 % of the free-arm planner's time on MotionBenchMaker requests as NumPy).
-Each node knows its parent, its children and whether the edge to its parent has been
-checked densely (the planner checks edges lazily, only on candidate solution paths).
-A removed subtree's rows are moved far away so that :meth:`nearest` never returns them.
+Each node knows its parent and whether the edge to its parent has been checked densely (the
+planner checks edges lazily, only on candidate solution paths); all of it lives in arrays,
+no Python object per node (a parent's index is always below its children's, so a subtree is
+one forward pass over the parent array). A removed subtree's rows are moved far away so
+that :meth:`nearest` never returns them.
 """
 
 from __future__ import annotations
@@ -32,6 +34,18 @@ def nearest_row(Q, n, q):
     return arg
 
 
+@njit(cache=True, nogil=True)
+def subtree_mask(parent, alive, n, i):
+    """Live nodes of ``[:n]`` in the subtree of node ``i`` (parents precede children)."""
+    mask = np.zeros(n, dtype=np.bool_)
+    mask[i] = True
+    for k in range(i + 1, n):
+        p = parent[k]
+        if p >= 0 and mask[p] and alive[k]:
+            mask[k] = True
+    return mask
+
+
 class Tree:
     """Rooted at ``root`` (``[dof]``, rad)."""
 
@@ -42,7 +56,6 @@ class Tree:
         self.parent = np.full(capacity, -1, dtype=np.int64)
         self.verified = np.zeros(capacity, dtype=bool)
         self.alive = np.zeros(capacity, dtype=bool)
-        self.children: list[list[int]] = [[]]
         # Constraint Jacobian at a node, when the projection that made it gave one (the
         # planner's tangent steps start from it).
         self.jacobians: dict[int, NDArray[np.float64]] = {}
@@ -74,8 +87,6 @@ class Tree:
         self.parent[i] = parent
         self.verified[i] = verified
         self.alive[i] = True
-        self.children.append([])
-        self.children[parent].append(i)
         if jacobian is not None:
             self.jacobians[i] = jacobian
         self.n += 1
@@ -99,9 +110,6 @@ class Tree:
         self.parent[i + 1:i + m] = idx[:-1]
         self.verified[i:i + m] = False
         self.alive[i:i + m] = True
-        self.children[parent].append(i)
-        self.children.extend([k] for k in range(i + 1, i + m))
-        self.children.append([])
         self.n += m
         self.n_alive += m
         return i + m - 1
@@ -115,20 +123,21 @@ class Tree:
         out.reverse()
         return out
 
+    def children(self, i: int) -> list[int]:
+        """Live children of node ``i``."""
+        return np.flatnonzero((self.parent[:self.n] == i) & self.alive[:self.n]).tolist()
+
     def remove_subtree(self, i: int) -> int:
-        """Remove node ``i`` (not the root) and its descendants; returns how many."""
+        """Remove node ``i`` (not the root) and its descendants; returns how many (0 when
+        ``i`` was already removed)."""
         if i == 0:
             raise ValueError("the root cannot be removed")
-        p = int(self.parent[i])
-        self.children[p].remove(i)
-        stack, removed = [i], 0
-        while stack:
-            k = stack.pop()
-            stack.extend(self.children[k])
-            self.children[k] = []
-            self.alive[k] = False
+        if not self.alive[i]:
+            return 0
+        gone = np.flatnonzero(subtree_mask(self.parent, self.alive, self.n, i))
+        self.alive[gone] = False
+        self.Q[gone] = _FAR
+        for k in gone.tolist():
             self.jacobians.pop(k, None)
-            self.Q[k] = _FAR
-            removed += 1
-        self.n_alive -= removed
-        return removed
+        self.n_alive -= len(gone)
+        return len(gone)

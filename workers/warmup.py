@@ -45,6 +45,8 @@ def warm_up(robot: Robot, seed: int = 0) -> None:
         world.is_valid(q)
     world.configurations_valid(Q)
     world.first_collision(Q)
-    Tree(Q[0]).nearest(Q[1])
+    tree = Tree(Q[0])
+    tree.nearest(Q[1])
+    tree.remove_subtree(tree.add(Q[1], 0))
     if world.projector is not None:
         world.projector.project(Q[0])

@@ -283,6 +283,31 @@ def format_table(report: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def markdown_table(report: dict[str, Any]) -> str:
+    """The report as a Markdown table: per scenario and in total, every planner's solved,
+    dense-valid, median/p90 s and median length, and OMPL's median over folifarm's."""
+    def cell(v: Any, fmt: str = ".3f") -> str:
+        return "-" if v is None else (format(v, fmt) if isinstance(v, float) else str(v))
+
+    def ratio(per: dict[str, Any]) -> str:
+        f, o = per.get("folifarm", {}), per.get("ompl-rrtconnect", {})
+        if not f.get("median_seconds") or o.get("median_seconds") is None:
+            return "-"
+        return f"{o['median_seconds'] / f['median_seconds']:.1f}x"
+
+    lines = ["| scenario | planner | solved | dense-valid | median s | p90 s | median length "
+             "(rad) | OMPL median / folifarm median |", "|---|---|---|---|---|---|---|---|"]
+    blocks = [*report["by_scenario"].items(), ("**total**", report["planners"])]
+    for scenario, per in blocks:
+        for k, (name, st) in enumerate(per.items()):
+            lines.append(f"| {scenario if k == 0 else ''} | {name} | {st['solved']}/"
+                         f"{st['attempted']} | {st['dense_valid']} | "
+                         f"{cell(st['median_seconds'])} | {cell(st['p90_seconds'])} | "
+                         f"{cell(st['median_path_length'], '.2f')} | "
+                         f"{ratio(per) if k == 0 else ''} |")
+    return "\n".join(lines)
+
+
 def _mplib_line(info: dict[str, Any]) -> str:
     if not info.get("available"):
         return f"not run ({info.get('reason')})"

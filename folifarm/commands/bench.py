@@ -213,6 +213,7 @@ def _run_mbm(args: argparse.Namespace) -> int:
         SCENARIOS,
         MbmOptions,
         format_table,
+        markdown_table,
         parse_range,
         run_mbm_bench,
         write_report,
@@ -238,6 +239,8 @@ def _run_mbm(args: argparse.Namespace) -> int:
     print(format_table(report))
     if args.json:
         write_report(report, args.json)
+    if args.markdown:
+        Path(args.markdown).write_text(markdown_table(report) + "\n")
     return 0
 
 
@@ -272,6 +275,7 @@ def _add_mbm(sub: argparse._SubParsersAction) -> None:
                    help="collision margin of the planners' checker, m (default 0)")
     p.add_argument("--seed", type=int, default=0, help="planner seed (default 0)")
     p.add_argument("--json", metavar="OUT", help="write the full report as JSON here")
+    p.add_argument("--markdown", metavar="OUT", help="write the table as Markdown here")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-broadphase", action="store_true",
                    help="Coal alone as the planners' collision checker (default: two-tier)")

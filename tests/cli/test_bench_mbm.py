@@ -29,8 +29,12 @@ def test_bench_mbm_writes_the_report(tmp_path, capsys):
     out = tmp_path / "mbm.json"
     assert main(["bench", "mbm", str(tmp_path / "mbm"), "--scenarios", "cage",
                  "table_under_pick", "--requests", "1", "--time-limit", "3", "--json",
-                 str(out), "--no-progress"]) == 0
+                 str(out), "--no-progress", "--no-mplib", "--markdown",
+                 str(tmp_path / "mbm.md")]) == 0
     report = json.loads(out.read_text())
+    md = (tmp_path / "mbm.md").read_text().splitlines()
+    assert md[0].startswith("| scenario | planner | solved |")
+    assert any(line.startswith("| **total** | folifarm | 1/2 | 1 |") for line in md)
     assert set(report) >= {"planners", "by_scenario", "time_limit", "requests"}
     assert report["time_limit"] == 3.0 and report["requests"] == [1]
     assert report["finger_openings"] == [0.065]

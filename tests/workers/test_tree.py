@@ -51,6 +51,25 @@ def test_add_chain_links_rows_in_order():
     last = t.add_chain(np.array([[1.0, 1], [1.0, 2], [1.0, 3]]), a)  # grows past capacity
     assert t.n == 5 and last == 4 and t.n_alive == 5
     assert t.branch(last) == [0, a, 2, 3, 4]
-    assert t.children[a] == [2] and t.children[2] == [3] and t.children[4] == []
+    assert t.children(a) == [2] and t.children(2) == [3] and t.children(4) == []
     assert not t.verified[2:5].any() and t.alive[2:5].all()
-    assert t.remove_subtree(3) == 2 and t.children[2] == [] and t.n_alive == 3
+    assert t.remove_subtree(3) == 2 and t.children(2) == [] and t.n_alive == 3
+
+
+def test_subtree_removal_matches_a_reference_traversal():
+    rng = np.random.default_rng(9)
+    t = Tree(np.zeros(3))
+    for _ in range(200):
+        t.add(rng.normal(size=3), int(rng.integers(t.n)))
+    kids = {k: [c for c in range(t.n) if t.parent[c] == k] for k in range(t.n)}
+    for i in (7, 3, 150):
+        expected, stack = [], [i]
+        while stack:
+            k = stack.pop()
+            if t.alive[k]:
+                expected.append(k)
+                stack.extend(kids[k])
+        assert t.remove_subtree(i) == len(expected)
+        assert not t.alive[expected].any() and np.all(t.Q[expected] == 1e6)
+    assert t.n_alive == int(t.alive[:t.n].sum())
+    assert t.remove_subtree(7) == 0  # already gone
