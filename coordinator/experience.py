@@ -7,7 +7,8 @@ roadmap key, array shapes, runs and samples so far) and the count arrays of
 :class:`FoliatedRepMap` — ``c_valid_i``, ``c_obj_i``, ``c_const_i`` (``[n_coparams_i, K]``
 per foliation ``i``), ``c_robot`` (``[K]``), ``c_solved_i`` (solved tasks through each
 node: their sections are proven, ``_RepMapPlanner.proven_edges``) — plus ``c_fail_i``, the
-failure evidence of both RepMap planners (float).
+failure evidence of both RepMap planners, and ``c_fail_valid_i``, the valid samples of
+failed tasks (float; a file without it, written before it existed, reads as zeros).
 
 What is experience: the counts that *motion planning* reported (every tagged sample of
 every task, SPEC §5). Informed-initialisation seeds are not experience — they are rebuilt
@@ -61,6 +62,9 @@ from folifarm.shared.problem import Problem
 FORMAT_NAME = "folifarm-experience"
 FORMAT_VERSION = 1
 SUFFIX = ".experience.npz"
+
+#: float evidence arrays kept by the RepMap planners (not the repmap), per foliation
+_PLANNER_ARRAYS = ("c_fail", "c_fail_valid")
 
 _thread_locks: dict[str, threading.Lock] = {}
 _thread_locks_guard = threading.Lock()
@@ -116,24 +120,27 @@ def _counts(planner: Any) -> dict[str, NDArray]:
         out[f"c_obj_{i}"] = r.c_obj[i].copy()
         out[f"c_const_{i}"] = r.c_const[i].copy()
         out[f"c_solved_{i}"] = r.c_solved[i].copy()
-    fail = getattr(planner, "c_fail", None)
-    for i in range(r.n_foliations):
-        out[f"c_fail_{i}"] = (np.asarray(fail[i], float).copy() if fail is not None
-                              else np.zeros(r.c_valid[i].shape))
+    for name in _PLANNER_ARRAYS:
+        fail = getattr(planner, name, None)
+        for i in range(r.n_foliations):
+            out[f"{name}_{i}"] = (np.asarray(fail[i], float).copy() if fail is not None
+                                  else np.zeros(r.c_valid[i].shape))
     return out
 
 
 def _add(planner: Any, arrays: dict[str, NDArray]) -> None:
     r = _repmap_of(planner)
     r.c_robot += arrays["c_robot"].astype(np.int64)
-    fail = getattr(planner, "c_fail", None)
     for i in range(r.n_foliations):
         r.c_valid[i][...] += arrays[f"c_valid_{i}"].astype(np.int64)
         r.c_obj[i][...] += arrays[f"c_obj_{i}"].astype(np.int64)
         r.c_const[i][...] += arrays[f"c_const_{i}"].astype(np.int64)
         r.c_solved[i][...] += arrays[f"c_solved_{i}"].astype(np.int64)
+    for name in _PLANNER_ARRAYS:
+        fail = getattr(planner, name, None)
         if fail is not None:
-            fail[i][...] += arrays[f"c_fail_{i}"]
+            for i in range(r.n_foliations):
+                fail[i][...] += arrays[f"{name}_{i}"]
 
 
 def _header(planner: Any, problem: Problem) -> dict[str, Any]:
@@ -184,6 +191,9 @@ def _read(path: Path, expected: dict[str, Any]) -> tuple[dict[str, Any], dict[st
     for i, n in enumerate(sizes):
         for name in ("c_valid", "c_obj", "c_const", "c_solved", "c_fail"):
             shapes[f"{name}_{i}"] = (n, K)
+    for i, n in enumerate(sizes):  # added later in version 1: absent means none yet
+        arrays.setdefault(f"c_fail_valid_{i}", np.zeros((n, K)))
+        shapes[f"c_fail_valid_{i}"] = (n, K)
     for name, shape in shapes.items():
         a = arrays.get(name)
         if a is None or a.shape != shape or a.dtype.kind not in "iuf":

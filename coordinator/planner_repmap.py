@@ -11,8 +11,10 @@ every tagged sample of every task, as the samples stream in) and search one spar
   sequence), so a detour through other manifolds must be paid for by the counts.
   Dijkstra from the start node to the goal node.
 * MDP: ``s⁺``/``s⁻`` → edge probabilities ``p`` (intersection edges:
-  ``regrasp_probability``). A step succeeds with ``p`` and then continues, fails with
-  ``1 − p`` (value 0), and is discounted by ``γ``; ``V(goal) = reward``::
+  ``regrasp_probability``; a failed task halves its section's ``p`` and its valid samples
+  count in ``s⁻``, departures explained in :class:`MDPRepMapPlanner`). A step succeeds
+  with ``p`` and then continues, fails with ``1 − p`` (value 0), and is discounted by
+  ``γ``; ``V(goal) = reward``::
 
       V(n) = max_v γ · p(n, v) · V(v)
 
@@ -63,6 +65,7 @@ from folifarm.coordinator.tasks import (
     TaskSequence,
     tie_breaks,
 )
+from folifarm.shared.tags import SampleTag
 
 
 @dataclass(frozen=True)
@@ -119,20 +122,42 @@ class _RepMapPlanner:
         #: failed tasks through each node, per foliation ``[n_coparams, K]`` (experience
         #: files keep it)
         self.c_fail = tuple(np.zeros_like(c, dtype=float) for c in repmap.c_valid)
+        #: valid samples streamed by failed tasks, per node ``[n_coparams, K]`` (also in
+        #: ``repmap.c_valid``; ``mdp-repmap`` counts them as failure evidence; experience
+        #: files keep it)
+        self.c_fail_valid = tuple(np.zeros_like(c, dtype=float) for c in repmap.c_valid)
+        #: valid samples per component of each task in flight (by task key), until its
+        #: outcome (:meth:`update`) says whether they were evidence of success or failure
+        self._valid_of: dict[tuple, NDArray[np.int64]] = {}
 
     def observe(self, task: Task, samples: NDArray[np.float64], tags: NDArray[np.uint8]) -> None:
-        """Count a batch of tagged samples planned in ``task``'s manifold (SPEC §5)."""
-        if len(tags):
-            self.repmap.add_feedback(task.manifold, samples, tags)
+        """Count a batch of tagged samples planned in ``task``'s manifold (SPEC §5), and
+        remember the task's valid samples per component until its outcome is known."""
+        if not len(tags):
+            return
+        comps = self.repmap.add_feedback(task.manifold, samples, tags)
+        valid = comps[np.asarray(tags).reshape(-1) == SampleTag.VALID]
+        if len(valid):
+            counts = np.bincount(valid, minlength=self.repmap.n_components)
+            prev = self._valid_of.get(task.key)
+            self._valid_of[task.key] = counts if prev is None else prev + counts
+
+    def _new_round(self) -> None:
+        """Forget the valid samples of tasks whose outcome never came (not run)."""
+        self._valid_of.clear()
 
     def update(self, task: Task, feedback: TaskFeedback) -> None:
         """Counts come through :meth:`observe`; a solved task's section becomes proven
         (:meth:`proven_edges`) until a task through it fails; a failed task counts one
         failure at every node of its section (:attr:`c_fail`; each planner turns it into a
         cost), and the next round crosses the task's node pairs through their other
-        intersections, if any."""
+        intersections, if any. The valid samples a failed task streamed (wherever they
+        lie, not only in its section) go to :attr:`c_fail_valid`."""
+        m = task.manifold
+        valid = self._valid_of.pop(task.key, None)
+        if not feedback.solved and valid is not None:
+            self.c_fail_valid[m.foliation][m.coparam] += valid
         if not feedback.solved and len(task.components):
-            m = task.manifold
             self.c_fail[m.foliation][m.coparam, np.unique(task.components)] += 1.0
         if feedback.solved:
             if len(task.components):
@@ -196,6 +221,7 @@ class MTGRepMapPlanner(_RepMapPlanner):
         return w
 
     def plan(self) -> TaskSequence:
+        self._new_round()
         start, goal = self.repmap.start_node, self.repmap.goal_node
         self._path, _ = self.graph.shortest_path(self.edge_weights(), start, goal, self._path)
         return self.graph.sequence(self._path)
@@ -220,6 +246,11 @@ class MDPRepMapPlanner(_RepMapPlanner):
         # ``(1 + s⁺)/(1 + s⁺ + s⁻)`` barely moves when a task fails (a time-out reports
         # mostly valid samples: it even rises), so the same failing route is proposed loop
         # after loop. A departure from the paper's formulas, which only count tags.
+        # Likewise the valid samples a failed task streamed (:attr:`c_fail_valid`) count in
+        # ``s⁻``, not ``s⁺`` (:func:`mdp_node_scores`): the halving only reaches the
+        # failed section's nodes, while a timed-out search's valid samples cover much more
+        # of the manifold (``simple``, slide[4]: 5 606 of 7 633 edges ended above the
+        # 0.5 prior), and the planner kept proposing grasps next to the one that failed.
 
     def _node_scores(self) -> tuple[NDArray[np.float64], NDArray[np.float64],
                                     NDArray[np.float64]]:
@@ -228,7 +259,7 @@ class MDPRepMapPlanner(_RepMapPlanner):
         sp, sm, sf = [], [], []
         for i in range(r.n_foliations):
             a, b = mdp_node_scores(r.similarity[i], r.c_valid[i], r.c_obj[i], r.c_const[i],
-                                   r.c_robot)
+                                   r.c_robot, self.c_fail_valid[i])
             sp.append(a)
             sm.append(b)
             sf.append(similarity_sum(r.similarity[i], self.c_fail[i]))
@@ -273,6 +304,7 @@ class MDPRepMapPlanner(_RepMapPlanner):
         symmetric; bounded by the last round's path, see
         :meth:`RepMapGraph.shortest_path`); ``V = goal_reward · exp(−distance)`` (0 for
         nodes beyond that bound)."""
+        self._new_round()
         start, goal = self.repmap.start_node, self.repmap.goal_node
         hint = None if self._path is None else self._path[::-1]
         costs = self.edge_costs()

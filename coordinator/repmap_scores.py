@@ -4,7 +4,8 @@ SPEC §5), vectorised over a foliation's ``[n_coparams, n_components]`` count ar
 MTG: ``s(n(i,θ,j)) = v⁺·C_robot[j] + Σ_θ' S[θ,θ'] (v⁻·C_valid + v⁺·(C_obj + C_const))[θ',j]``,
 one matrix product ``S @ (…)`` per foliation; edge weight ``s_m + s_n``.
 
-MDP: ``s⁺ = S @ C_valid``, ``s⁻ = C_robot + S @ (C_obj + C_const)``; edge probability
+MDP: ``s⁺ = S @ C_valid``, ``s⁻ = C_robot + S @ (C_obj + C_const)`` (the valid samples of
+failed tasks moved from ``s⁺`` to ``s⁻``, see :func:`mdp_node_scores`); edge probability
 ``(1 + s⁺_m + s⁺_n) / (1 + s⁺_m + s⁺_n + s⁻_m + s⁻_n)``, or 0.5 where all four are 0.
 """
 
@@ -49,11 +50,22 @@ def mtg_node_scores(similarity: NDArray[np.float64], c_valid: NDArray[np.int64],
 
 def mdp_node_scores(similarity: NDArray[np.float64], c_valid: NDArray[np.int64],
                     c_obj: NDArray[np.int64], c_const: NDArray[np.int64],
-                    c_robot: NDArray[np.int64]
+                    c_robot: NDArray[np.int64], c_fail_valid: NDArray | None = None
                     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """``(s⁺, s⁻)``, each ``[n_coparams, K]``, of every node of one foliation."""
-    s_plus = similarity_sum(similarity, c_valid)
-    s_minus = np.asarray(c_robot, float)[None, :] + similarity_sum(similarity, c_obj + c_const)
+    """``(s⁺, s⁻)``, each ``[n_coparams, K]``, of every node of one foliation.
+
+    ``c_fail_valid`` (``[n_coparams, K]``, a part of ``c_valid``): valid samples streamed by
+    tasks that failed; they are moved from ``s⁺`` to ``s⁻`` (a departure from the paper's
+    formula, which counts tags only: a timed-out search reports mostly valid samples, and
+    counted as success they made the region it failed in look better than an untried one).
+    """
+    if c_fail_valid is None:
+        good, bad = c_valid, c_obj + c_const
+    else:
+        good = np.maximum(c_valid - c_fail_valid, 0.0)
+        bad = c_obj + c_const + c_fail_valid
+    s_plus = similarity_sum(similarity, good)
+    s_minus = np.asarray(c_robot, float)[None, :] + similarity_sum(similarity, bad)
     return s_plus, s_minus
 
 

@@ -438,3 +438,55 @@ def test_mtg_failure_that_reports_only_robot_collisions_still_moves_on() -> None
     assert all(c.sum() == 0 for c in planner.repmap.c_obj)  # nothing manifold-specific
     assert planner.c_fail[task.manifold.foliation][task.manifold.coparam].sum() > 0
     assert planner.plan().tasks[1].manifold != task.manifold
+
+
+def branched_roadmap() -> Roadmap:
+    """The tiny roadmap's chain 0-…-5 plus a second branch 1-6-7-4 (components 6 and 7 off
+    the line, in joint 2), so a manifold has two routes between its intersections."""
+    global MEANS
+    saved = MEANS
+    extra = np.stack([home_configuration() + np.eye(7)[1] * 0.5 + np.eye(7)[0] * x
+                      for x in (-0.4, 0.2)])
+    MEANS = np.vstack([saved, extra])
+    try:
+        return tiny_roadmap(np.vstack([EDGES, [[1, 6], [6, 7], [7, 4]]]))
+    finally:
+        MEANS = saved
+
+
+def test_mdp_failed_task_valid_samples_count_against_its_whole_region() -> None:
+    """A timed-out task streams valid samples over much of its manifold, not only its
+    section (issue 10, ``simple``: slide[4]'s search left 5 606 of 7 633 edges above the
+    0.5 prior). Counted as success they made the failed grasp's other route — and every
+    similar grasp's — look better than an untried one; counted as failure evidence they
+    make them worse, and the next loop tries the dissimilar grasp."""
+    prob = problem()
+    planner = MDPRepMapPlanner(FoliatedRepMap(prob, branched_roadmap()), seed=0)
+    task = planner.plan().tasks[1]
+    g = task.manifold.coparam
+    assert g != 2
+    section = set(task.components.tolist())
+    other = [6, 7] if 2 in section else [2, 3]
+    q = np.repeat(planner.repmap.roadmap.components.means[[2, 3, 6, 7]], 100, axis=0)
+    tags = np.zeros(len(q), np.uint8)  # all valid: a time-out, not a collision
+    planner.observe(task, q, tags)
+    planner.update(task, TaskFeedback(False, q, tags))
+    np.testing.assert_allclose(planner.c_fail_valid[1][g, [2, 3, 6, 7]], 100.0)
+    p = planner.edge_probabilities()
+    for grasp_index in (0, 1):  # the failed grasp and its similar neighbour
+        assert intra_value(planner, p, grasp_index, *other) < 0.5
+    assert intra_value(planner, p, 2, *other) == 0.5
+    assert planner.plan().tasks[1].manifold.coparam == 2
+
+
+def test_a_solved_task_valid_samples_stay_success_evidence() -> None:
+    prob = problem()
+    planner = MDPRepMapPlanner(FoliatedRepMap(prob, branched_roadmap()), seed=0)
+    task = planner.plan().tasks[1]
+    q = np.repeat(planner.repmap.roadmap.components.means[[6, 7]], 50, axis=0)
+    tags = np.zeros(len(q), np.uint8)
+    planner.observe(task, q, tags)
+    planner.update(task, TaskFeedback(True, q, tags, path=q[:2]))
+    assert all(c.sum() == 0 for c in planner.c_fail_valid)
+    p = planner.edge_probabilities()
+    assert intra_value(planner, p, task.manifold.coparam, 6, 7) > 0.5
