@@ -94,12 +94,15 @@ class MDPRepMapOptions:
     """``gamma``: discount per edge (SPEC: 0.99); ``goal_reward``: ``V(goal)`` (SPEC: 100);
     ``regrasp_probability``: success probability of an inter-manifold edge, i.e. of one
     more task in the sequence (the authors' code: 0.5); ``failure_weight``: halvings of an
-    edge's probability per (similarity-weighted) failed task at each of its two nodes."""
+    edge's probability per (similarity-weighted) failed task at each of its two nodes;
+    ``failed_valid_weight``: what one valid sample of a failed task counts in ``s⁻`` (it
+    never counts in ``s⁺``; see :func:`mdp_node_scores`)."""
 
     gamma: float = 0.99
     goal_reward: float = 100.0
     regrasp_probability: float = 0.5
     failure_weight: float = 1.0
+    failed_valid_weight: float = 0.0
 
     def __post_init__(self) -> None:
         if not 0.0 < self.gamma < 1.0:
@@ -246,11 +249,15 @@ class MDPRepMapPlanner(_RepMapPlanner):
         # ``(1 + s⁺)/(1 + s⁺ + s⁻)`` barely moves when a task fails (a time-out reports
         # mostly valid samples: it even rises), so the same failing route is proposed loop
         # after loop. A departure from the paper's formulas, which only count tags.
-        # Likewise the valid samples a failed task streamed (:attr:`c_fail_valid`) count in
-        # ``s⁻``, not ``s⁺`` (:func:`mdp_node_scores`): the halving only reaches the
-        # failed section's nodes, while a timed-out search's valid samples cover much more
-        # of the manifold (``simple``, slide[4]: 5 606 of 7 633 edges ended above the
-        # 0.5 prior), and the planner kept proposing grasps next to the one that failed.
+        # Likewise the valid samples a failed task streamed (:attr:`c_fail_valid`) are not
+        # counted in ``s⁺`` (:func:`mdp_node_scores`): the halving only reaches the failed
+        # section's nodes, while a timed-out search's valid samples cover much more of the
+        # manifold (``simple``, slide[4]: 5 606 of 7 633 edges ended above the 0.5 prior),
+        # and the planner kept proposing grasps next to the one that failed. Counting them
+        # in ``s⁻`` too (``failed_valid_weight = 1``) was too strong: tens of thousands of
+        # them outweigh every informed-initialisation seed, and the explored free space
+        # looked worse than walls (crossing seed 0, sequential seed 2: 60 s time-outs in a
+        # 3-seed bench); so by default a failed region is only as good as an untried one.
 
     def _node_scores(self) -> tuple[NDArray[np.float64], NDArray[np.float64],
                                     NDArray[np.float64]]:
@@ -259,7 +266,8 @@ class MDPRepMapPlanner(_RepMapPlanner):
         sp, sm, sf = [], [], []
         for i in range(r.n_foliations):
             a, b = mdp_node_scores(r.similarity[i], r.c_valid[i], r.c_obj[i], r.c_const[i],
-                                   r.c_robot, self.c_fail_valid[i])
+                                   r.c_robot, self.c_fail_valid[i],
+                                   self.options.failed_valid_weight)
             sp.append(a)
             sm.append(b)
             sf.append(similarity_sum(r.similarity[i], self.c_fail[i]))

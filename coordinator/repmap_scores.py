@@ -50,20 +50,22 @@ def mtg_node_scores(similarity: NDArray[np.float64], c_valid: NDArray[np.int64],
 
 def mdp_node_scores(similarity: NDArray[np.float64], c_valid: NDArray[np.int64],
                     c_obj: NDArray[np.int64], c_const: NDArray[np.int64],
-                    c_robot: NDArray[np.int64], c_fail_valid: NDArray | None = None
+                    c_robot: NDArray[np.int64], c_fail_valid: NDArray | None = None,
+                    failed_valid_weight: float = 1.0
                     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """``(s⁺, s⁻)``, each ``[n_coparams, K]``, of every node of one foliation.
 
     ``c_fail_valid`` (``[n_coparams, K]``, a part of ``c_valid``): valid samples streamed by
-    tasks that failed; they are moved from ``s⁺`` to ``s⁻`` (a departure from the paper's
-    formula, which counts tags only: a timed-out search reports mostly valid samples, and
-    counted as success they made the region it failed in look better than an untried one).
+    tasks that failed; they are taken out of ``s⁺`` and count ``failed_valid_weight`` each
+    in ``s⁻`` (a departure from the paper's formula, which counts tags only: a timed-out
+    search reports mostly valid samples, and counted as success they made the region it
+    failed in look better than an untried one).
     """
     if c_fail_valid is None:
         good, bad = c_valid, c_obj + c_const
     else:
         good = np.maximum(c_valid - c_fail_valid, 0.0)
-        bad = c_obj + c_const + c_fail_valid
+        bad = c_obj + c_const + failed_valid_weight * np.asarray(c_fail_valid, float)
     s_plus = similarity_sum(similarity, good)
     s_minus = np.asarray(c_robot, float)[None, :] + similarity_sum(similarity, bad)
     return s_plus, s_minus

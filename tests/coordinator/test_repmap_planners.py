@@ -8,7 +8,11 @@ import pytest
 
 from folifarm.coordinator.foliated_repmap import FoliatedRepMap
 from folifarm.coordinator.informed_init import InformedInitOptions, informed_init
-from folifarm.coordinator.planner_repmap import MDPRepMapPlanner, MTGRepMapPlanner
+from folifarm.coordinator.planner_repmap import (
+    MDPRepMapOptions,
+    MDPRepMapPlanner,
+    MTGRepMapPlanner,
+)
 from folifarm.coordinator.roadmap import Roadmap, RoadmapMetadata
 from folifarm.coordinator.roadmap_gmm import GaussianComponents, precision_cholesky_of
 from folifarm.coordinator.roadmap_graph import ComponentGraph
@@ -454,14 +458,18 @@ def branched_roadmap() -> Roadmap:
         MEANS = saved
 
 
-def test_mdp_failed_task_valid_samples_count_against_its_whole_region() -> None:
+@pytest.mark.parametrize("weight", [0.0, 1.0])
+def test_mdp_failed_task_valid_samples_are_no_success_evidence(weight: float) -> None:
     """A timed-out task streams valid samples over much of its manifold, not only its
     section (issue 10, ``simple``: slide[4]'s search left 5 606 of 7 633 edges above the
     0.5 prior). Counted as success they made the failed grasp's other route — and every
-    similar grasp's — look better than an untried one; counted as failure evidence they
-    make them worse, and the next loop tries the dissimilar grasp."""
+    similar grasp's — look better than an untried one (p = 1 here, and the next loop
+    tried the similar grasp); now they count nothing in ``s⁺`` (and ``weight`` each in
+    ``s⁻``), so that route is no better than untried, its section worse, and the next
+    loop tries the dissimilar grasp."""
     prob = problem()
-    planner = MDPRepMapPlanner(FoliatedRepMap(prob, branched_roadmap()), seed=0)
+    planner = MDPRepMapPlanner(FoliatedRepMap(prob, branched_roadmap()),
+                               MDPRepMapOptions(failed_valid_weight=weight), seed=0)
     task = planner.plan().tasks[1]
     g = task.manifold.coparam
     assert g != 2
@@ -473,8 +481,13 @@ def test_mdp_failed_task_valid_samples_count_against_its_whole_region() -> None:
     planner.update(task, TaskFeedback(False, q, tags))
     np.testing.assert_allclose(planner.c_fail_valid[1][g, [2, 3, 6, 7]], 100.0)
     p = planner.edge_probabilities()
+    inside = [2, 3] if 2 in section else [6, 7]
     for grasp_index in (0, 1):  # the failed grasp and its similar neighbour
-        assert intra_value(planner, p, grasp_index, *other) < 0.5
+        assert intra_value(planner, p, grasp_index, *inside) < 0.5
+        if weight == 0.0:
+            assert intra_value(planner, p, grasp_index, *other) == pytest.approx(0.5)
+        else:
+            assert intra_value(planner, p, grasp_index, *other) < 0.5
     assert intra_value(planner, p, 2, *other) == 0.5
     assert planner.plan().tasks[1].manifold.coparam == 2
 
