@@ -145,6 +145,15 @@ class _RepMapPlanner:
             prev = self._valid_of.get(task.key)
             self._valid_of[task.key] = counts if prev is None else prev + counts
 
+    def observe_counts(self, task: Task, counts: NDArray[np.int64]) -> None:
+        """The same as :meth:`observe`, for samples a worker already classified and counted
+        (``counts[j, t]``, ``[K, n_tags]``, :mod:`folifarm.shared.components`)."""
+        self.repmap.add_tag_counts(task.manifold, counts)
+        valid = np.asarray(counts, dtype=np.int64)[:, SampleTag.VALID]
+        if valid.any():
+            prev = self._valid_of.get(task.key)
+            self._valid_of[task.key] = valid.copy() if prev is None else prev + valid
+
     def _new_round(self) -> None:
         """Forget the valid samples of tasks whose outcome never came (not run)."""
         self._valid_of.clear()

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -143,6 +143,14 @@ class ObservingPlanner(Protocol):
 
 
 @runtime_checkable
+class CountingPlanner(Protocol):
+    """Capability: take streamed samples already classified and counted per roadmap
+    component by a farm's workers (``counts[j, t]``, ``[K, n_tags]``)."""
+
+    def observe_counts(self, task: Task, counts: NDArray[np.int64]) -> None: ...
+
+
+@runtime_checkable
 class RoadmapPlanner(Protocol):
     """Capability: plans over a FoliatedRepMap, whose components are the tasks'
     distributions."""
@@ -182,6 +190,24 @@ class Capabilities:
     @property
     def observes(self) -> bool:
         return isinstance(self.planner, ObservingPlanner)
+
+    def classifier(self) -> Any:
+        """The roadmap's :class:`~folifarm.shared.components.ComponentModel` when the
+        planner counts streamed samples in a FoliatedRepMap (its :meth:`observe` is the
+        repmap's ``add_feedback``): a farm's workers then classify and count themselves
+        and :meth:`observe_counts` adds their counts. ``None`` otherwise."""
+        if self.observes and isinstance(self.planner, RoadmapPlanner):
+            return self.planner.repmap.roadmap.components.model  # type: ignore[attr-defined]
+        return None
+
+    def observe_counts(self, task: Task, counts: NDArray[np.int64]) -> None:
+        """Streamed samples of ``task`` already counted per component and tag: the planner's
+        own :meth:`CountingPlanner.observe_counts` where it has one (it must see the same
+        evidence as through :meth:`observe`), else straight into its FoliatedRepMap."""
+        if isinstance(self.planner, CountingPlanner):
+            self.planner.observe_counts(task, counts)
+        else:
+            self.planner.repmap.add_tag_counts(task.manifold, counts)  # type: ignore[attr-defined]
 
     def gaussians(self) -> Gaussians | None:
         g = self.planner.gaussians() if isinstance(self.planner, TaskPlannerDefaults) \

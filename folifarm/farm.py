@@ -33,6 +33,7 @@ from folifarm.shared.zenoh_config import (
     ZenohFlags,
     ZenohMode,
     open_session,
+    shm_configured,
 )
 from folifarm.supervise import Supervisor
 from folifarm.workers.process import WorkerOptions, start_workers, stop_workers
@@ -89,6 +90,10 @@ class Farm:
     def close(self) -> None:
         stop_workers(self.processes)
         self.coordinator.close()
+        if shm_configured(self.flags):  # a --config turned shared memory on
+            from folifarm.shared.shm_hygiene import clean_stale_segments
+
+            clean_stale_segments()
 
     def __enter__(self) -> Farm:
         return self
@@ -99,13 +104,21 @@ class Farm:
 
 def solve_embedded(problem: Problem, planner: TaskPlanner, options: LoopOptions,
                    workers: int | None = None,
-                   progress: ProgressCallback | None = None) -> PlanResult:
+                   progress: ProgressCallback | None = None,
+                   speculative: bool = False) -> PlanResult:
     """Plan ``problem`` on a loopback-only farm of ``workers`` workers (default: one per
-    core) and shut it down."""
+    core) and shut it down. ``speculative``: idle workers also plan the next-best
+    sequences (:mod:`folifarm.coordinator.speculative`; off: the paper's loop)."""
     n = workers or os.cpu_count() or 1
     flags = ZenohFlags(listen=(f"tcp/127.0.0.1:{free_port()}",), mode=ZenohMode.ROUTER,
                        prefix=f"folifarm-embedded-{os.getpid()}")
     with Farm(flags, n) as farm:
+        if speculative:
+            from folifarm.coordinator.speculative import SpeculativeOptions, solve_speculative
+
+            farm.wait_for_workers(n)
+            return solve_speculative(problem, planner, farm.backend, options,
+                                     SpeculativeOptions(workers=n), progress)
         return solve_problem(problem, planner, farm.backend, options, progress)
 
 

@@ -503,3 +503,35 @@ def test_a_solved_task_valid_samples_stay_success_evidence() -> None:
     assert all(c.sum() == 0 for c in planner.c_fail_valid)
     p = planner.edge_probabilities()
     assert intra_value(planner, p, task.manifold.coparam, 6, 7) > 0.5
+
+
+@pytest.mark.parametrize("cls", [MDPRepMapPlanner, MTGRepMapPlanner])
+def test_counted_feedback_gives_the_planner_the_same_evidence_as_samples(cls) -> None:
+    """A farm's workers classify and count their samples (issue 14); those counts reach the
+    planner through ``capabilities(planner).observe_counts``, and must leave it exactly as
+    the raw samples through ``observe`` do, including a failed task's valid samples
+    (``c_fail_valid``, issue 10) — not only the FoliatedRepMap's counts."""
+    from folifarm.coordinator.tasks import capabilities
+    from folifarm.shared.tags import SampleTag
+
+    prob = problem()
+    by_samples = cls(FoliatedRepMap(prob, branched_roadmap()), seed=0)
+    by_counts = cls(FoliatedRepMap(prob, branched_roadmap()), seed=0)
+    task = by_samples.plan().tasks[1]
+    assert by_counts.plan().tasks[1] == task
+    q = np.repeat(by_samples.repmap.roadmap.components.means[[2, 3, 6, 7]], 100, axis=0)
+    tags = np.zeros(len(q), np.uint8)
+    tags[::7] = SampleTag.OBJECT_COLLISION
+    by_samples.observe(task, q, tags)
+    comps = by_samples.repmap.roadmap.lookup(q)
+    counts = np.zeros((by_counts.repmap.n_components, len(SampleTag)), np.int64)
+    np.add.at(counts, (comps, tags.astype(np.int64)), 1)
+    capabilities(by_counts).observe_counts(task, counts)
+    for planner in (by_samples, by_counts):
+        planner.update(task, TaskFeedback(False, q, tags))
+    for a, b in zip(by_samples.c_fail_valid, by_counts.c_fail_valid, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert by_samples.c_fail_valid[task.manifold.foliation].sum() > 0
+    for a, b in zip(by_samples.repmap.c_valid, by_counts.repmap.c_valid, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert by_samples.plan() == by_counts.plan()

@@ -69,6 +69,8 @@ def _example(cls: type) -> WireMessage:
         validation.ValidateReply: validation.ValidateReply("r", "w", "simple", (
             validation.ExecutionReport(True, 0.0, 0.0, 0.0, (), 1.0, 1.5, 0.2, 0.0, (),
                                        (0.0,)))),
+        messages.ComponentModel: messages.ComponentModel(
+            z, np.tile(np.eye(7), (2, 1, 1)), np.zeros(2), np.zeros(2)),
     }
     return examples[cls]
 
