@@ -201,7 +201,12 @@ def run_headroom(options: HeadroomOptions) -> dict[str, Any]:
         "coordinator_peak_rss_mb": c["peak_rss_mb"],
         "false_requeues": d["requeued"] + c["requeued"],
         "malformed_batches": d["malformed"] + c["malformed"],
-        "dropped_batches": d["dropped"] + c["dropped"],
+        # every batch that never reached the planner as a batch: dropped by the coordinator
+        # (its bounded ingest) plus lost before it (the feedback ring's oldest, dropped when
+        # full, and transport losses), which the book sees only as seq gaps; their samples
+        # still arrive with the results, so the ledger stays exact
+        "dropped_batches": d["dropped"] + c["dropped"] + c["seq_gaps"],
+        "dropped_by_coordinator": d["dropped"] + c["dropped"],
         "workers": options.workers,
         "offer_p50_ms": d["offer_p50_ms"],
         "seq_gaps": c["seq_gaps"],
@@ -230,8 +235,9 @@ def format_headroom(report: dict[str, Any]) -> str:
                      f"{r['peak_raw_pending_samples']} samples, requeues {r['requeued']}, "
                      f"ledger exact {r['ledger_exact']}")
     lines.append(f"  false requeues {report['false_requeues']}, malformed "
-                 f"{report['malformed_batches']}, dropped {report['dropped_batches']}, seq "
-                 f"gaps {report['seq_gaps']}, late (after their result, counted with it) "
+                 f"{report['malformed_batches']}, dropped {report['dropped_batches']} (seq "
+                 f"gaps {report['seq_gaps']}: lost before the coordinator, samples delivered "
+                 f"with the results), late (after their result, counted with it) "
                  f"{report['late_batches']}")
     return "\n".join(lines)
 
