@@ -173,6 +173,23 @@ class FoliatedRepMap:
         self.add_counts(ref, comps, tags)
         return comps
 
+    def add_tag_counts(self, ref: ManifoldRef, counts: NDArray[np.int64]) -> None:
+        """Add samples of manifold ``ref`` already classified and counted by a worker:
+        ``counts[j, t]`` samples of component ``j`` with tag ``t`` (``[K, n_tags]``,
+        :mod:`folifarm.shared.components`). Equals :meth:`add_feedback` of those samples."""
+        c = np.asarray(counts)
+        if c.shape != (self.n_components, len(SampleTag)):
+            raise RepMapError(f"tag counts must be [{self.n_components}, {len(SampleTag)}], "
+                              f"got {list(c.shape)}")
+        if c.size and c.min() < 0:
+            raise RepMapError("negative tag count")
+        self.node_id(ref.foliation, ref.coparam, 0)  # validates the manifold
+        i, th = ref.foliation, ref.coparam
+        self.c_valid[i][th] += c[:, SampleTag.VALID]
+        self.c_obj[i][th] += c[:, SampleTag.OBJECT_COLLISION]
+        self.c_const[i][th] += c[:, SampleTag.CONSTRAINT_VIOLATION]
+        self.c_robot += c[:, SampleTag.ROBOT_ENV_COLLISION]
+
     def add_solved(self, ref: ManifoldRef, components: NDArray[np.int64]) -> None:
         """Count a solved task of manifold ``ref`` through ``components`` (its section):
         motion planning found a path there, so the planners treat the intra-manifold edges

@@ -119,6 +119,8 @@ def solve_problem(problem: Problem, planner: TaskPlanner, backend: MotionBackend
     caps = capabilities(planner)
     gaussians = caps.gaussians()
     observe = caps.observe if caps.observes else None
+    # farm ingest: workers classify and count their samples themselves (issue 14)
+    classifier = caps.classifier() if getattr(backend, "accepts_counts", False) else None
     paths: dict[tuple, NDArray[np.float64]] = {}
     tp_per_loop: list[float] = []
     motion_seconds = 0.0
@@ -153,8 +155,20 @@ def solve_problem(problem: Problem, planner: TaskPlanner, backend: MotionBackend
                 observe(_task_of[job.job_id], np.asarray(samples), np.asarray(tags))
                 t_update += time.perf_counter() - t1
 
+        def on_counts(job: MotionJob, counts, _task_of=task_of) -> None:
+            nonlocal t_update
+            t1 = time.perf_counter()
+            caps.observe_counts(_task_of[job.job_id], counts)
+            t_update += time.perf_counter() - t1
+
         t_motion = time.perf_counter()
-        outcomes = backend.solve_jobs(problem, jobs, on_feedback) if jobs else []
+        if not jobs:
+            outcomes = []
+        elif classifier is not None:
+            outcomes = backend.solve_jobs(problem, jobs, on_feedback,  # type: ignore[call-arg]
+                                          classifier=classifier, on_counts=on_counts)
+        else:
+            outcomes = backend.solve_jobs(problem, jobs, on_feedback)
         motion_seconds += time.perf_counter() - t_motion - t_update
         failed = 0
         t1 = time.perf_counter()

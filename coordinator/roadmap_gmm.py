@@ -27,6 +27,15 @@ from numpy.typing import NDArray
 from scipy.linalg import solve_triangular
 from scipy.special import digamma
 
+from folifarm.shared.components import (
+    LOOKUP_BATCH,
+    ComponentModel,
+    QuadraticForm,
+    log_posterior,
+    lookup,
+    quadratic_form,
+)
+
 LOG_2PI = float(np.log(2.0 * np.pi))
 
 
@@ -86,18 +95,10 @@ class GaussianComponents:
         return QP - MP[None]
 
     @cached_property
-    def _quadratic_form(self) -> tuple[NDArray[np.float64], ...]:
-        """``(A, b, c)`` with ``‖(q − μ_k) P_k‖² = qᵀA_k q − 2 b_kᵀ q + c_k``, ``A`` flattened
-        over the upper triangle (off-diagonal entries doubled) so that every component's
-        quadratic form is one matrix product with the monomials of ``q``."""
-        P = self.precision_cholesky
-        A = np.einsum("kij,klj->kil", P, P)  # precision matrices Σ⁻¹
-        iu = np.triu_indices(self.dof)
-        scale = np.where(iu[0] == iu[1], 1.0, 2.0)
-        A_flat = (A[:, iu[0], iu[1]] * scale).T  # [d(d+1)/2, K]
-        b = np.einsum("kij,kj->ki", A, self.means)  # [K, d]
-        c = np.einsum("ki,ki->k", b, self.means)
-        return A_flat, b.T.copy(), c, iu[0], iu[1]
+    def _quadratic_form(self) -> QuadraticForm:
+        """The Mahalanobis terms as one quadratic form (:func:`shared.components.quadratic_form
+        <folifarm.shared.components.quadratic_form>`: the workers' lookup is the same code)."""
+        return quadratic_form(self.precision_cholesky, self.means)
 
     def log_posterior(self, Q: NDArray[np.float64], batch: int = 4096) -> NDArray[np.float64]:
         """Unnormalised weighted log posterior ``[n, K]`` of each configuration.
@@ -105,23 +106,20 @@ class GaussianComponents:
         The Mahalanobis terms of all components come from two matrix products (quadratic
         monomials of ``q`` times the precisions, ``q`` times ``Σ⁻¹μ``) instead of whitening
         ``q`` for every component."""
-        Q = np.atleast_2d(np.asarray(Q, dtype=float))
-        out = np.empty((len(Q), self.n_components))
         const = self.log_det + self.log_prior - 0.5 * self.dof * LOG_2PI
-        A_flat, bT, c, i, j = self._quadratic_form
-        for s in range(0, len(Q), batch):
-            q = Q[s:s + batch]
-            maha = (q[:, i] * q[:, j]) @ A_flat - 2.0 * (q @ bT) + c[None]
-            out[s:s + batch] = const[None] - 0.5 * maha
-        return out
+        return log_posterior(Q, self._quadratic_form, const, batch)
 
-    def lookup(self, Q: NDArray[np.float64], batch: int = 2048) -> NDArray[np.int64]:
+    def lookup(self, Q: NDArray[np.float64], batch: int = LOOKUP_BATCH) -> NDArray[np.int64]:
         """Component of each configuration (weighted maximum posterior), ``[n]``."""
-        Q = np.atleast_2d(np.asarray(Q, dtype=float))
-        out = np.empty(len(Q), dtype=np.int64)
-        for s in range(0, len(Q), batch):
-            out[s:s + batch] = np.argmax(self.log_posterior(Q[s:s + batch], batch), axis=1)
-        return out
+        const = self.log_det + self.log_prior - 0.5 * self.dof * LOG_2PI
+        return lookup(Q, self._quadratic_form, const, batch)
+
+    @cached_property
+    def model(self) -> ComponentModel:
+        """What the workers' lookup needs, as a wire message (their counts then equal this
+        lookup's); one object per components (its bytes are cached by the farm)."""
+        return ComponentModel(self.means, self.precision_cholesky, self.log_det,
+                              self.log_prior)
 
     def mahalanobis(self, Q: NDArray[np.float64], components: NDArray[np.int64]
                     ) -> NDArray[np.float64]:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -168,6 +168,19 @@ class Capabilities:
     @property
     def observes(self) -> bool:
         return isinstance(self.planner, ObservingPlanner)
+
+    def classifier(self) -> Any:
+        """The roadmap's :class:`~folifarm.shared.components.ComponentModel` when the
+        planner counts streamed samples in a FoliatedRepMap (its :meth:`observe` is the
+        repmap's ``add_feedback``): a farm's workers then classify and count themselves
+        and :meth:`observe_counts` adds their counts. ``None`` otherwise."""
+        if self.observes and isinstance(self.planner, RoadmapPlanner):
+            return self.planner.repmap.roadmap.components.model  # type: ignore[attr-defined]
+        return None
+
+    def observe_counts(self, task: Task, counts: NDArray[np.int64]) -> None:
+        """Streamed samples of ``task`` already counted per component and tag."""
+        self.planner.repmap.add_tag_counts(task.manifold, counts)  # type: ignore[attr-defined]
 
     def gaussians(self) -> Gaussians | None:
         g = self.planner.gaussians() if isinstance(self.planner, TaskPlannerDefaults) \

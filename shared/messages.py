@@ -19,6 +19,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
+from folifarm.shared.components import check_counts
 from folifarm.shared.errors import MessageError
 from folifarm.shared.keys import MAX_CHUNK
 from folifarm.shared.motion_job import SEED_MAX, MotionJob
@@ -86,6 +87,12 @@ class FeedbackBatch(WireMessage):
     Batch ``seq`` (0, 1, ...) of attempt ``attempt`` holds the samples following those of
     batches ``0..seq-1``: the concatenation of an attempt's batches is the samples of its
     result, in order.
+
+    ``counts`` (optional, for a job naming a ``classifier``): the batch's samples already
+    classified by the worker, ``[K, n_tags]`` (how many samples of each roadmap component
+    carry each tag); ``samples``/``tags`` are then empty and the batch holds
+    ``counts.sum()`` samples. A counted batch may follow a lost one (its ``seq`` jumps):
+    the result's ``counts`` make the attempt's total exact.
     """
 
     KIND: ClassVar[str] = "feedback"
@@ -95,13 +102,21 @@ class FeedbackBatch(WireMessage):
     worker_id: str = field(metadata=ID)
     samples: NDArray[np.float64] = field(repr=False, metadata=array(np.float64, 2))
     tags: NDArray[np.uint8] = field(repr=False, metadata=array(np.uint8, 1))
+    counts: NDArray[np.int64] | None = field(default=None, repr=False,
+                                             metadata={**OPTIONAL, **array(np.int64, 2)})
 
     @property
     def n_samples(self) -> int:
+        if self.counts is not None:
+            return int(self.counts.sum())
         return int(len(self.tags))
 
     def wire_check(self) -> None:
         _check_samples(self.samples, self.tags)
+        if self.counts is not None:
+            check_counts(self.counts, "feedback")
+            if len(self.tags):
+                raise MessageError("feedback: a counted batch carries no raw samples")
 
 
 @dataclass(frozen=True)
@@ -109,6 +124,8 @@ class JobResultMessage(WireMessage):
     """A worker's result of one attempt (payload of a ``get`` on ``jobs/result``).
 
     ``n_batches``: how many feedback batches the attempt streamed before this result.
+    ``counts`` (optional, counted jobs): the attempt's tag counts per component over all
+    its samples, ``[K, n_tags]``; the result's ``samples``/``tags`` may then be empty.
     """
 
     KIND: ClassVar[str] = "job_result"
@@ -117,6 +134,17 @@ class JobResultMessage(WireMessage):
     worker_id: str = field(metadata=ID)
     result: MotionResult
     n_batches: int
+    counts: NDArray[np.int64] | None = field(default=None, repr=False,
+                                             metadata={**OPTIONAL, **array(np.int64, 2)})
+
+    @property
+    def n_samples(self) -> int:
+        """Samples of the attempt (the counts' total for a counted result)."""
+        return self.result.n_samples if self.counts is None else int(self.counts.sum())
+
+    def wire_check(self) -> None:
+        if self.counts is not None:
+            check_counts(self.counts, "job result")
 
 
 @dataclass(frozen=True)
@@ -209,6 +237,15 @@ class FarmStatus(WireMessage):
     results_ignored: int
     requeued: int
     results_refused: int = 0
+    batches_dropped: int = field(default=0, metadata=OPTIONAL)
+    """Feedback batches not taken (stale attempt, not the owner, a repeated or older seq)."""
+    seq_gaps: int = field(default=0, metadata=OPTIONAL)
+    """Feedback batches that never arrived (seq jumps); their samples are taken from the
+    result."""
+    malformed: int = field(default=0, metadata=OPTIONAL)
+    """Undecodable messages received by the dispatcher."""
+    samples_ingested: int = field(default=0, metadata=OPTIONAL)
+    """Samples delivered to the task planners' counts so far."""
 
     @property
     def alive_workers(self) -> tuple[WorkerStatus, ...]:

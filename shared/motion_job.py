@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from folifarm.shared.errors import MessageError
 from folifarm.shared.problem import ManifoldRef
-from folifarm.shared.wire import WireMessage, array, bounded, custom
+from folifarm.shared.wire import OPTIONAL, WireMessage, array, bounded, custom
 
 SEED_MAX = 2**63 - 1
 """Largest seed on the wire (seeds are non-negative 64-bit signed integers)."""
@@ -54,6 +54,10 @@ class MotionJob(WireMessage):
     seed: int = 0
     attempt: int = 0
     step_size: float = DEFAULT_STEP_SIZE
+    classifier: str | None = field(default=None, metadata={**OPTIONAL, **bounded(64)})
+    """Key of the roadmap's :class:`~folifarm.shared.components.ComponentModel` (served
+    on ``<p>/problem/<key>``): the worker streams per-component tag counts instead of raw
+    samples (absent or nil: raw samples)."""
 
     @property
     def n_gaussians(self) -> int:

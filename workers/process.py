@@ -41,6 +41,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from folifarm.shared.components import ComponentModel
 from folifarm.shared.errors import FolifarmError, MessageError
 from folifarm.shared.keys import Keys
 from folifarm.shared.messages import (
@@ -120,6 +121,8 @@ class Worker:
         self._cancelled: OrderedDict[str, None] = OrderedDict()  # recent cancels, bounded
         self._session: Any = None
         self._publisher: Any = None
+        self._beat_publisher: Any = None
+        self._models: dict[str, ComponentModel | None] = {}  # classifier key -> model
 
     # -- lifecycle ------------------------------------------------------------------------
     def run(self, stop: threading.Event) -> None:
@@ -140,8 +143,15 @@ class Worker:
         self._session = session
         try:
             token = session.liveliness().declare_token(self.keys.worker_alive(self.worker_id))
+            # feedback may wait (BLOCK: backpressure, never lost) at a low priority;
+            # heartbeats go first, unbatched, and are dropped rather than waiting
             self._publisher = session.declare_publisher(
-                self.keys.feedback, congestion_control=zenoh.CongestionControl.BLOCK)
+                self.keys.feedback, congestion_control=zenoh.CongestionControl.BLOCK,
+                priority=zenoh.Priority.DATA_LOW)
+            self._beat_publisher = session.declare_publisher(
+                self.keys.heartbeat(self.worker_id),
+                congestion_control=zenoh.CongestionControl.DROP,
+                priority=zenoh.Priority.INTERACTIVE_HIGH, express=True)
             cancel_sub = session.declare_subscriber(self.keys.cancel, self._on_cancel)
             beat = threading.Thread(target=self._heartbeats, args=(stop,), daemon=True,
                                     name="heartbeat")
@@ -163,7 +173,6 @@ class Worker:
         self._cancel.set()
 
     def _heartbeats(self, stop: threading.Event) -> None:
-        key = self.keys.heartbeat(self.worker_id)
         ncpu = os.cpu_count() or 1
         while not stop.is_set():
             with self._lock:
@@ -173,7 +182,7 @@ class Worker:
                                  WorkerState.BUSY if cur else WorkerState.IDLE,
                                  cur.job_id if cur else None)
             try:
-                self._session.put(key, hb.encode())
+                self._beat_publisher.put(hb.encode())
             except Exception as exc:  # session closing
                 log.debug("heartbeat not sent: %s", exc)
             stop.wait(self.options.heartbeat_period)
@@ -240,6 +249,27 @@ class Worker:
             self._log_error(f"problem {key}", reply)
         raise FolifarmError(f"problem {key} is not available from the coordinator")
 
+    def _model(self, key: str | None) -> ComponentModel | None:
+        """The component model a job names (fetched once); ``None`` without one, or when it
+        cannot be had (the job then streams raw samples: slower, still exact)."""
+        if key is None:
+            return None
+        if key not in self._models:
+            model = None
+            try:
+                for reply in self._session.get(self.keys.problem(key), timeout=30.0):
+                    if reply.ok is not None:
+                        model = ComponentModel.decode(payload_of(reply.ok))
+                        break
+                    self._log_error(f"component model {key}", reply)
+            except Exception as exc:  # noqa: BLE001 - fall back to raw samples
+                log.warning("component model %s unavailable (%s): streaming raw samples",
+                            key, exc)
+            if len(self._models) >= 8:
+                self._models.pop(next(iter(self._models)))
+            self._models[key] = model
+        return self._models[key]
+
     def _job_planners(self) -> JobPlanners:
         if self._planners is None:  # this process's robot model, built on first use
             from folifarm.shared.robot import load_panda
@@ -254,8 +284,14 @@ class Worker:
             return
         self._begin(job)
         sink = SampleLog(len(job.start))
+        model = self._model(job.classifier)
+        if model is not None and model.dof != len(job.start):
+            log.warning("component model %s has %d joints, the job %d: raw samples",
+                        job.classifier, model.dof, len(job.start))
+            model = None
         streamer = Streamer(self.publish_batch, job, self.worker_id, sink,
-                            self.options.feedback_period, self.options.feedback_samples)
+                            self.options.feedback_period, self.options.feedback_samples,
+                            model)
         try:
             try:
                 problem = self._problem(job.problem_key)
@@ -272,8 +308,13 @@ class Worker:
             n_batches = streamer.finish(result)
             if stop.is_set():  # stopping: no result; the coordinator requeues the job
                 return
+            counts = streamer.total
+            if counts is not None:  # every sample went as counts: the result holds none
+                dof = len(job.start)
+                result = replace(result, samples=np.empty((0, dof)),
+                                 tags=np.empty(0, np.uint8))
             self._send_result(JobResultMessage(job.job_id, job.attempt, self.worker_id,
-                                               result, n_batches), stop)
+                                               result, n_batches, counts), stop)
             self.jobs_done += 1
         finally:
             with self._lock:

@@ -1,5 +1,10 @@
 """Streaming a running plan's samples as :class:`FeedbackBatch` es (the farm worker's
-feedback thread), read from the call's :class:`SampleLog`."""
+feedback thread), read from the call's :class:`SampleLog`.
+
+With a :class:`~folifarm.shared.components.ComponentModel` (the job names a
+``classifier``) each batch is classified here, on the worker, and sent as ``[K, n_tags]``
+counts (a few kB whatever the batch's size) instead of the raw samples; :attr:`total`
+accumulates the attempt's counts for its result."""
 
 from __future__ import annotations
 
@@ -10,6 +15,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from folifarm.shared.components import N_TAGS, ComponentModel
 from folifarm.shared.messages import FeedbackBatch
 from folifarm.shared.motion_job import MotionJob
 from folifarm.shared.motion_result import MotionResult
@@ -27,7 +33,8 @@ class Streamer:
     """
 
     def __init__(self, publish: Callable[[FeedbackBatch], None], job: MotionJob,
-                 worker_id: str, log: SampleLog, period: float, limit: int) -> None:
+                 worker_id: str, log: SampleLog, period: float, limit: int,
+                 model: ComponentModel | None = None) -> None:
         self.publish = publish
         self.job = job
         self.worker_id = worker_id
@@ -36,6 +43,9 @@ class Streamer:
         self.limit = limit
         self.sent = 0
         self.seq = 0
+        self.model = model
+        #: counted streaming: the counts sent so far (the whole attempt after :meth:`finish`)
+        self.total = None if model is None else np.zeros((model.n_components, N_TAGS), np.int64)
         self._done = threading.Event()
         self._thread: threading.Thread | None = None
         self._send_lock = threading.Lock()
@@ -58,8 +68,15 @@ class Streamer:
                 t_last = time.monotonic()
 
     def _send(self, samples: np.ndarray, tags: np.ndarray) -> None:
-        self.publish(FeedbackBatch(self.job.job_id, self.job.attempt, self.seq,
-                                   self.worker_id, samples, tags))
+        if self.model is None:
+            batch = FeedbackBatch(self.job.job_id, self.job.attempt, self.seq,
+                                  self.worker_id, samples, tags)
+        else:
+            counts = self.model.count(samples, tags)
+            self.total += counts
+            batch = FeedbackBatch(self.job.job_id, self.job.attempt, self.seq,
+                                  self.worker_id, samples[:0], tags[:0], counts)
+        self.publish(batch)
         self.seq += 1
         self.sent += len(tags)
 

@@ -9,6 +9,22 @@ book until a job or ``hold_seconds``), ``<p>/jobs/result`` (answered by a
 ``<p>/jobs/feedback`` and ``<p>/workers/heartbeat/*``; the liveliness subscriber
 ``<p>/alive/worker/*`` (with history); the publisher ``<p>/jobs/cancel``.
 
+**Feedback ingest** (issue 14). A call given a ``classifier`` (the roadmap's
+:class:`~folifarm.shared.components.ComponentModel`, served content-keyed beside the
+problems) has its workers classify their samples and stream ``[K, n_tags]`` counts; the
+adapter *coalesces* a job's counts not yet consumed into one array, so what waits between
+the Zenoh callbacks and the consumer is at most one array per job, whatever the feedback
+rate. Raw batches (no classifier, or a worker that could not fetch it) wait in the call's
+queue up to ``max_pending_samples`` samples in all; beyond, the feedback callback waits
+for the consumer (backpressure: the workers' ``BLOCK`` publishers stall). Nothing accepted
+is ever dropped, so the ledger stays exact.
+
+**Liveness.** Heartbeats arrive in a bounded ring (``RingChannel``: a backlog drops the
+oldest beats, never blocks Zenoh) drained by the housekeeping thread before every tick, so
+a beat that arrived is always counted before a worker can be swept as hung; accepted
+feedback counts as a beat too (:meth:`JobBook.feedback`). Workers publish heartbeats
+``express`` at ``INTERACTIVE_HIGH`` priority, feedback at ``DATA_LOW``.
+
 Each callback decodes its message (a malformed query gets an error reply, a malformed
 publication is counted and dropped), calls the book under the one lock and carries out the
 returned effects: deliveries to a call's event queue under the lock (so a call sees its
@@ -25,12 +41,17 @@ import queue
 import secrets
 import threading
 import time
+from collections import OrderedDict
 from collections.abc import Sequence
+from dataclasses import dataclass, replace
 from typing import Any
+
+import numpy as np
 
 from folifarm.coordinator.dispatch.book import JobBook
 from folifarm.coordinator.dispatch.events import (
     CallEvent,
+    Counts,
     Deliver,
     Effect,
     Feedback,
@@ -43,7 +64,8 @@ from folifarm.coordinator.dispatch.events import (
 from folifarm.coordinator.dispatch.jobs import DispatchOptions
 from folifarm.coordinator.dispatch.store import ProblemStore
 from folifarm.coordinator.dispatch.verify import ResultVerifier, VerifyOptions
-from folifarm.coordinator.motion_backend import FeedbackCallback, JobOutcome
+from folifarm.coordinator.motion_backend import CountsCallback, FeedbackCallback, JobOutcome
+from folifarm.shared.components import ComponentModel
 from folifarm.shared.errors import FolifarmError, MessageError, clip
 from folifarm.shared.keys import Keys, valid_chunk
 from folifarm.shared.messages import (
@@ -66,6 +88,18 @@ log = logging.getLogger("folifarm.dispatch")
 
 HOUSEKEEPING_PERIOD = 0.1
 """Seconds between two :meth:`JobBook.tick` calls."""
+HEARTBEAT_RING = 8192
+"""Heartbeats buffered between two housekeeping rounds at most (the oldest go first)."""
+BYTES_CACHED = 8
+"""Serialised problems / component models remembered per object (no re-serialising per
+call: ``crossing`` costs 13 ms)."""
+
+
+@dataclass(frozen=True)
+class _CountsReady:
+    """Queue marker: job ``index`` has coalesced counts waiting (see the module doc)."""
+
+    index: int
 
 
 class ZenohBackend:
@@ -88,15 +122,22 @@ class ZenohBackend:
         self._problems: dict[str, tuple[Problem, int]] = {}  # pinned problems, by key
         self.malformed = 0
         self._lock = threading.Lock()
-        self._calls: dict[int, queue.Queue[CallEvent]] = {}
+        self._space = threading.Condition(self._lock)  # raw samples consumed
+        self._calls: dict[int, queue.Queue[CallEvent | _CountsReady]] = {}
+        self._pending: dict[int, dict[int, tuple[MotionJob, Any]]] = {}  # coalesced counts
+        self._raw_pending = 0  # raw samples queued for consumers
+        self.peak_raw_pending = 0
+        self._bytes: OrderedDict[int, tuple[object, bytes]] = OrderedDict()
         self._closed = threading.Event()
         self._delete = zenoh.SampleKind.DELETE
+        self._heartbeats = session.declare_subscriber(
+            self.keys.heartbeat_any, zenoh.handlers.RingChannel(HEARTBEAT_RING))
         self._decls = [
             session.declare_queryable(self.keys.job_next, self._on_job_request),
             session.declare_queryable(self.keys.job_result, self._on_result),
             session.declare_queryable(self.keys.problem_any, self._on_problem),
             session.declare_subscriber(self.keys.feedback, self._on_feedback),
-            session.declare_subscriber(self.keys.heartbeat_any, self._on_heartbeat),
+            self._heartbeats,
             session.liveliness().declare_subscriber(self.keys.worker_alive_any,
                                                     self._on_liveliness, history=True),
         ]
@@ -107,21 +148,37 @@ class ZenohBackend:
         self._house.start()
 
     # -- MotionBackend --------------------------------------------------------------------
+    accepts_counts = True
+    """:meth:`solve_jobs` takes ``classifier``/``on_counts`` (counted feedback)."""
+
     def solve_jobs(self, problem: Problem, jobs: Sequence[MotionJob],
-                   on_feedback: FeedbackCallback) -> list[JobOutcome]:
-        """Plan ``jobs`` on the farm; outcomes in the order of ``jobs``."""
+                   on_feedback: FeedbackCallback, *,
+                   classifier: ComponentModel | None = None,
+                   on_counts: CountsCallback | None = None) -> list[JobOutcome]:
+        """Plan ``jobs`` on the farm; outcomes in the order of ``jobs``. With a
+        ``classifier`` and ``on_counts``, workers stream per-component tag counts and
+        ``on_counts(job, counts [K, n_tags])`` gets them (raw batches still go to
+        ``on_feedback``)."""
         if self._closed.is_set():
             raise FolifarmError("the farm backend is closed")
         if not jobs:
             return []
         key = self.register_problem(problem)
-        events: queue.Queue[CallEvent] = queue.Queue()
+        ckey = None
+        if classifier is not None and on_counts is not None:
+            ckey = self._register(classifier)
+        events: queue.Queue[CallEvent | _CountsReady] = queue.Queue()
         with self._lock:
             self.store.pin(key)
+            if ckey is not None:
+                self.store.pin(ckey)
             held = self._problems.get(key)
             self._problems[key] = (problem, 1 if held is None else held[1] + 1)
-            call_id, effects = self.book.open_call(key, jobs, time.monotonic())
+            call_id, effects = self.book.open_call(
+                key, jobs, time.monotonic(), ckey,
+                classifier.n_components if ckey is not None and classifier else 0)
             self._calls[call_id] = events
+            self._pending[call_id] = {}
             effects = self._deliver(effects)
         self._carry_out(effects)
         outcomes: list[JobOutcome | None] = [None] * len(jobs)
@@ -134,8 +191,17 @@ class ZenohBackend:
                     if self._closed.is_set():
                         raise FolifarmError("the farm backend closed during a call") from None
                     continue
+                if isinstance(ev, _CountsReady):
+                    with self._lock:
+                        job, counts = self._pending[call_id].pop(ev.index)
+                    assert on_counts is not None
+                    on_counts(job, counts)
+                    continue
                 if isinstance(ev, Feedback):
-                    on_feedback(ev.job, ev.samples, ev.tags)
+                    try:
+                        on_feedback(ev.job, ev.samples, ev.tags)
+                    finally:
+                        self._consumed(len(ev.tags))
                     continue
                 remaining -= 1
                 if isinstance(ev, Finished):
@@ -146,16 +212,34 @@ class ZenohBackend:
             with self._lock:
                 effects = self.book.close_call(call_id)
                 del self._calls[call_id]
+                del self._pending[call_id]
                 self.store.unpin(key)
+                if ckey is not None:
+                    self.store.unpin(ckey)
                 p, n = self._problems[key]
                 if n == 1:
                     del self._problems[key]
                 else:
                     self._problems[key] = (p, n - 1)
+                left = 0  # raw samples of an interrupted call nobody will consume
+                while True:
+                    try:
+                        ev = events.get_nowait()
+                    except queue.Empty:
+                        break
+                    if isinstance(ev, Feedback):
+                        left += len(ev.tags)
+                self._raw_pending -= left
+                self._space.notify_all()
             with contextlib.suppress(Exception):  # interrupted call: stop its workers
                 self._carry_out(effects)
         return [o if o is not None else JobOutcome(j, None)
                 for o, j in zip(outcomes, jobs, strict=True)]
+
+    def _consumed(self, n: int) -> None:
+        with self._lock:
+            self._raw_pending -= n
+            self._space.notify_all()
 
     def close(self) -> None:
         """Stop serving; answer held job requests; close the session if owned."""
@@ -176,7 +260,8 @@ class ZenohBackend:
     def status(self, problems_in_flight: Sequence[ProblemInFlight] = ()) -> FarmStatus:
         """Workers (gone ones too), queue length, running jobs, counters."""
         with self._lock:
-            return self.book.status(time.monotonic(), problems_in_flight)
+            return replace(self.book.status(time.monotonic(), problems_in_flight),
+                           malformed=self.malformed)
 
     def feedback_ledger(self) -> list[LedgerEntry]:
         with self._lock:
@@ -198,9 +283,22 @@ class ZenohBackend:
 
     # -- problems -------------------------------------------------------------------------
     def register_problem(self, problem: Problem) -> str:
-        """Serve ``problem`` on ``<p>/problem/<key>``; returns the key (a content hash)."""
-        raw = problem.to_bytes()  # outside the lock
+        """Serve ``problem`` on ``<p>/problem/<key>``; returns the key (a content hash).
+        The bytes are made once per problem object (remembered for the last few)."""
+        return self._register(problem)
+
+    def _register(self, obj: Problem | ComponentModel) -> str:
+        """Serve a problem or a component model (content-keyed) on ``<p>/problem/<key>``."""
         with self._lock:
+            hit = self._bytes.get(id(obj))
+            raw = hit[1] if hit is not None and hit[0] is obj else None
+        if raw is None:
+            raw = obj.to_bytes() if isinstance(obj, Problem) else obj.encode()  # unlocked
+        with self._lock:
+            self._bytes[id(obj)] = (obj, raw)
+            self._bytes.move_to_end(id(obj))
+            while len(self._bytes) > BYTES_CACHED:
+                self._bytes.popitem(last=False)
             return self.store.add(raw)
 
     def _on_problem(self, query: Any) -> None:
@@ -270,6 +368,11 @@ class ZenohBackend:
         except MessageError as exc:
             self._malformed("feedback", exc)
             return
+        if batch.counts is None and batch.n_samples:
+            with self._space:  # backpressure: wait until the consumers caught up
+                while (self._raw_pending >= self.options.max_pending_samples
+                       and not self._closed.is_set()):
+                    self._space.wait(0.2)
         self._step(lambda now: self.book.feedback(batch, now))
 
     def _on_heartbeat(self, sample: Any) -> None:
@@ -290,7 +393,18 @@ class ZenohBackend:
 
     def _housekeeping(self) -> None:
         while not self._closed.wait(HOUSEKEEPING_PERIOD):
+            self._drain_heartbeats()  # every beat that arrived counts before the sweep
             self._step(self.book.tick)
+
+    def _drain_heartbeats(self) -> None:
+        for _ in range(HEARTBEAT_RING):
+            try:
+                sample = self._heartbeats.try_recv()
+            except Exception:  # undeclared on close
+                return
+            if sample is None:
+                return
+            self._on_heartbeat(sample)
 
     # -- effects --------------------------------------------------------------------------
     def _step(self, action: Any) -> Any:
@@ -304,13 +418,29 @@ class ZenohBackend:
         return value
 
     def _deliver(self, effects: list[Effect]) -> list[Effect]:
-        """Under the lock: put deliveries into their call's queue; returns the rest."""
+        """Under the lock: put deliveries into their call's queue (a job's counts coalesced
+        while not consumed, raw samples counted against the bound); returns the rest."""
         rest: list[Effect] = []
         for e in effects:
             if isinstance(e, Deliver):
                 q = self._calls.get(e.call_id)
-                if q is not None:
-                    q.put(e.event)
+                if q is None:
+                    continue
+                ev = e.event
+                if isinstance(ev, Counts):
+                    pend = self._pending[e.call_id]
+                    if ev.index in pend:
+                        acc = pend[ev.index][1]
+                        acc += ev.counts
+                        pend[ev.index] = (ev.job, acc)
+                        continue
+                    pend[ev.index] = (ev.job, ev.counts.astype(np.int64, copy=True))
+                    q.put(_CountsReady(ev.index))
+                    continue
+                if isinstance(ev, Feedback):
+                    self._raw_pending += len(ev.tags)
+                    self.peak_raw_pending = max(self.peak_raw_pending, self._raw_pending)
+                q.put(ev)
             else:
                 rest.append(e)
         return rest

@@ -31,6 +31,21 @@ When a result is accepted, the samples of the attempt not yet delivered are deli
 one final batch taken from the result, so for the accepted attempt the delivered samples
 are exactly the result's. A batch of an abandoned attempt is accepted only until it was
 abandoned. Hence the delivered samples = the sum over the ledger of its batches.
+
+**Counted feedback** (a call opened with a ``classifier``: its workers classify their
+samples into the roadmap's components and stream ``[K, n_tags]`` counts). A counted batch
+is accepted from the current owner of the running attempt when its ``seq`` is not below
+the next expected one; a jump counts the missing batches in ``seq_gaps`` (they were lost
+or overtaken) and a late one is dropped. The accepted result carries the attempt's total
+counts, so the final delivery is ``total − delivered`` per component and tag: the
+attempt's delivered counts equal its result's whatever was lost on the way. A raw batch
+ahead of the expected ``seq`` is dropped (its samples' positions are unknown) and counted
+in ``seq_gaps``; the result's samples past the last accepted batch are delivered with
+the result, as before. Neither is fatal to the attempt's accounting.
+
+A batch accepted from a worker counts as a sign of life as good as a heartbeat (a worker
+streaming samples is planning), so a flood of feedback that delays heartbeats does not
+get its sender declared hung.
 """
 
 from __future__ import annotations
@@ -43,6 +58,7 @@ from typing import Any
 import numpy as np
 
 from folifarm.coordinator.dispatch.events import (
+    Counts,
     Deliver,
     Effect,
     Feedback,
@@ -90,13 +106,19 @@ class JobBook:
         self.batches_dropped = 0
         self.requeued = 0
         self.results_rejected = 0
+        self.seq_gaps = 0
+        self.samples_delivered = 0
 
     # -- calls ----------------------------------------------------------------------------
-    def open_call(self, problem_key: str, jobs: Sequence[MotionJob], now: float
+    def open_call(self, problem_key: str, jobs: Sequence[MotionJob], now: float,
+                  classifier: str | None = None, n_components: int = 0
                   ) -> tuple[int, list[Effect]]:
-        """Queue ``jobs`` (one call); returns the call's id and the offers now possible."""
+        """Queue ``jobs`` (one call); returns the call's id and the offers now possible.
+        ``classifier``: key of the component model (``n_components`` of them) the workers
+        classify their samples with (counted feedback), ``None`` for raw samples."""
         self._counter += 1
-        call = CallRecord(self._counter, problem_key, [])
+        call = CallRecord(self._counter, problem_key, [], classifier,
+                          n_components if classifier is not None else 0)
         for i, job in enumerate(jobs):
             self._counter += 1
             st = JobRecord(f"{self.coordinator_id}.{self._counter}", job, i, call)
@@ -139,7 +161,9 @@ class JobBook:
         st = self._jobs.get(msg.job_id)
         if (st is None or st.phase is not JobPhase.RUNNING or st.attempt != msg.attempt
                 or st.owner != msg.worker_id
-                or msg.result.samples.shape[1:] != st.job.start.shape):
+                or msg.result.samples.shape[1:] != st.job.start.shape
+                or (msg.counts is not None
+                    and msg.counts.shape[0] != st.call.n_components)):
             return None
         return st
 
@@ -157,7 +181,7 @@ class JobBook:
             log.info("result of %s attempt %d from %s ignored", msg.job_id, msg.attempt,
                      msg.worker_id)
             return False, []
-        out = self._deliver_missing(st, msg.result)
+        out = self._deliver_missing(st, msg)
         if (msg.result.status is MotionStatus.COULD_NOT_RUN and not st.cancelled
                 and st.could_not_run < self.options.could_not_run_retries):
             st.could_not_run += 1
@@ -224,12 +248,29 @@ class JobBook:
         return out
 
     def feedback(self, batch: FeedbackBatch, now: float) -> list[Effect]:
+        """A feedback batch (see the module doc: raw and counted batches)."""
         st = self._jobs.get(batch.job_id)
         if (st is None or st.phase is not JobPhase.RUNNING or batch.attempt != st.attempt
-                or batch.worker_id != st.owner or batch.seq != st.next_seq
-                or (batch.n_samples and batch.samples.shape[1:] != st.job.start.shape)):
+                or batch.worker_id != st.owner):
             self.batches_dropped += 1
             return []
+        if batch.counts is not None:
+            if batch.counts.shape[0] != st.call.n_components or batch.seq < st.next_seq:
+                self.batches_dropped += 1
+                return []
+            self.seq_gaps += batch.seq - st.next_seq
+            st.next_seq = batch.seq
+            self.registry.activity(batch.worker_id, now)
+            return [self._deliver_counts(st, batch.counts)]
+        if batch.n_samples and batch.samples.shape[1:] != st.job.start.shape:
+            self.batches_dropped += 1
+            return []
+        if batch.seq != st.next_seq:
+            if batch.seq > st.next_seq:  # ahead of the expected one: a gap (or reordering)
+                self.seq_gaps += 1
+            self.batches_dropped += 1
+            return []
+        self.registry.activity(batch.worker_id, now)
         return [self._deliver(st, batch.samples, batch.tags)]
 
     def heartbeat(self, hb: WorkerHeartbeat, now: float) -> list[Effect]:
@@ -283,7 +324,9 @@ class JobBook:
         running = sum(1 for j in self._jobs.values() if j.phase is JobPhase.RUNNING)
         return FarmStatus(self.coordinator_id, self.registry.status(now), len(self._queue),
                           running, tuple(problems_in_flight), self.jobs_accepted,
-                          self.results_ignored, self.requeued, self.results_rejected)
+                          self.results_ignored, self.requeued, self.results_rejected,
+                          batches_dropped=self.batches_dropped, seq_gaps=self.seq_gaps,
+                          samples_ingested=self.samples_delivered)
 
     def feedback_ledger(self) -> list[LedgerEntry]:
         """Every attempt that had feedback or a result accepted (see module doc)."""
@@ -304,20 +347,41 @@ class JobBook:
         return None if st is None else st.attempt
 
     # -- internals ------------------------------------------------------------------------
-    def _deliver(self, st: JobRecord, samples: np.ndarray, tags: np.ndarray) -> Deliver:
+    def _ledger_add(self, st: JobRecord, n: int) -> None:
         st.next_seq += 1
-        st.delivered += len(tags)
+        st.delivered += n
+        self.samples_delivered += n
         key = (st.uid, st.attempt)
         if key not in self._ledger:
             self._ledger[key] = []
             while len(self._ledger) > LEDGER_SIZE:  # bounded memory: oldest attempts go
                 old, _ = self._ledger.popitem(last=False)
                 self._accepted_attempts.discard(old)
-        self._ledger[key].append(int(len(tags)))
+        self._ledger[key].append(int(n))
+
+    def _deliver(self, st: JobRecord, samples: np.ndarray, tags: np.ndarray) -> Deliver:
+        self._ledger_add(st, len(tags))
         return Deliver(st.call.call_id, Feedback(st.index, st.as_attempt(), samples, tags))
 
-    def _deliver_missing(self, st: JobRecord, result: MotionResult) -> list[Effect]:
-        """The attempt's samples not yet delivered, taken from its result."""
+    def _deliver_counts(self, st: JobRecord, counts: np.ndarray) -> Deliver:
+        if st.delivered_counts is None:
+            st.delivered_counts = np.zeros_like(counts, dtype=np.int64)
+        st.delivered_counts += counts
+        self._ledger_add(st, int(counts.sum()))
+        return Deliver(st.call.call_id, Counts(st.index, st.as_attempt(), counts))
+
+    def _deliver_missing(self, st: JobRecord, msg: JobResultMessage) -> list[Effect]:
+        """The attempt's samples not yet delivered, taken from its result: the counts not
+        yet delivered for a counted result, else the raw samples past those delivered."""
+        if msg.counts is not None:
+            done = (st.delivered_counts if st.delivered_counts is not None
+                    else np.zeros_like(msg.counts))
+            missing = msg.counts - done
+            if np.any(missing < 0):  # cannot happen with a conforming worker
+                log.error("job %s: more counts streamed than its result holds", st.uid)
+                missing = np.maximum(missing, 0)
+            return [self._deliver_counts(st, missing)] if missing.any() else []
+        result = msg.result
         n = result.n_samples
         if st.delivered > n:  # cannot happen with a conforming worker
             log.error("job %s: %d samples streamed but the result holds %d", st.uid,
@@ -348,6 +412,7 @@ class JobBook:
         st.phase = JobPhase.QUEUED
         st.next_seq = 0
         st.delivered = 0
+        st.delivered_counts = None
         self.requeued += 1
         self._queue.appendleft(st.uid)
         return []

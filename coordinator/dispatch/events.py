@@ -1,6 +1,6 @@
 """Typed, frozen values that flow through the dispatcher.
 
-*Events* (:class:`Feedback`, :class:`Finished`, :class:`Withdrawn`) are what one
+*Events* (:class:`Feedback`, :class:`Counts`, :class:`Finished`, :class:`Withdrawn`) are what one
 :meth:`~folifarm.coordinator.dispatch.adapter.ZenohBackend.solve_jobs` call receives about
 its jobs; *effects* (:class:`SendOffer`, :class:`SendCancel`, :class:`Deliver`) are what the
 :class:`~folifarm.coordinator.dispatch.book.JobBook` asks its adapter to carry out (outside
@@ -41,6 +41,22 @@ class Feedback:
 
 
 @dataclass(frozen=True)
+class Counts:
+    """Accepted feedback of job ``index`` already classified by its worker: ``counts``
+    ``[K, n_tags]`` samples per roadmap component and tag (one or more batches added
+    together: the adapter coalesces the counts of a job not yet consumed, so what waits
+    for the consumer is bounded by the jobs, not by the batches)."""
+
+    index: int
+    job: MotionJob
+    counts: NDArray[np.int64] = field(repr=False)
+
+    @property
+    def n_samples(self) -> int:
+        return int(self.counts.sum())
+
+
+@dataclass(frozen=True)
 class Finished:
     """The accepted result of job ``index`` (``job`` carries the accepted attempt)."""
 
@@ -58,7 +74,7 @@ class Withdrawn:
     job: MotionJob
 
 
-CallEvent = Feedback | Finished | Withdrawn
+CallEvent = Feedback | Counts | Finished | Withdrawn
 
 
 # -- effects (book -> adapter) --------------------------------------------------------------

@@ -42,6 +42,20 @@ class DispatchOptions:
     quarantine_after: int = 3
     forget_workers_after: float = 60.0
     max_workers: int = 1024
+    max_pending_samples: int = 2_000_000
+    """Raw feedback samples (not classified by their worker) waiting for the consumer at
+    most; beyond, the feedback subscriber waits (backpressure down to the workers'
+    ``BLOCK`` publishers). Counted feedback is coalesced and needs no such bound."""
+
+    def __post_init__(self) -> None:
+        for name in ("hold_seconds", "heartbeat_timeout", "cancel_grace", "refused_wait",
+                     "forget_workers_after"):
+            v = getattr(self, name)
+            if not v > 0:
+                raise ValueError(f"dispatch option {name} must be positive, got {v!r}")
+        if self.max_pending_samples < 1 or self.max_workers < 1 or self.problems_kept < 1:
+            raise ValueError("dispatch options max_pending_samples, max_workers and "
+                             "problems_kept must be at least 1")
 
 
 class JobRecord:
@@ -56,7 +70,7 @@ class JobRecord:
 
     __slots__ = ("uid", "job", "index", "call", "attempt", "phase", "owner", "next_seq",
                  "delivered", "cancelled", "cancel_deadline", "could_not_run",
-                 "refused_by", "stuck_since")
+                 "refused_by", "stuck_since", "delivered_counts")
 
     def __init__(self, uid: str, job: MotionJob, index: int, call: CallRecord) -> None:
         self.uid, self.job, self.index, self.call = uid, job, index, call
@@ -70,6 +84,8 @@ class JobRecord:
         self.could_not_run = 0
         self.refused_by: set[str] = set()
         self.stuck_since: float | None = None
+        #: counted jobs: the current attempt's delivered counts ``[K, n_tags]``
+        self.delivered_counts: np.ndarray | None = None
 
     def wire(self) -> MotionJob:
         """The job as sent to a worker: a requeued attempt gets a seed derived from the
@@ -80,7 +96,7 @@ class JobRecord:
             seed = int(np.random.SeedSequence([self.job.seed, self.attempt])
                        .generate_state(1)[0])
         return replace(self.job, job_id=self.uid, attempt=self.attempt, seed=seed,
-                       problem_key=self.call.problem_key)
+                       problem_key=self.call.problem_key, classifier=self.call.classifier)
 
     def as_attempt(self) -> MotionJob:
         """The caller's job, carrying the current attempt."""
@@ -89,8 +105,11 @@ class JobRecord:
 
 @dataclass
 class CallRecord:
-    """One call of the book: its id, the problem its jobs plan in, its jobs in order."""
+    """One call of the book: its id, the problem its jobs plan in, its jobs in order, and
+    (counted feedback) the key and size ``n_components`` of its component model."""
 
     call_id: int
     problem_key: str
     jobs: list[JobRecord]
+    classifier: str | None = None
+    n_components: int = 0

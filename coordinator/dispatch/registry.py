@@ -42,6 +42,7 @@ class WorkerInfo:
     results_rejected: int = 0
     last_refusal: str = ""
     quarantined: bool = False
+    last_activity: float | None = None  # last accepted feedback batch (as good as a beat)
 
 
 class WorkerRegistry:
@@ -89,6 +90,14 @@ class WorkerRegistry:
         self.mark_alive(w, "heartbeat")
         return w
 
+    def activity(self, worker_id: str, now: float) -> None:
+        """An accepted feedback batch of ``worker_id``: it is alive and planning (counts
+        like a heartbeat for :meth:`heartbeats_missed`; a gone worker is not revived)."""
+        w = self._workers.get(worker_id)
+        if w is not None:
+            w.last_activity = now
+            w.last_seen = now
+
     def token(self, worker_id: str, present: bool, now: float) -> WorkerInfo | None:
         """A liveliness token appeared (``present``) or vanished."""
         w = self.get(worker_id, now) if present else self.find(worker_id)
@@ -104,6 +113,8 @@ class WorkerRegistry:
         """Whether no heartbeat came for ``heartbeat_timeout`` s (since the last one, or
         since the worker was first seen)."""
         last = w.first_seen if w.last_heartbeat is None else w.last_heartbeat
+        if w.last_activity is not None:
+            last = max(last, w.last_activity)
         return now - last > self.heartbeat_timeout
 
     def sweep_hung(self, now: float) -> list[WorkerInfo]:
