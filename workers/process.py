@@ -122,6 +122,7 @@ class Worker:
         self._session: Any = None
         self._publisher: Any = None
         self._beat_publisher: Any = None
+        self._low: Any = None  # zenoh.Priority.DATA_LOW (feedback and results)
         self._models: dict[str, ComponentModel | None] = {}  # classifier key -> model
 
     # -- lifecycle ------------------------------------------------------------------------
@@ -132,6 +133,7 @@ class Worker:
             flags = replace(flags, lease_ms=self.options.lease_ms)
         import zenoh
 
+        self._low = zenoh.Priority.DATA_LOW
         # the robot model and the compiled kernels first (seconds holding the GIL): loaded
         # while holding a job, they would delay the heartbeats past a short heartbeat timeout
         self._job_planners()
@@ -332,8 +334,10 @@ class Worker:
         payload = msg.encode()
         for _ in range(3):
             try:
+                # at the feedback's priority: it follows the attempt's last batch in
+                # one queue instead of overtaking it (a batch after its result is dropped)
                 for reply in self._session.get(self.keys.job_result, payload=payload,
-                                               timeout=10.0):
+                                               timeout=10.0, priority=self._low):
                     if reply.ok is None:
                         self._log_error("result refused", reply)
                         return

@@ -62,6 +62,16 @@ def _add_motion(sub: argparse._SubParsersAction) -> None:
 def _run_farm(args: argparse.Namespace) -> int:
     from folifarm.bench.farm import FarmBenchOptions, format_report, run_farm_bench, write_report
 
+    if args.simulated_workers:
+        from folifarm.bench.farm_headroom import HeadroomOptions, format_headroom, run_headroom
+
+        report = run_headroom(HeadroomOptions(workers=args.simulated_workers,
+                                              seconds=args.seconds, raw=not args.no_raw))
+        print(format_headroom(report))
+        if args.json:
+            write_report(report, args.json)
+        return 0
+
     report = run_farm_bench(FarmBenchOptions(problem=args.problem, seeds=tuple(args.seeds),
                                              round_trips=args.round_trips, batch=args.batch))
     print(format_report(report))
@@ -80,6 +90,16 @@ def _add_farm(sub: argparse._SubParsersAction) -> None:
                    help="empty jobs timed one by one (default 50)")
     p.add_argument("--batch", type=_positive_int, default=32,
                    help="jobs of the throughput batch (default 32)")
+    p.add_argument("--simulated-workers", type=_positive_int, metavar="K", default=None,
+                   help="instead: the coordinator's headroom with K simulated workers (real "
+                   "Zenoh sessions, synthetic work, one process): dispatch jobs/s and offer "
+                   "latency, feedback ingest samples/s (counted by the workers, and raw "
+                   "samples for comparison), peak RSS, false requeues, malformed/dropped "
+                   "batches")
+    p.add_argument("--seconds", type=float, default=3.0,
+                   help="with --simulated-workers: seconds each worker streams (default 3)")
+    p.add_argument("--no-raw", action="store_true",
+                   help="with --simulated-workers: skip the raw-sample (old path) phase")
     p.add_argument("--json", metavar="OUT", help="write the full report as JSON here")
     p.set_defaults(func=_run_farm)
 

@@ -1,0 +1,232 @@
+"""``folifarm bench farm --simulated-workers K``: the coordinator's headroom with ``K``
+simulated workers (:mod:`folifarm.bench.sim_workers`: real Zenoh sessions, synthetic work)
+in one separate process, the coordinator (:class:`ZenohBackend` on a loopback router) in
+this one.
+
+Phases, each on a fresh router and key prefix:
+
+1. **dispatch**: ``K`` workers answer every job at once; ``jobs`` jobs through one
+   ``solve_jobs`` call → jobs/s, and the workers' job-request round trips that returned a
+   job (offer latency p50/p99, ms).
+2. **ingest, counted** (issue 14's path): each worker streams counted batches (synthetic
+   ``[K_roadmap, n_tags]`` counts of ``batch_samples`` samples) as fast as its ``BLOCK``
+   publisher allows for ``seconds`` s; the coordinator adds them into a real
+   :class:`FoliatedRepMap` (``simple``, the shipped roadmap) → samples/s counted, peak RSS
+   of this process (sampled every 20 ms), false requeues (no simulated worker ever dies:
+   every requeue is false), malformed and dropped batches, seq gaps.
+3. **ingest, raw** (the old path, for comparison): the same with raw samples looked up on
+   the coordinator (``add_feedback``), bounded by ``max_pending_samples``.
+
+The ledger is checked against the samples counted in each ingest phase (exact accounting).
+"""
+
+from __future__ import annotations
+
+import secrets
+import threading
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from folifarm.bench.sim_workers import SimMode, SimOptions, SimProcess
+from folifarm.shared.motion_job import MotionJob
+
+
+@dataclass(frozen=True)
+class HeadroomOptions:
+    workers: int = 16
+    seconds: float = 3.0
+    jobs: int = 0
+    """Dispatch-phase jobs (0: ``max(2000, 60 K)``)."""
+    batch_samples: int = 5000
+    raw: bool = True
+    """Also run the raw-sample phase (the old path)."""
+    heartbeat_timeout: float = 3.0
+
+
+class _RssSampler:
+    """Peak resident memory of this process (MB), sampled every 20 ms while running."""
+
+    def __init__(self) -> None:
+        self.peak = 0.0
+        self._stop = threading.Event()
+        self._t = threading.Thread(target=self._run, daemon=True)
+
+    @staticmethod
+    def rss_mb() -> float:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024.0
+        return 0.0
+
+    def _run(self) -> None:
+        while not self._stop.wait(0.02):
+            self.peak = max(self.peak, self.rss_mb())
+
+    def __enter__(self) -> _RssSampler:
+        self.peak = self.rss_mb()
+        self._t.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._t.join()
+
+
+def _backend(options: HeadroomOptions):
+    from folifarm.coordinator.dispatch import DispatchOptions, ZenohBackend
+    from folifarm.farm import free_port
+    from folifarm.shared.zenoh_config import ZenohFlags, ZenohMode, open_session
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    prefix = f"headroom-{secrets.token_hex(3)}"
+    session = open_session(ZenohFlags(listen=(endpoint,), mode=ZenohMode.ROUTER,
+                                      prefix=prefix))
+    from folifarm.shared.keys import Keys
+
+    backend = ZenohBackend(session, Keys(prefix),
+                           DispatchOptions(cancel_on_failure=False,
+                                           heartbeat_timeout=options.heartbeat_timeout),
+                           owns_session=True)
+    return backend, endpoint, prefix
+
+
+def _wait_alive(backend: Any, n: int, timeout: float = 120.0) -> None:
+    deadline = time.monotonic() + timeout
+    while len(backend.status().alive_workers) < n:
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"only {len(backend.status().alive_workers)} of {n} simulated "
+                               "workers joined")
+        time.sleep(0.05)
+
+
+def _jobs(problem: Any, n: int, time_limit: float = 1.0) -> list[MotionJob]:
+    m = problem.start.manifold
+    dof = len(problem.start.q)
+    return [MotionJob(f"h{k}", problem.cache_key, m, problem.start.q, problem.start.q,
+                      np.zeros((0, dof)), np.zeros((0, dof, dof)), 0.0, time_limit, k)
+            for k in range(n)]
+
+
+def _dispatch_phase(problem: Any, options: HeadroomOptions) -> dict[str, Any]:
+    backend, endpoint, prefix = _backend(options)
+    sim = SimProcess(SimOptions(endpoint, prefix, SimMode.EMPTY), options.workers)
+    try:
+        _wait_alive(backend, options.workers)
+        noop = lambda *a: None  # noqa: E731
+        backend.solve_jobs(problem, _jobs(problem, 2 * options.workers), noop)  # warm
+        n = options.jobs or max(2000, 60 * options.workers)
+        t0 = time.perf_counter()
+        out = backend.solve_jobs(problem, _jobs(problem, n), noop)
+        dt = time.perf_counter() - t0
+        assert all(o.result is not None for o in out)
+        requeued = backend.status().requeued
+    finally:
+        stats = sim.stop()
+        backend.close()
+    lat = np.asarray(stats.get("offer_seconds", [0.0])) * 1e3
+    return {"jobs": n, "seconds": dt, "jobs_per_second": n / dt,
+            "offer_p50_ms": float(np.percentile(lat, 50)),
+            "offer_p99_ms": float(np.percentile(lat, 99)), "requeued": requeued,
+            "malformed": backend.malformed, "dropped": backend.batches_dropped}
+
+
+def _ingest_phase(problem: Any, options: HeadroomOptions, mode: SimMode) -> dict[str, Any]:
+    from folifarm.coordinator.foliated_repmap import FoliatedRepMap
+    from folifarm.coordinator.roadmap import load_default_roadmap
+
+    roadmap = load_default_roadmap()
+    repmap = FoliatedRepMap(problem, roadmap)
+    backend, endpoint, prefix = _backend(options)
+    sim = SimProcess(SimOptions(endpoint, prefix, mode, batch_samples=options.batch_samples,
+                                stream_seconds=options.seconds), options.workers)
+    counted = [0]
+    ref = problem.start.manifold
+
+    def on_counts(job: MotionJob, counts: np.ndarray) -> None:
+        repmap.add_tag_counts(ref, counts)
+        counted[0] += int(counts.sum())
+
+    def on_feedback(job: MotionJob, samples: np.ndarray, tags: np.ndarray) -> None:
+        repmap.add_feedback(ref, samples, tags)
+        counted[0] += len(tags)
+
+    try:
+        _wait_alive(backend, options.workers)
+        jobs = _jobs(problem, options.workers, time_limit=options.seconds + 5.0)
+        with _RssSampler() as rss:
+            t0 = time.perf_counter()
+            if mode is SimMode.COUNTS:
+                out = backend.solve_jobs(problem, jobs, on_feedback,
+                                         classifier=roadmap.components.model,
+                                         on_counts=on_counts)
+            else:
+                out = backend.solve_jobs(problem, jobs, on_feedback)
+            dt = time.perf_counter() - t0
+        status = backend.status()
+        ledger = backend.feedback_ledger()
+    finally:
+        stats = sim.stop()
+        backend.close()
+    accepted = sum(e.n_samples for e in ledger if e.result_accepted)
+    return {"mode": mode.value, "workers": options.workers, "seconds": dt,
+            "samples": counted[0], "samples_per_second": counted[0] / dt,
+            "samples_sent": stats.get("samples_sent", -1),
+            "batches_sent": stats.get("batches_sent", -1),
+            "peak_rss_mb": rss.peak, "peak_raw_pending_samples": backend.peak_raw_pending,
+            "requeued": status.requeued, "malformed": backend.malformed,
+            "dropped": status.batches_dropped, "seq_gaps": status.seq_gaps,
+            "ledger_exact": bool(accepted == counted[0] == sum(repmap.total_counts().values())),
+            "results": sum(1 for o in out if o.result is not None)}
+
+
+def run_headroom(options: HeadroomOptions) -> dict[str, Any]:
+    """The three phases; returns the report (the issue's keys first, then the details)."""
+    from folifarm.coordinator.construction import load_problem
+
+    problem = load_problem("simple")
+    d = _dispatch_phase(problem, options)
+    c = _ingest_phase(problem, options, SimMode.COUNTS)
+    r = _ingest_phase(problem, options, SimMode.RAW) if options.raw else None
+    report: dict[str, Any] = {
+        "dispatch_jobs_per_second": d["jobs_per_second"],
+        "offer_p99_ms": d["offer_p99_ms"],
+        "ingest_samples_per_second": c["samples_per_second"],
+        "coordinator_peak_rss_mb": c["peak_rss_mb"],
+        "false_requeues": d["requeued"] + c["requeued"],
+        "malformed_batches": d["malformed"] + c["malformed"],
+        "dropped_batches": d["dropped"] + c["dropped"],
+        "workers": options.workers,
+        "offer_p50_ms": d["offer_p50_ms"],
+        "seq_gaps": c["seq_gaps"],
+        "dispatch": d, "ingest_counted": c,
+    }
+    if r is not None:
+        report["ingest_raw"] = r
+    return report
+
+
+def format_headroom(report: dict[str, Any]) -> str:
+    c = report["ingest_counted"]
+    lines = [
+        f"farm headroom with {report['workers']} simulated workers",
+        f"  dispatch: {report['dispatch_jobs_per_second']:.0f} jobs/s, offer p50 "
+        f"{report['offer_p50_ms']:.2f} ms, p99 {report['offer_p99_ms']:.2f} ms",
+        f"  ingest (counted by the workers): {report['ingest_samples_per_second'] / 1e6:.2f} "
+        f"M samples/s, peak RSS {report['coordinator_peak_rss_mb']:.0f} MB, ledger exact "
+        f"{c['ledger_exact']}",
+    ]
+    if "ingest_raw" in report:
+        r = report["ingest_raw"]
+        lines.append(f"  ingest (raw samples, old path): {r['samples_per_second'] / 1e6:.2f} "
+                     f"M samples/s, peak RSS {r['peak_rss_mb']:.0f} MB, peak pending "
+                     f"{r['peak_raw_pending_samples']} samples, requeues {r['requeued']}, "
+                     f"ledger exact {r['ledger_exact']}")
+    lines.append(f"  false requeues {report['false_requeues']}, malformed "
+                 f"{report['malformed_batches']}, dropped {report['dropped_batches']}, seq "
+                 f"gaps {report['seq_gaps']}")
+    return "\n".join(lines)
+
