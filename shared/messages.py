@@ -239,6 +239,9 @@ class FarmStatus(WireMessage):
     results_refused: int = 0
     batches_dropped: int = field(default=0, metadata=OPTIONAL)
     """Feedback batches not taken (stale attempt, not the owner, a repeated or older seq)."""
+    batches_late: int = field(default=0, metadata=OPTIONAL)
+    """Feedback batches that arrived after their attempt's result (whose samples they
+    are part of: nothing is lost)."""
     seq_gaps: int = field(default=0, metadata=OPTIONAL)
     """Feedback batches that never arrived (seq jumps); their samples are taken from the
     result."""

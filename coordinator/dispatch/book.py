@@ -41,7 +41,10 @@ counts, so the final delivery is ``total − delivered`` per component and tag: 
 attempt's delivered counts equal its result's whatever was lost on the way. A raw batch
 ahead of the expected ``seq`` is dropped (its samples' positions are unknown) and counted
 in ``seq_gaps``; the result's samples past the last accepted batch are delivered with
-the result, as before. Neither is fatal to the attempt's accounting.
+the result, as before. Neither is fatal to the attempt's accounting. A batch that arrives
+after its attempt's result was accepted (Zenoh hands queries to the coordinator on
+another path than publications, so a result can overtake its attempt's last batches) is
+counted in ``batches_late``, not ``batches_dropped``: its samples came with the result.
 
 A batch accepted from a worker counts as a sign of life as good as a heartbeat (a worker
 streaming samples is planning), so a flood of feedback that delays heartbeats does not
@@ -107,6 +110,7 @@ class JobBook:
         self.requeued = 0
         self.results_rejected = 0
         self.seq_gaps = 0
+        self.batches_late = 0
         self.samples_delivered = 0
 
     # -- calls ----------------------------------------------------------------------------
@@ -252,7 +256,10 @@ class JobBook:
         st = self._jobs.get(batch.job_id)
         if (st is None or st.phase is not JobPhase.RUNNING or batch.attempt != st.attempt
                 or batch.worker_id != st.owner):
-            self.batches_dropped += 1
+            if (batch.job_id, batch.attempt) in self._accepted_attempts:
+                self.batches_late += 1  # overtaken by its result, which delivered it
+            else:
+                self.batches_dropped += 1
             return []
         if batch.counts is not None:
             if batch.counts.shape[0] != st.call.n_components or batch.seq < st.next_seq:
@@ -326,6 +333,7 @@ class JobBook:
                           running, tuple(problems_in_flight), self.jobs_accepted,
                           self.results_ignored, self.requeued, self.results_rejected,
                           batches_dropped=self.batches_dropped, seq_gaps=self.seq_gaps,
+                          batches_late=self.batches_late,
                           samples_ingested=self.samples_delivered)
 
     def feedback_ledger(self) -> list[LedgerEntry]:

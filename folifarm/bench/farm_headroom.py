@@ -179,6 +179,7 @@ def _ingest_phase(problem: Any, options: HeadroomOptions, mode: SimMode) -> dict
             "peak_rss_mb": rss.peak, "peak_raw_pending_samples": backend.peak_raw_pending,
             "requeued": status.requeued, "malformed": backend.malformed,
             "dropped": status.batches_dropped, "seq_gaps": status.seq_gaps,
+            "late": status.batches_late,
             "ledger_exact": bool(accepted == counted[0] == sum(repmap.total_counts().values())),
             "results": sum(1 for o in out if o.result is not None)}
 
@@ -202,6 +203,7 @@ def run_headroom(options: HeadroomOptions) -> dict[str, Any]:
         "workers": options.workers,
         "offer_p50_ms": d["offer_p50_ms"],
         "seq_gaps": c["seq_gaps"],
+        "late_batches": c["late"],
         "dispatch": d, "ingest_counted": c,
     }
     if r is not None:
@@ -227,6 +229,7 @@ def format_headroom(report: dict[str, Any]) -> str:
                      f"ledger exact {r['ledger_exact']}")
     lines.append(f"  false requeues {report['false_requeues']}, malformed "
                  f"{report['malformed_batches']}, dropped {report['dropped_batches']}, seq "
-                 f"gaps {report['seq_gaps']}")
+                 f"gaps {report['seq_gaps']}, late (after their result, counted with it) "
+                 f"{report['late_batches']}")
     return "\n".join(lines)
 

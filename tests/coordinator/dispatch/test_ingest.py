@@ -11,6 +11,7 @@ from folifarm.coordinator.dispatch.events import Counts, Feedback, Finished
 from folifarm.shared.components import N_TAGS
 from folifarm.shared.messages import FeedbackBatch, JobResultMessage
 from folifarm.shared.motion_result import MotionStatus
+
 from .test_book import DOF, Farm, batch, job, result
 
 K = 6
