@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 
 from folifarm.shared.errors import MessageError
 from folifarm.shared.tags import SampleTag
-from folifarm.shared.wire import WireMessage, array
+from folifarm.shared.wire import OPTIONAL, WireMessage, array, custom
 
 LOG_2PI = float(np.log(2.0 * np.pi))
 N_TAGS = len(SampleTag)
@@ -90,6 +90,44 @@ def check_counts(counts: NDArray[np.int64], what: str) -> None:
         raise MessageError(f"{what}: counts must be [components, {N_TAGS}]")
     if counts.size and int(counts.min()) < 0:
         raise MessageError(f"{what}: negative count")
+
+
+def _counts_out(c: NDArray[np.int64] | None) -> dict | None:
+    if c is None:
+        return None
+    c = np.asarray(c)
+    rows = np.flatnonzero(c.any(axis=1)).astype(np.int32)
+    sub = c[rows]
+    kind = np.uint64 if sub.size and int(sub.max()) >= 2**32 else np.uint32
+    return {"components": int(c.shape[0]), "rows": rows, "counts": sub.astype(kind)}
+
+
+def _counts_in(v: object) -> NDArray[np.int64] | None:
+    if v is None:
+        return None
+    if not isinstance(v, dict) or set(v) != {"components", "rows", "counts"}:
+        raise ValueError("must be a map {components, rows, counts}")
+    K, rows, cnt = v["components"], v["rows"], v["counts"]
+    if isinstance(K, bool) or not isinstance(K, int) or not 0 < K <= MAX_COMPONENTS:
+        raise ValueError(f"components must be an int in [1, {MAX_COMPONENTS}]")
+    if (not isinstance(rows, np.ndarray) or rows.ndim != 1 or rows.dtype.kind not in "iu"
+            or not isinstance(cnt, np.ndarray) or cnt.dtype.kind not in "iu"
+            or cnt.shape != (len(rows), N_TAGS)):
+        raise ValueError(f"rows must be an int array [m] and counts an int array [m, {N_TAGS}]")
+    if len(rows) and (int(rows.min()) < 0 or int(rows.max()) >= K
+                      or np.any(np.diff(rows.astype(np.int64)) <= 0)):
+        raise ValueError("rows must be increasing component indices below components")
+    if cnt.size and (int(cnt.min()) < 0 or int(cnt.max()) >= 2**62):
+        raise ValueError("counts must be non-negative")
+    out = np.zeros((K, N_TAGS), np.int64)
+    out[rows.astype(np.int64)] = cnt
+    return out
+
+
+SPARSE_COUNTS = {**OPTIONAL, **custom(_counts_out, _counts_in)}
+"""Field metadata of an optional ``[K, N_TAGS]`` count array: on the wire only the
+components with a sample, ``{"components": K, "rows": int32 [m], "counts": uint32 [m,
+N_TAGS]}`` (a batch touches few of the roadmap's components); decoded dense, int64."""
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,11 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from folifarm.shared.components import check_counts
+from folifarm.shared.components import (  # ComponentModel: a protocol message
+    SPARSE_COUNTS,
+    ComponentModel,  # noqa: F401
+    check_counts,
+)
 from folifarm.shared.errors import MessageError
 from folifarm.shared.keys import MAX_CHUNK
 from folifarm.shared.motion_job import SEED_MAX, MotionJob
@@ -103,7 +107,7 @@ class FeedbackBatch(WireMessage):
     samples: NDArray[np.float64] = field(repr=False, metadata=array(np.float64, 2))
     tags: NDArray[np.uint8] = field(repr=False, metadata=array(np.uint8, 1))
     counts: NDArray[np.int64] | None = field(default=None, repr=False,
-                                             metadata={**OPTIONAL, **array(np.int64, 2)})
+                                             metadata=SPARSE_COUNTS)
 
     @property
     def n_samples(self) -> int:
@@ -135,7 +139,7 @@ class JobResultMessage(WireMessage):
     result: MotionResult
     n_batches: int
     counts: NDArray[np.int64] | None = field(default=None, repr=False,
-                                             metadata={**OPTIONAL, **array(np.int64, 2)})
+                                             metadata=SPARSE_COUNTS)
 
     @property
     def n_samples(self) -> int:

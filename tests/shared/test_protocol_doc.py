@@ -65,6 +65,8 @@ def _example(cls: type) -> WireMessage:
             "c", (ws,), 0, 0, (messages.ProblemInFlight("r", "p", "mtg", 1.0),), 0, 0, 0),
         messages.PlanRequest: messages.PlanRequest(problem_bytes=b"p", seed=5),
         messages.PlanReply: messages.PlanReply({"success": False}, {"tasks": []}),
+        messages.ComponentModel: messages.ComponentModel(
+            z, np.tile(np.eye(7), (2, 1, 1)), np.zeros(2), np.zeros(2)),
     }
     return examples[cls]
 
