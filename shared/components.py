@@ -98,6 +98,8 @@ def _counts_out(c: NDArray[np.int64] | None) -> dict | None:
     c = np.asarray(c)
     rows = np.flatnonzero(c.any(axis=1)).astype(np.int32)
     sub = c[rows]
+    if sub.size and int(sub.min()) < 0:
+        raise ValueError("negative tag count")
     kind = np.uint64 if sub.size and int(sub.max()) >= 2**32 else np.uint32
     return {"components": int(c.shape[0]), "rows": rows, "counts": sub.astype(kind)}
 

@@ -122,7 +122,6 @@ class Worker:
         self._session: Any = None
         self._publisher: Any = None
         self._beat_publisher: Any = None
-        self._low: Any = None  # zenoh.Priority.DATA_LOW (feedback and results)
         self._models: dict[str, ComponentModel | None] = {}  # classifier key -> model
 
     # -- lifecycle ------------------------------------------------------------------------
@@ -133,7 +132,6 @@ class Worker:
             flags = replace(flags, lease_ms=self.options.lease_ms)
         import zenoh
 
-        self._low = zenoh.Priority.DATA_LOW
         # the robot model and the compiled kernels first (seconds holding the GIL): loaded
         # while holding a job, they would delay the heartbeats past a short heartbeat timeout
         self._job_planners()
@@ -334,10 +332,11 @@ class Worker:
         payload = msg.encode()
         for _ in range(3):
             try:
-                # at the feedback's priority: it follows the attempt's last batch in
-                # one queue instead of overtaking it (a batch after its result is dropped)
+                # at the default priority, above the feedback's: under a feedback flood a
+                # result must not wait behind it (the batches it overtakes are counted
+                # as late by the coordinator: their samples come with the result)
                 for reply in self._session.get(self.keys.job_result, payload=payload,
-                                               timeout=10.0, priority=self._low):
+                                               timeout=10.0):
                     if reply.ok is None:
                         self._log_error("result refused", reply)
                         return

@@ -13,11 +13,14 @@ book until a job or ``hold_seconds``), ``<p>/jobs/result`` (answered by a
 :class:`~folifarm.shared.components.ComponentModel`, served content-keyed beside the
 problems) has its workers classify their samples and stream ``[K, n_tags]`` counts; the
 adapter *coalesces* a job's counts not yet consumed into one array, so what waits between
-the Zenoh callbacks and the consumer is at most one array per job, whatever the feedback
-rate. Raw batches (no classifier, or a worker that could not fetch it) wait in the call's
-queue up to ``max_pending_samples`` samples in all; beyond, the feedback callback waits
-for the consumer (backpressure: the workers' ``BLOCK`` publishers stall). Nothing accepted
-is ever dropped, so the ledger stays exact.
+the book and the consumer is at most one array per job, whatever the feedback rate. Raw
+batches (no classifier, or a worker that could not fetch it) wait in the call's queue up
+to ``max_pending_samples`` samples in all; beyond, the ingest thread waits for the
+consumer. Feedback arrives in a bounded ring (``feedback_ring`` messages, the oldest
+dropped when full) read by one ingest thread, so Zenoh never waits for Python: a saturated
+coordinator loses *batches*, never *samples* — a lost batch is a ``seq`` gap, and the
+accepted result completes its attempt (its counts, or its raw samples past the last
+accepted batch), so the ledger stays exact and equals the accepted attempts' feedback.
 
 **Liveness.** Heartbeats arrive in a bounded ring (``RingChannel``: a backlog drops the
 oldest beats, never blocks Zenoh) drained by the housekeeping thread before every tick, so
@@ -132,11 +135,13 @@ class ZenohBackend:
         self._delete = zenoh.SampleKind.DELETE
         self._heartbeats = session.declare_subscriber(
             self.keys.heartbeat_any, zenoh.handlers.RingChannel(HEARTBEAT_RING))
+        self._feedback = session.declare_subscriber(
+            self.keys.feedback, zenoh.handlers.RingChannel(self.options.feedback_ring))
         self._decls = [
             session.declare_queryable(self.keys.job_next, self._on_job_request),
             session.declare_queryable(self.keys.job_result, self._on_result),
             session.declare_queryable(self.keys.problem_any, self._on_problem),
-            session.declare_subscriber(self.keys.feedback, self._on_feedback),
+            self._feedback,
             self._heartbeats,
             session.liveliness().declare_subscriber(self.keys.worker_alive_any,
                                                     self._on_liveliness, history=True),
@@ -146,6 +151,9 @@ class ZenohBackend:
         self._house = threading.Thread(target=self._housekeeping, daemon=True,
                                        name="dispatch-housekeeping")
         self._house.start()
+        self._ingest = threading.Thread(target=self._ingest_loop, daemon=True,
+                                        name="dispatch-ingest")
+        self._ingest.start()
 
     # -- MotionBackend --------------------------------------------------------------------
     accepts_counts = True
@@ -247,6 +255,7 @@ class ZenohBackend:
             return
         self._closed.set()
         self._house.join(timeout=2.0)
+        self._ingest.join(timeout=2.0)
         with self._lock:
             effects = self.book.close()
         self._carry_out(effects)
@@ -390,6 +399,20 @@ class ZenohBackend:
         if wid is not None:
             present = sample.kind != self._delete
             self._step(lambda now: self.book.token(wid, present, now))
+
+    def _ingest_loop(self) -> None:
+        """The feedback ring's one consumer (its own thread: Zenoh's receiving threads
+        only push into the ring and never wait for Python, so keep-alives, heartbeats and
+        results keep flowing whatever the feedback rate)."""
+        while not self._closed.is_set():
+            try:
+                sample = self._feedback.try_recv()
+            except Exception:  # undeclared on close
+                return
+            if sample is None:
+                self._closed.wait(0.002)
+                continue
+            self._on_feedback(sample)
 
     def _housekeeping(self) -> None:
         while not self._closed.wait(HOUSEKEEPING_PERIOD):

@@ -111,6 +111,7 @@ class JobBook:
         self.results_rejected = 0
         self.seq_gaps = 0
         self.batches_late = 0
+        self.samples_from_results = 0
         self.samples_delivered = 0
 
     # -- calls ----------------------------------------------------------------------------
@@ -388,6 +389,7 @@ class JobBook:
             if np.any(missing < 0):  # cannot happen with a conforming worker
                 log.error("job %s: more counts streamed than its result holds", st.uid)
                 missing = np.maximum(missing, 0)
+            self.samples_from_results += int(missing.sum())
             return [self._deliver_counts(st, missing)] if missing.any() else []
         result = msg.result
         n = result.n_samples
@@ -396,6 +398,7 @@ class JobBook:
                       st.delivered, n)
         if st.delivered >= n:
             return []
+        self.samples_from_results += n - st.delivered
         return [self._deliver(st, result.samples[st.delivered:], result.tags[st.delivered:])]
 
     def _release(self, st: JobRecord) -> None:

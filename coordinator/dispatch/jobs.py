@@ -44,8 +44,11 @@ class DispatchOptions:
     max_workers: int = 1024
     max_pending_samples: int = 2_000_000
     """Raw feedback samples (not classified by their worker) waiting for the consumer at
-    most; beyond, the feedback subscriber waits (backpressure down to the workers'
-    ``BLOCK`` publishers). Counted feedback is coalesced and needs no such bound."""
+    most; beyond, the ingest thread waits (and the feedback ring overflows: batches are
+    lost, their samples come with the result). Counted feedback is coalesced instead."""
+    feedback_ring: int = 512
+    """Feedback messages buffered between Zenoh and the ingest thread (the oldest are
+    dropped when it is full: memory ≤ this × the largest batch)."""
 
     def __post_init__(self) -> None:
         for name in ("hold_seconds", "heartbeat_timeout", "cancel_grace", "refused_wait",
@@ -53,9 +56,10 @@ class DispatchOptions:
             v = getattr(self, name)
             if not v > 0:
                 raise ValueError(f"dispatch option {name} must be positive, got {v!r}")
-        if self.max_pending_samples < 1 or self.max_workers < 1 or self.problems_kept < 1:
-            raise ValueError("dispatch options max_pending_samples, max_workers and "
-                             "problems_kept must be at least 1")
+        if min(self.max_pending_samples, self.max_workers, self.problems_kept,
+               self.feedback_ring) < 1:
+            raise ValueError("dispatch options max_pending_samples, max_workers, "
+                             "problems_kept and feedback_ring must be at least 1")
 
 
 class JobRecord:

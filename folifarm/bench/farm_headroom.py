@@ -50,7 +50,7 @@ class _RssSampler:
     """Peak resident memory of this process (MB), sampled every 20 ms while running."""
 
     def __init__(self) -> None:
-        self.peak = 0.0
+        self.peak = self.before = 0.0
         self._stop = threading.Event()
         self._t = threading.Thread(target=self._run, daemon=True)
 
@@ -67,7 +67,7 @@ class _RssSampler:
             self.peak = max(self.peak, self.rss_mb())
 
     def __enter__(self) -> _RssSampler:
-        self.peak = self.rss_mb()
+        self.peak = self.before = self.rss_mb()
         self._t.start()
         return self
 
@@ -171,16 +171,18 @@ def _ingest_phase(problem: Any, options: HeadroomOptions, mode: SimMode) -> dict
     finally:
         stats = sim.stop()
         backend.close()
-    accepted = sum(e.n_samples for e in ledger if e.result_accepted)
+    in_ledger = sum(e.n_samples for e in ledger)
     return {"mode": mode.value, "workers": options.workers, "seconds": dt,
             "samples": counted[0], "samples_per_second": counted[0] / dt,
             "samples_sent": stats.get("samples_sent", -1),
             "batches_sent": stats.get("batches_sent", -1),
-            "peak_rss_mb": rss.peak, "peak_raw_pending_samples": backend.peak_raw_pending,
+            "peak_rss_mb": rss.peak, "rss_before_mb": rss.before,
+            "peak_raw_pending_samples": backend.peak_raw_pending,
             "requeued": status.requeued, "malformed": backend.malformed,
             "dropped": status.batches_dropped, "seq_gaps": status.seq_gaps,
             "late": status.batches_late,
-            "ledger_exact": bool(accepted == counted[0] == sum(repmap.total_counts().values())),
+            "samples_from_results": backend.book.samples_from_results,
+            "ledger_exact": bool(in_ledger == counted[0] == sum(repmap.total_counts().values())),
             "results": sum(1 for o in out if o.result is not None)}
 
 

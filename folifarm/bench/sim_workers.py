@@ -80,6 +80,8 @@ class SimOptions:
     mode: SimMode = SimMode.COUNTS
     batch_samples: int = 5000
     stream_seconds: float = 1.0
+    components_per_job: int = 24
+    """``COUNTS``: roadmap components a job's synthetic samples fall in."""
     raw_samples_per_job: int = 200_000
     """``RAW`` jobs stop streaming after this many samples (their result holds them all)."""
     heartbeat_period: float = 0.5
@@ -131,10 +133,11 @@ class SimWorker:
                     continue
                 self.offer_seconds.append(time.perf_counter() - t0)
                 self._current = job.job_id
-                msg = self._work(job, feedback, stop)
-                for _ in session.get(self.keys.job_result, payload=msg.encode(), timeout=10.0,
-                                     priority=zenoh.Priority.DATA_LOW):
-                    pass
+                msg = self._work(job, feedback, stop).encode()
+                for _ in range(3):  # as a real worker: retried until answered
+                    if any(True for _ in session.get(self.keys.job_result, payload=msg,
+                                                     timeout=10.0)):
+                        break
                 self._current = None
                 self.jobs_done += 1
             beat.join(timeout=2.0)
@@ -168,6 +171,7 @@ class SimWorker:
         if counted:
             K = self._k(job)
             total = np.zeros((K, N_TAGS), np.int64)
+            rows = np.sort(self.rng.choice(K, min(K, o.components_per_job), replace=False))
         seq = 0
         raw_samples = self.rng.uniform(-2.0, 2.0, (o.batch_samples, dof))
         raw_tags = self.rng.integers(0, N_TAGS, o.batch_samples).astype(np.uint8)
@@ -176,9 +180,11 @@ class SimWorker:
         while time.monotonic() < t_end and not stop.is_set():
             if not counted and len(sent) * o.batch_samples >= o.raw_samples_per_job:
                 break
-            if counted:
-                counts = self.rng.multinomial(o.batch_samples, np.full(K * N_TAGS,
-                                              1.0 / (K * N_TAGS))).reshape(K, N_TAGS)
+            if counted:  # a task's samples fall in few components (near its Gaussians)
+                counts = np.zeros((K, N_TAGS), np.int64)
+                counts[rows] = self.rng.multinomial(
+                    o.batch_samples, np.full(len(rows) * N_TAGS, 1.0 / (len(rows) * N_TAGS))
+                ).reshape(len(rows), N_TAGS)
                 total += counts
                 b = FeedbackBatch(job.job_id, job.attempt, seq, self.worker_id,
                                   np.zeros((0, dof)), np.zeros(0, np.uint8), counts)

@@ -131,7 +131,8 @@ def test_slow_consumer_backpressure_bounds_raw_samples_and_keeps_accounting(simp
 @pytest.mark.slow
 def test_heartbeats_survive_a_counted_feedback_flood(simple, roadmap) -> None:
     """8 simulated workers (another process) stream counted feedback as fast as the
-    coordinator takes it for 3 s, with a 1.5 s heartbeat timeout: nobody is declared gone."""
+    coordinator takes it for 3 s, with a 1.5 s heartbeat timeout: nobody is declared gone,
+    and every sample sent is counted exactly once."""
     backend, endpoint, prefix = _backend(heartbeat_timeout=1.5)
     sim = SimProcess(SimOptions(endpoint, prefix, SimMode.COUNTS, batch_samples=5000,
                                 stream_seconds=3.0, heartbeat_period=0.3), 8)
@@ -150,7 +151,8 @@ def test_heartbeats_survive_a_counted_feedback_flood(simple, roadmap) -> None:
         assert st.requeued == 0 and len(st.alive_workers) == 8  # no false requeues
         assert st.malformed == 0
         assert total[0] == sum(e.n_samples for e in backend.feedback_ledger()) > 0
-        assert st.batches_dropped == 0 and st.seq_gaps == 0
+        # a saturated coordinator loses batches in its ring (seq gaps), never samples
+        assert st.batches_dropped == 0
     finally:
         stats = sim.stop()
         backend.close()
@@ -168,8 +170,9 @@ def test_malformed_and_wrong_counted_batches_are_counted_not_fatal(simple, roadm
         wait_until(lambda: len(backend.status().alive_workers) == 1, 60, "a sim worker")
         pub = s.declare_publisher(keys.feedback, congestion_control=zenoh.CongestionControl.BLOCK)
         pub.put(b"\x00garbage")
-        neg = FeedbackBatch("x", 0, 0, "w", np.zeros((0, 7)), np.zeros(0, np.uint8),
-                            -np.ones((4, N_TAGS), np.int64)).to_wire()
+        neg = FeedbackBatch("x", 0, 0, "w", np.zeros((0, 7)), np.zeros(0, np.uint8)).to_wire()
+        neg["counts"] = {"components": 4, "rows": np.arange(4, dtype=np.int32),
+                         "counts": -np.ones((4, N_TAGS), np.int64)}
         from folifarm.shared import codec
 
         pub.put(codec.pack("feedback", neg))  # negative counts
