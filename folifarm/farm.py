@@ -33,6 +33,7 @@ from folifarm.shared.zenoh_config import (
     ZenohFlags,
     ZenohMode,
     open_session,
+    shm_configured,
 )
 from folifarm.supervise import Supervisor
 from folifarm.workers.process import WorkerOptions, start_workers, stop_workers
@@ -89,6 +90,10 @@ class Farm:
     def close(self) -> None:
         stop_workers(self.processes)
         self.coordinator.close()
+        if shm_configured(self.flags):  # a --config turned shared memory on
+            from folifarm.shared.shm_hygiene import clean_stale_segments
+
+            clean_stale_segments()
 
     def __enter__(self) -> Farm:
         return self

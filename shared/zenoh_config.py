@@ -7,6 +7,12 @@ a router (``wait_for_router``) — ``connect/timeout_ms = -1`` so that a worker 
 started before the coordinator blocks in ``open()`` until it appears, and reconnects by
 itself after a coordinator restart. A ``--config`` file is loaded first; the flags override
 its entries; multicast scouting stays as the file says when a file is given.
+
+Shared memory is **off** (``transport/shared_memory/enabled = false``) unless a
+``--config`` file sets ``transport/shared_memory`` itself: with Zenoh 1.10's implicit
+shared-memory transport (payloads over 3 KB on loopback), a loaded receiver sometimes gets
+a payload partly overwritten by the sender's next messages (``docs/shm.md``: the
+reproduction), and the pools of killed processes stay in ``/dev/shm``.
 """
 
 from __future__ import annotations
@@ -67,6 +73,8 @@ def build_config(flags: ZenohFlags, *, wait_for_router: bool = False):  # -> zen
         config = zenoh.Config()
         config.insert_json5("scouting/multicast/enabled", "false")
     try:
+        if not shm_configured(flags):
+            config.insert_json5("transport/shared_memory/enabled", "false")
         if flags.mode is not None:
             config.insert_json5("mode", json.dumps(flags.mode.value))
         if flags.connect:
@@ -81,6 +89,17 @@ def build_config(flags: ZenohFlags, *, wait_for_router: bool = False):  # -> zen
     except Exception as exc:
         raise FolifarmError(f"invalid zenoh setting: {exc}") from exc
     return config
+
+
+def shm_configured(flags: ZenohFlags) -> bool:
+    """Whether the ``--config`` file sets ``transport/shared_memory`` (then it decides)."""
+    if not flags.config_file:
+        return False
+    try:
+        text = Path(flags.config_file).read_text()
+    except OSError:
+        return False
+    return "shared_memory" in text
 
 
 def open_session(flags: ZenohFlags, *, wait_for_router: bool = False):  # -> zenoh.Session

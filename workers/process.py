@@ -58,7 +58,13 @@ from folifarm.shared.motion_job import MotionJob
 from folifarm.shared.motion_result import MotionResult, MotionStatus
 from folifarm.shared.problem import Problem
 from folifarm.shared.replies import error_of, payload_of
-from folifarm.shared.zenoh_config import DEFAULT_ENDPOINT, ZenohFlags, ZenohMode, open_session
+from folifarm.shared.zenoh_config import (
+    DEFAULT_ENDPOINT,
+    ZenohFlags,
+    ZenohMode,
+    open_session,
+    shm_configured,
+)
 from folifarm.workers.job_planner import job_gaussians
 from folifarm.workers.sample_log import SampleLog
 from folifarm.workers.streamer import Streamer
@@ -374,7 +380,13 @@ def worker_main(options: WorkerOptions) -> None:
         from folifarm.workers.lifeline import watch_parent
 
         watch_parent(lambda: worker.request_stop(stop))
-    worker.run(stop)
+    try:
+        worker.run(stop)
+    finally:
+        if shm_configured(options.flags):  # a --config turned shared memory on
+            from folifarm.shared.shm_hygiene import clean_stale_segments
+
+            clean_stale_segments()
 
 
 def start_workers(options: WorkerOptions, count: int) -> list[multiprocessing.Process]:
