@@ -162,11 +162,13 @@ class ZenohBackend:
     def solve_jobs(self, problem: Problem, jobs: Sequence[MotionJob],
                    on_feedback: FeedbackCallback, *,
                    classifier: ComponentModel | None = None,
-                   on_counts: CountsCallback | None = None) -> list[JobOutcome]:
+                   on_counts: CountsCallback | None = None,
+                   cancel: threading.Event | None = None) -> list[JobOutcome]:
         """Plan ``jobs`` on the farm; outcomes in the order of ``jobs``. With a
         ``classifier`` and ``on_counts``, workers stream per-component tag counts and
         ``on_counts(job, counts [K, n_tags])`` gets them (raw batches still go to
-        ``on_feedback``)."""
+        ``on_feedback``). ``cancel``: once set, the call's queued jobs are withdrawn and its
+        running ones cancelled (speculative dispatch stops the losing sequences)."""
         if self._closed.is_set():
             raise FolifarmError("the farm backend is closed")
         if not jobs:
@@ -191,10 +193,14 @@ class ZenohBackend:
         self._carry_out(effects)
         outcomes: list[JobOutcome | None] = [None] * len(jobs)
         remaining = len(jobs)
+        cancelled = False
         try:
             while remaining:
+                if cancel is not None and not cancelled and cancel.is_set():
+                    cancelled = True
+                    self._step(lambda now: self.book.cancel_call(call_id, now))
                 try:
-                    ev = events.get(timeout=0.5)
+                    ev = events.get(timeout=0.5 if cancel is None else 0.05)
                 except queue.Empty:
                     if self._closed.is_set():
                         raise FolifarmError("the farm backend closed during a call") from None

@@ -147,6 +147,12 @@ class JobBook:
             self._jobs.pop(st.uid, None)
         return [SendCancel(tuple(leftover))] if leftover else []
 
+    def cancel_call(self, call_id: int, now: float) -> list[Effect]:
+        """Give up a call's jobs: queued ones withdrawn, running ones cancelled (their
+        results awaited ``cancel_grace`` s, as after a failure)."""
+        call = self._calls.get(call_id)
+        return [] if call is None else self._cancel_call(call, now)
+
     # -- worker messages ------------------------------------------------------------------
     def job_request(self, token: Any, worker_id: str, now: float) -> list[Effect]:
         """An idle worker asks for a job (``token``: its query, answered by an offer).

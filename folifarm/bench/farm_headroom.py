@@ -76,7 +76,7 @@ class _RssSampler:
         self._t.join()
 
 
-def _backend(options: HeadroomOptions):
+def _backend(options: HeadroomOptions, cancel_on_failure: bool = False):
     from folifarm.coordinator.dispatch import DispatchOptions, ZenohBackend
     from folifarm.farm import free_port
     from folifarm.shared.zenoh_config import ZenohFlags, ZenohMode, open_session
@@ -88,7 +88,7 @@ def _backend(options: HeadroomOptions):
     from folifarm.shared.keys import Keys
 
     backend = ZenohBackend(session, Keys(prefix),
-                           DispatchOptions(cancel_on_failure=False,
+                           DispatchOptions(cancel_on_failure=cancel_on_failure,
                                            heartbeat_timeout=options.heartbeat_timeout),
                            owns_session=True)
     return backend, endpoint, prefix

@@ -62,6 +62,20 @@ def _add_motion(sub: argparse._SubParsersAction) -> None:
 def _run_farm(args: argparse.Namespace) -> int:
     from folifarm.bench.farm import FarmBenchOptions, format_report, run_farm_bench, write_report
 
+    if args.speculative:
+        from folifarm.bench.farm_speculative import (
+            SpeculativeBenchOptions,
+            format_speculative,
+            run_speculative_bench,
+        )
+
+        spec = run_speculative_bench(SpeculativeBenchOptions(
+            problems=tuple(args.problems), seeds=tuple(args.seeds), workers=args.workers,
+            replay_workers=args.simulated_workers or 16, time_limit=args.time_limit))
+        print(format_speculative(spec))
+        if args.json:
+            write_report(spec, args.json)
+        return 0
     if args.simulated_workers:
         from folifarm.bench.farm_headroom import HeadroomOptions, format_headroom, run_headroom
 
@@ -98,6 +112,16 @@ def _add_farm(sub: argparse._SubParsersAction) -> None:
                    "batches")
     p.add_argument("--seconds", type=float, default=3.0,
                    help="with --simulated-workers: seconds each worker streams (default 3)")
+    p.add_argument("--speculative", action="store_true",
+                   help="instead: the planning loop with and without speculative dispatch "
+                   "on --problems, with --workers real workers, then replayed by 1 and "
+                   "--simulated-workers (default 16) simulated workers")
+    p.add_argument("--problems", nargs="+", default=["crossing", "sequential"],
+                   help="with --speculative: problems (default crossing sequential)")
+    p.add_argument("--workers", type=_positive_int, default=2,
+                   help="with --speculative: real workers (default 2)")
+    p.add_argument("--time-limit", type=float, default=1.0,
+                   help="with --speculative: motion-planning seconds per task (default 1)")
     p.add_argument("--no-raw", action="store_true",
                    help="with --simulated-workers: skip the raw-sample (old path) phase")
     p.add_argument("--json", metavar="OUT", help="write the full report as JSON here")

@@ -1,0 +1,310 @@
+"""Speculative dispatch (beyond the paper; issue 14): while the best task sequence's tasks
+run, idle workers plan the tasks of the next-best alternative sequences; the first
+sequence whose every task has a path wins and the others are cancelled.
+
+**Alternatives** (:func:`alternatives`) come from the task planner's own costs: for the
+RepMap planners (``mtg-repmap``: :meth:`edge_weights`, ``mdp-repmap``: :meth:`edge_costs`,
+over their :class:`RepMapGraph`) and ``mtg`` (its edge weights over the mode-transition
+graph), each mode switch (inter-manifold edge, or ``mtg`` edge) of the best path is banned
+in turn and the shortest path recomputed (Yen's first deviations); the distinct sequences
+are ranked by their cost under the planner's unchanged costs, the ``k`` cheapest kept.
+Other planners (``mdp``) have none: the round is the paper's.
+
+**A round** (:func:`solve_speculative`): the best sequence and up to ``max_alternatives``
+alternatives while their new tasks fit the idle workers (``workers`` minus the best
+sequence's jobs); a task shared by several sequences is planned once (by the first).
+Each sequence's jobs are one :meth:`solve_jobs` call, all at once, in threads; feedback
+of every call feeds the same counts (one lock). When a call returns, the sequences whose
+tasks are all solved are complete; the lowest-ranked complete one wins and every other
+call is cancelled. A cancelled speculative job's ``CANCELLED`` outcome is not reported to
+the planner (nothing was learnt but its samples, already counted); every other outcome
+is, after the round, in (sequence, task) order. Job seeds are those of the paper loop
+(round, sequence rank, task index), so a run is reproducible for a given worker count up
+to the workers' timing (which sequence finishes first).
+
+``enabled=False`` is the paper-faithful loop (:func:`~folifarm.coordinator.loop.solve_problem`).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from folifarm.coordinator.loop import (
+    LoopOptions,
+    LoopProgress,
+    ProgressCallback,
+    _job,
+    assemble,
+    solve_problem,
+)
+from folifarm.coordinator.motion_backend import JobOutcome, MotionBackend
+from folifarm.coordinator.plan_result import PlanResult, PlanStatus
+from folifarm.coordinator.tasks import (
+    NoTaskSequenceError,
+    TaskFeedback,
+    TaskPlanner,
+    TaskSequence,
+    capabilities,
+)
+from folifarm.shared.motion_job import MotionJob
+from folifarm.shared.motion_result import MotionStatus
+from folifarm.shared.problem import Problem
+from folifarm.shared.robot import load_panda
+
+BANNED = 1e12
+"""Cost given to a banned edge when looking for an alternative (finite: Dijkstra still
+finds a path through it when there is no other, which is then dropped as a repeat)."""
+
+
+@dataclass(frozen=True)
+class SpeculativeOptions:
+    """``enabled``: dispatch alternatives (``False``: the paper's loop). ``workers``: farm
+    size the round plans for (0: the backend's alive workers each round; fix it for runs
+    reproducible across farms). ``max_alternatives``: alternatives per round at most."""
+
+    enabled: bool = True
+    workers: int = 0
+    max_alternatives: int = 3
+
+    def __post_init__(self) -> None:
+        if self.workers < 0 or self.max_alternatives < 0:
+            raise ValueError("speculative workers and max_alternatives must be >= 0")
+
+
+def _costs_and_graph(planner: Any) -> tuple[NDArray[np.float64], Any, str] | None:
+    """(edge costs, graph, kind) of a planner that has alternatives."""
+    if hasattr(planner, "edge_weights") and hasattr(planner, "graph") and hasattr(
+            planner, "repmap"):
+        return planner.edge_weights(), planner.graph, "repmap"
+    if hasattr(planner, "edge_costs") and hasattr(planner, "graph") and hasattr(
+            planner, "repmap"):
+        return planner.edge_costs(), planner.graph, "repmap"
+    if hasattr(planner, "weights") and hasattr(planner, "graph") and hasattr(
+            planner.graph, "adjacency"):
+        return planner.weights + planner.options.hop_epsilon, planner.graph, "mtg"
+    return None
+
+
+def _seq_key(seq: TaskSequence) -> tuple:
+    return tuple(t.key for t in seq.tasks)
+
+
+def alternatives(planner: TaskPlanner, best: TaskSequence, k: int) -> list[TaskSequence]:
+    """Up to ``k`` next-best sequences after ``best`` (the planner's last :meth:`plan`),
+    by the planner's own costs (see the module docstring); ``[]`` for a planner without."""
+    if k <= 0:
+        return []
+    got = _costs_and_graph(planner)
+    if got is None:
+        return []
+    costs, graph, kind = got
+    found: dict[tuple, tuple[float, TaskSequence]] = {_seq_key(best): (-1.0, best)}
+    if kind == "repmap":
+        path = getattr(planner, "_path", None)
+        if not path:
+            return []
+        edges = graph.path_edges(path)
+        bans = [int(e) for e in edges if e >= graph.n_intra]
+        start, goal = path[0], path[-1]
+        for e in bans:
+            c = costs.copy()
+            c[e] = BANNED
+            try:
+                alt, _ = graph.shortest_path(c, start, goal)
+            except NoTaskSequenceError:
+                continue
+            cost = float(costs[graph.path_edges(alt)].sum())
+            if cost >= BANNED:
+                continue
+            seq = graph.sequence(alt)
+            found.setdefault(_seq_key(seq), (cost, seq))
+    else:
+        from scipy.sparse.csgraph import dijkstra
+
+        best_edges = [t.handle for t in best.tasks]
+        for e in best_edges:
+            c = costs.copy()
+            c[e] = BANNED
+            dist, pred = dijkstra(graph.adjacency(c), directed=True, indices=graph.start_node,
+                                  return_predecessors=True)
+            if not np.isfinite(dist[graph.goal_node]) or dist[graph.goal_node] >= BANNED:
+                continue
+            nodes = [graph.goal_node]
+            while nodes[-1] != graph.start_node:
+                nodes.append(int(pred[nodes[-1]]))
+            seq = graph.sequence(graph.path_edges(np.array(nodes[::-1])))
+            found.setdefault(_seq_key(seq), (float(dist[graph.goal_node]), seq))
+    ranked = sorted((v for key, v in found.items() if key != _seq_key(best)),
+                    key=lambda v: v[0])
+    return [seq for _, seq in ranked[:k]]
+
+
+class _Round:
+    """One speculative round: a :meth:`solve_jobs` call per sequence, in threads, until a
+    sequence is complete (then the other calls are cancelled) or every call returned."""
+
+    def __init__(self, problem: Problem, backend: MotionBackend, caps: Any, classifier: Any,
+                 lock: threading.Lock, seqs: list[TaskSequence],
+                 calls: list[list[tuple[MotionJob, Any]]],
+                 paths: dict[tuple, NDArray[np.float64]]) -> None:
+        self.problem, self.backend, self.caps = problem, backend, caps
+        self.classifier, self.lock, self.seqs, self.calls = classifier, lock, seqs, calls
+        self.paths = paths
+        self.task_of = {j.job_id: t for c in calls for j, t in c}
+        self.cancels = [threading.Event() for _ in seqs]
+        self.results: dict[int, list[JobOutcome]] = {}
+        self.done = threading.Condition()
+
+    def on_feedback(self, job: MotionJob, samples: Any, tags: Any) -> None:
+        with self.lock:
+            self.caps.observe(self.task_of[job.job_id], np.asarray(samples), np.asarray(tags))
+
+    def on_counts(self, job: MotionJob, counts: Any) -> None:
+        with self.lock:
+            self.caps.observe_counts(self.task_of[job.job_id], counts)
+
+    def _call(self, si: int) -> None:
+        jobs = [j for j, _ in self.calls[si]]
+        kw: dict[str, Any] = {"cancel": self.cancels[si]}
+        if self.classifier is not None:
+            kw.update(classifier=self.classifier, on_counts=self.on_counts)
+        try:
+            out = (self.backend.solve_jobs(self.problem, jobs, self.on_feedback, **kw)
+                   if jobs else [])
+        except Exception:  # noqa: BLE001 - a broken call: nothing learnt from it
+            out = [JobOutcome(j, None) for j in jobs]
+        with self.done:
+            self.results[si] = out
+            self.done.notify_all()
+
+    def run(self) -> None:
+        threads = [threading.Thread(target=self._call, args=(si,), daemon=True)
+                   for si in range(len(self.seqs))]
+        for th in threads:
+            th.start()
+        solved = set(self.paths)
+        winner: int | None = None
+        with self.done:
+            while len(self.results) < len(self.seqs) and winner is None:
+                self.done.wait(0.1)
+                for out in self.results.values():
+                    solved |= {self.task_of[o.job.job_id].key for o in out
+                               if o.result is not None and o.result.solved}
+                complete = [si for si, s in enumerate(self.seqs)
+                            if all(t.key in solved for t in s.tasks)]
+                if complete:
+                    winner = complete[0]
+        if winner is not None:
+            for si, ev in enumerate(self.cancels):
+                if si != winner:
+                    ev.set()
+        for th in threads:
+            th.join()
+
+
+def _alive_workers(backend: MotionBackend) -> int:
+    status = getattr(backend, "status", None)
+    return len(status().alive_workers) if status is not None else 1
+
+
+def solve_speculative(problem: Problem, planner: TaskPlanner, backend: MotionBackend,
+                      options: LoopOptions | None = None,
+                      spec: SpeculativeOptions | None = None,
+                      progress: ProgressCallback | None = None) -> PlanResult:
+    """The planning loop with speculative dispatch (module docstring); the paper's loop
+    when ``spec.enabled`` is false or the backend cannot cancel a call."""
+    options = options or LoopOptions()
+    spec = spec or SpeculativeOptions()
+    if not spec.enabled or not getattr(backend, "accepts_counts", False):
+        return solve_problem(problem, planner, backend, options, progress)
+    robot = load_panda(problem.finger_opening)
+    t0 = time.perf_counter()
+    caps = capabilities(planner)
+    gaussians = caps.gaussians()
+    classifier = caps.classifier()
+    lock = threading.Lock()  # the planner's counts, fed by several calls at once
+    paths: dict[tuple, NDArray[np.float64]] = {}
+    tp_per_loop: list[float] = []
+    motion_seconds = 0.0
+    status, message, steps, loops = PlanStatus.MAX_LOOPS, "", (), 0
+    attempted = failed_total = 0
+    for loop in range(1, options.max_loops + 1):
+        if options.wall_limit is not None and time.perf_counter() - t0 > options.wall_limit:
+            status = PlanStatus.TIME_LIMIT
+            message = (f"the whole-solve time limit ({options.wall_limit:g} s) ran out after "
+                       f"{loops} loops")
+            break
+        t_plan = time.perf_counter()
+        try:
+            best = planner.plan()
+        except NoTaskSequenceError as exc:
+            status, message = PlanStatus.NO_SEQUENCE, str(exc)
+            break
+        n_workers = spec.workers or _alive_workers(backend)
+        idle = n_workers - len({t.key for t in best.tasks} - set(paths))
+        seqs = [best]
+        if idle > 0:
+            for alt in alternatives(planner, best, spec.max_alternatives):
+                taken = {t.key for s in seqs for t in s.tasks} | set(paths)
+                extra = len({t.key for t in alt.tasks} - taken)
+                if extra == 0 or extra > idle:
+                    continue
+                seqs.append(alt)
+                idle -= extra
+        tp = time.perf_counter() - t_plan
+        # jobs: each unsolved task once, in the first sequence that has it
+        owner: dict[tuple, int] = {}
+        calls: list[list[tuple[MotionJob, Any]]] = [[] for _ in seqs]
+        for si, seq in enumerate(seqs):
+            for k, t in enumerate(seq.tasks):
+                if t.key in paths or t.key in owner:
+                    continue
+                owner[t.key] = si
+                calls[si].append((_job(problem, t, loop, 100 * si + k, options, gaussians), t))
+        rnd = _Round(problem, backend, caps, classifier, lock, seqs, calls, paths)
+        t_motion = time.perf_counter()
+        rnd.run()
+        task_of, results, cancels = rnd.task_of, rnd.results, rnd.cancels
+        motion_seconds += time.perf_counter() - t_motion
+        failed = 0
+        for si in range(len(seqs)):
+            for o in results.get(si, []):
+                res = o.result
+                if res is None or not res.status.is_planning_outcome:
+                    continue
+                if res.status is MotionStatus.CANCELLED and cancels[si].is_set():
+                    continue  # stopped because another sequence won: nothing learnt
+                task = task_of[o.job.job_id]
+                attempted += 1
+                if res.solved:
+                    paths[task.key] = res.path
+                else:
+                    failed += 1
+                with lock:
+                    planner.update(task, TaskFeedback(res.solved, res.samples, res.tags,
+                                                      res.path if res.solved else None))
+        failed_total += failed
+        tp_per_loop.append(tp)
+        loops = loop
+        if progress is not None:
+            progress(LoopProgress(loop, len(best), len(task_of), failed, tp, motion_seconds))
+        complete = [s for s in seqs if all(t.key in paths for t in s.tasks)]
+        if complete:
+            status, steps = PlanStatus.SOLVED, assemble(problem, complete[0], paths)
+            break
+    if status is PlanStatus.MAX_LOOPS:
+        message = f"no task sequence was fully planned in {options.max_loops} loops"
+    return PlanResult(
+        status=status, problem=problem.name, planner=caps.name,
+        loops=loops, wall_seconds=time.perf_counter() - t0,
+        task_planner_seconds=float(sum(tp_per_loop)), motion_planner_seconds=motion_seconds,
+        task_planner_seconds_per_loop=tuple(tp_per_loop), steps=steps, robot=problem.robot,
+        joint_names=tuple(robot.joint_names), tool_frame=robot.tool_frame, seed=options.seed,
+        message=message, fixed_joints=robot.fixed_joints, tasks_attempted=attempted,
+        tasks_failed=failed_total)
