@@ -416,7 +416,7 @@ class ZenohBackend:
             except Exception:  # undeclared on close
                 return
             if sample is None:
-                self._closed.wait(0.002)
+                self._closed.wait(0.005)
                 continue
             self._on_feedback(sample)
 

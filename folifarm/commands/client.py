@@ -63,6 +63,9 @@ def _status(args: argparse.Namespace) -> int:
           f"workers alive, queue {st.queue_length}, running {st.running_jobs}, "
           f"{len(st.problems_in_flight)} problems in flight, {st.jobs_accepted} jobs done, "
           f"{st.requeued} requeued, {st.results_ignored} late results ignored")
+    print(f"  feedback: {st.samples_ingested} samples counted, {st.seq_gaps} seq gaps "
+          f"(completed from results), {st.batches_late} late and {st.batches_dropped} "
+          f"dropped batches, {st.malformed} malformed messages")
     for w in st.workers:
         state = "alive" if w.alive else "gone"
         print(f"  {w.worker_id:<32} {w.host or '?':<16} pid {w.pid or '?':<7} {state:<5} "
