@@ -104,13 +104,21 @@ class Farm:
 
 def solve_embedded(problem: Problem, planner: TaskPlanner, options: LoopOptions,
                    workers: int | None = None,
-                   progress: ProgressCallback | None = None) -> PlanResult:
+                   progress: ProgressCallback | None = None,
+                   speculative: bool = False) -> PlanResult:
     """Plan ``problem`` on a loopback-only farm of ``workers`` workers (default: one per
-    core) and shut it down."""
+    core) and shut it down. ``speculative``: idle workers also plan the next-best
+    sequences (:mod:`folifarm.coordinator.speculative`; off: the paper's loop)."""
     n = workers or os.cpu_count() or 1
     flags = ZenohFlags(listen=(f"tcp/127.0.0.1:{free_port()}",), mode=ZenohMode.ROUTER,
                        prefix=f"folifarm-embedded-{os.getpid()}")
     with Farm(flags, n) as farm:
+        if speculative:
+            from folifarm.coordinator.speculative import SpeculativeOptions, solve_speculative
+
+            farm.wait_for_workers(n)
+            return solve_speculative(problem, planner, farm.backend, options,
+                                     SpeculativeOptions(workers=n), progress)
         return solve_problem(problem, planner, farm.backend, options, progress)
 
 

@@ -46,6 +46,8 @@ def _solve(args: argparse.Namespace) -> int:
                   file=sys.stderr)
     options = LoopOptions(max_loops=args.max_loops, time_limit=args.time_limit, seed=args.seed,
                           wall_limit=args.solve_time_limit)
+    if args.local and getattr(args, "speculative", False):
+        raise FolifarmError("--speculative needs the worker farm (drop --local)")
     if args.local:
         from folifarm.local_backend import LocalBackend
 
@@ -61,7 +63,7 @@ def _solve(args: argparse.Namespace) -> int:
             raise FolifarmError("the embedded worker farm is not available in this build; "
                                 "use --local") from None
         result = solve_embedded(problem, planner, options, getattr(args, "workers", None),
-                                _progress)
+                                _progress, speculative=getattr(args, "speculative", False))
     result = replace(result, total_seconds=process_seconds())
     if args.experience is not None:
         from folifarm.coordinator.experience import save_experience
@@ -111,6 +113,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="plan in this process instead of on an embedded worker farm")
     p.add_argument("--workers", type=int, default=None,
                    help="worker processes of the embedded farm (default: one per core)")
+    p.add_argument("--speculative", action="store_true",
+                   help="beyond the paper: idle workers also plan the tasks of the next-best "
+                   "task sequences (by the task planner's own costs); the first sequence "
+                   "fully planned wins, the others are cancelled. Off (default): the "
+                   "paper's loop, one sequence at a time")
     p.add_argument("--seed", type=int, default=0,
                    help="seed of the planners (default 0): the task planner's tie-breaks and "
                    "the motion planners' random draws (each job's seed derives from it). A "
