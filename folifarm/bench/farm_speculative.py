@@ -22,6 +22,8 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from folifarm.bench.sim_workers import Replay, SimMode, SimOptions, SimProcess, task_key
 
 HARD = ("crossing", "sequential")
@@ -35,8 +37,8 @@ class SpeculativeBenchOptions:
     workers: int = 2
     replay_workers: int = 16
     time_limit: float = 1.0
-    max_loops: int = 40
-    wall_limit: float = 90.0
+    max_loops: int = 25
+    wall_limit: float = 60.0
 
 
 class _Recording:
@@ -44,7 +46,7 @@ class _Recording:
 
     accepts_counts = True
 
-    def __init__(self, backend: Any, book: dict[str, tuple[bool, float, list]]) -> None:
+    def __init__(self, backend: Any, book: dict[str, tuple[bool, float, list, Any]]) -> None:
         self.backend = backend
         self.book = book
 
@@ -52,13 +54,22 @@ class _Recording:
         return self.backend.status()
 
     def solve_jobs(self, problem: Any, jobs: Any, on_feedback: Any, **kw: Any) -> Any:
+        counts: dict[str, Any] = {}
+        inner = kw.get("on_counts")
+        if inner is not None:
+            def on_counts(job: Any, c: Any) -> None:
+                counts[job.job_id] = counts.get(job.job_id, 0) + c
+                inner(job, c)
+            kw["on_counts"] = on_counts
         out = self.backend.solve_jobs(problem, jobs, on_feedback, **kw)
         for o in out:
             r = o.result
             if r is not None and r.status.value in ("solved", "timeout", "invalid_start",
                                                     "invalid_goal"):
+                c = counts.get(o.job.job_id)
                 self.book.setdefault(task_key(o.job), (r.solved, r.planning_seconds,
-                                                       r.path.tolist()))
+                                                       r.path.tolist(),
+                                                       None if c is None else np.asarray(c)))
         return out
 
     def close(self) -> None:
@@ -90,7 +101,7 @@ def _row(problem: str, workers: int, kind: str, runs: list[dict[str, Any]]) -> d
 
 
 def _real(problem: Any, name: str, options: SpeculativeBenchOptions,
-          book: dict[str, tuple[bool, float, list]]) -> dict[str, Any]:
+          book: dict[str, tuple[bool, float, list, Any]]) -> dict[str, Any]:
     from folifarm.bench.farm import _farm
 
     farm = _farm(options.workers)
@@ -143,7 +154,7 @@ def run_speculative_bench(options: SpeculativeBenchOptions = SpeculativeBenchOpt
     t0 = time.perf_counter()
     for name in options.problems:
         problem = load_problem(name)
-        book: dict[str, tuple[bool, float, list]] = {}
+        book: dict[str, tuple[bool, float, list, Any]] = {}
         rows.append(_real(problem, name, options, book))
         replay = Replay(book, default_seconds=options.time_limit)
         for w in (1, options.replay_workers):

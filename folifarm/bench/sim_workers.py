@@ -58,10 +58,13 @@ class SimMode(StrEnum):
 @dataclass(frozen=True)
 class Replay:
     """Recorded motion outcomes: ``outcomes[(manifold, start, goal) key] = (solved, seconds,
-    path)`` looked up by :func:`task_key`; a task never recorded fails after
-    ``default_seconds``."""
+    path, counts)`` looked up by :func:`task_key` (``counts``: the attempt's ``[K, n_tags]``
+    feedback counts, or ``None``); a task never recorded fails after ``default_seconds``
+    with no samples. Replaying the counts makes the task planner see what it saw when the
+    outcomes were recorded, so it proposes the same sequences."""
 
-    outcomes: dict[str, tuple[bool, float, list[list[float]]]] = field(default_factory=dict)
+    outcomes: dict[str, tuple[bool, float, list[list[float]], Any]] = field(
+        default_factory=dict)
     default_seconds: float = 2.0
     speed: float = 1.0
     """Replayed durations are divided by this (> 1: faster than recorded)."""
@@ -104,6 +107,7 @@ class SimWorker:
         self.batches_sent = 0
         self._current: str | None = None
         self._session: Any = None
+        self._cancelled = threading.Event()  # the current job was cancelled
 
     def run(self, stop: threading.Event) -> None:
         import zenoh
@@ -120,6 +124,7 @@ class SimWorker:
             beats = session.declare_publisher(
                 self.keys.heartbeat(self.worker_id), priority=zenoh.Priority.INTERACTIVE_HIGH,
                 express=True, congestion_control=zenoh.CongestionControl.DROP)
+            cancels = session.declare_subscriber(self.keys.cancel, self._on_cancel)
             beat = threading.Thread(target=self._beat, args=(beats, stop), daemon=True)
             beat.start()
             request = JobRequest(self.worker_id).encode()
@@ -132,6 +137,7 @@ class SimWorker:
                 if job is None:
                     continue
                 self.offer_seconds.append(time.perf_counter() - t0)
+                self._cancelled.clear()
                 self._current = job.job_id
                 msg = self._work(job, feedback, stop).encode()
                 for _ in range(3):  # as a real worker: retried until answered
@@ -141,9 +147,20 @@ class SimWorker:
                 self._current = None
                 self.jobs_done += 1
             beat.join(timeout=2.0)
+            cancels.undeclare()
             token.undeclare()
         finally:
             session.close()
+
+    def _on_cancel(self, sample: Any) -> None:
+        from folifarm.shared.messages import CancelMessage
+
+        try:
+            msg = CancelMessage.decode(payload_of(sample))
+        except Exception:  # noqa: BLE001 - a bad cancel is ignored, as by a real worker
+            return
+        if self._current in msg.job_ids:
+            self._cancelled.set()
 
     def _beat(self, publisher: Any, stop: threading.Event) -> None:
         while not stop.is_set():
@@ -225,11 +242,17 @@ class SimWorker:
     def _replay(self, job: MotionJob, empty: MotionResult, stop: threading.Event
                 ) -> JobResultMessage:
         rep = self.options.replay or Replay()
-        solved, seconds, path = rep.outcomes.get(task_key(job),
-                                                 (False, rep.default_seconds, []))
+        solved, seconds, path, counts = rep.outcomes.get(
+            task_key(job), (False, rep.default_seconds, [], None))
         seconds = min(seconds, job.time_limit) / rep.speed
-        stop.wait(seconds)
+        t_end = time.monotonic() + seconds
+        while not (stop.is_set() or self._cancelled.is_set()) and time.monotonic() < t_end:
+            self._cancelled.wait(min(0.05, max(0.0, t_end - time.monotonic())))
         dof = len(job.start)
+        if self._cancelled.is_set():
+            res = MotionResult(MotionStatus.CANCELLED, np.zeros((0, dof)), 0.0, 1, seconds,
+                               np.zeros((0, dof)), np.zeros(0, np.uint8), "cancelled")
+            return JobResultMessage(job.job_id, job.attempt, self.worker_id, res, 0)
         if solved:
             p = np.asarray(path, float).reshape(-1, dof)
             res = MotionResult(MotionStatus.SOLVED, p,
@@ -238,6 +261,9 @@ class SimWorker:
         else:
             res = MotionResult(MotionStatus.TIMEOUT, np.zeros((0, dof)), 0.0, 1, seconds,
                                np.zeros((0, dof)), np.zeros(0, np.uint8), "replayed")
+        if job.classifier is not None and counts is not None and len(counts) == self._k(job):
+            return JobResultMessage(job.job_id, job.attempt, self.worker_id, res, 0,
+                                    np.asarray(counts, np.int64))
         return JobResultMessage(job.job_id, job.attempt, self.worker_id, res, 0)
 
 

@@ -33,7 +33,9 @@ def test_a_cancelled_call_returns_quickly_and_withdraws_its_queued_jobs(simple) 
         out = backend.solve_jobs(simple, jobs, lambda *a: None, cancel=cancel)
         dt = time.monotonic() - t0
         assert dt < 2.5  # not the 4 s its running job takes, nor 12 s for all three
-        assert all(o.result is None for o in out)  # withdrawn: none ran to its end
+        # the running job stopped on the cancel; the queued ones were withdrawn
+        assert [o.result.status.value if o.result else None for o in out] == [
+            "cancelled", None, None]
         assert backend.status().queue_length == 0
     finally:
         stop.set()
