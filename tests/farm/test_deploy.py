@@ -58,3 +58,24 @@ def test_bench_farm_cli(tmp_path: Path, built_problems) -> None:
     assert report["dispatch_round_trip"]["median_ms"] > 0
     assert report["overhead"]["runs"][0]["farm_success"]
     assert report["scaling"]["2"]["solved"] == 4
+
+
+HEADROOM_KEYS = {"dispatch_jobs_per_second", "offer_p99_ms", "ingest_samples_per_second",
+                 "coordinator_peak_rss_mb", "false_requeues", "malformed_batches",
+                 "dropped_batches", "workers"}
+
+
+@pytest.mark.slow
+def test_bench_farm_simulated_workers_cli(tmp_path: Path, built_problems) -> None:
+    built_problems("simple")
+    out = tmp_path / "headroom.json"
+    r = subprocess.run([sys.executable, "-m", "folifarm.cli", "bench", "farm",
+                        "--simulated-workers", "2", "--seconds", "0.5", "--no-raw",
+                        "--json", str(out)],
+                       capture_output=True, text=True, timeout=300, env=os.environ.copy())
+    assert r.returncode == 0, r.stderr
+    report = json.loads(out.read_text())
+    assert set(report) >= HEADROOM_KEYS and report["workers"] == 2
+    assert report["dispatch_jobs_per_second"] > 0 and report["ingest_samples_per_second"] > 0
+    assert report["false_requeues"] == 0 and report["malformed_batches"] == 0
+    assert report["ingest_counted"]["ledger_exact"]
