@@ -7,7 +7,10 @@ liveliness token disappears, or when no heartbeat came for ``heartbeat_timeout``
 worker that never heartbeats loses its job too; a hung process keeps its token until its
 transport lease expires). It counts as **alive** again on a heartbeat or a job
 request; a re-declared token alone does not revive a worker whose heartbeats stopped (a
-resumed worker's session re-declares it on reconnection, before its first heartbeat).
+resumed worker's session re-declares it on reconnection, before its first heartbeat), and
+a heartbeat does not revive a worker whose token is gone (heartbeats are drained from a
+ring every 0.1 s, so one sent just before a process died can be read after its token
+vanished).
 
 At most ``max_workers`` are tracked (a new id beyond is not registered); a gone worker
 holding no job and silent for ``forget_after`` s is forgotten (:meth:`expire`), so that
@@ -43,6 +46,7 @@ class WorkerInfo:
     last_refusal: str = ""
     quarantined: bool = False
     last_activity: float | None = None  # last accepted feedback batch (as good as a beat)
+    token_gone: bool = False  # its liveliness token vanished (and has not come back)
 
 
 class WorkerRegistry:
@@ -87,7 +91,8 @@ class WorkerRegistry:
             return None
         w.host, w.pid, w.load, w.jobs_done = hb.host, hb.pid, hb.load, hb.jobs_done
         w.last_heartbeat = now
-        self.mark_alive(w, "heartbeat")
+        if not w.token_gone:  # a beat sent before its token vanished revives nobody
+            self.mark_alive(w, "heartbeat")
         return w
 
     def activity(self, worker_id: str, now: float) -> None:
@@ -103,6 +108,7 @@ class WorkerRegistry:
         w = self.get(worker_id, now) if present else self.find(worker_id)
         if w is None:
             return None
+        w.token_gone = not present
         if not present:
             w.alive = False
         elif not self.heartbeats_missed(w, now):

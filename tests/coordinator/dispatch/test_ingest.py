@@ -121,3 +121,16 @@ def test_dispatch_options_are_validated() -> None:
         DispatchOptions(heartbeat_timeout=0)
     with pytest.raises(ValueError, match="max_pending_samples"):
         DispatchOptions(max_pending_samples=0)
+
+
+def test_a_heartbeat_read_after_the_token_vanished_revives_nobody() -> None:
+    from .test_book import hb
+
+    f = Farm()
+    j = open_counted(f)
+    f.run(f.book.token("w1", False, f.now))  # SIGKILL: the token vanishes, job requeued
+    f.run(f.book.heartbeat(hb("w1"), f.now))  # a beat sent before, drained after
+    assert not f.book.registry.find("w1").alive
+    f.run(f.book.token("w1", True, f.now))  # the same process reconnected
+    f.run(f.book.heartbeat(hb("w1"), f.now))
+    assert f.book.registry.find("w1").alive and f.book.attempt_of(j.job_id) == 1
