@@ -273,7 +273,9 @@ class ZenohBackend:
 
     # -- introspection --------------------------------------------------------------------
     def status(self, problems_in_flight: Sequence[ProblemInFlight] = ()) -> FarmStatus:
-        """Workers (gone ones too), queue length, running jobs, counters."""
+        """Workers (gone ones too), queue length, running jobs, counters (the heartbeats
+        waiting in the ring counted first)."""
+        self._drain_heartbeats()
         with self._lock:
             return replace(self.book.status(time.monotonic(), problems_in_flight),
                            malformed=self.malformed)
