@@ -71,6 +71,8 @@ EXAMPLES: dict[str, WireMessage] = {m.KIND: m for m in (
     PlanRequest(problem_name="simple"), PlanReply({"success": True}, {"a": [1]}),
     messages.FarmStatus("c", (messages.WorkerStatus("w", None, None, True, 0, 0.0, None,
                                                    -1.0),), 0, 0, (), 0, 0, 0),
+    messages.ComponentModel(np.zeros((2, 7)), np.tile(np.eye(7), (2, 1, 1)), np.zeros(2),
+                            np.zeros(2)),
 )}
 
 
