@@ -8,11 +8,13 @@ every tagged sample of every task, as the samples stream in) and search one spar
 * MTG: node scores ``S @ (v⁻ C_valid + v⁺ (C_obj + C_const)) + v⁺ C_robot`` (plus
   ``failure_cost · S @ c_fail``, the failed tasks: a departure, see the options), edge weight
   ``s_m + s_n + hop_cost``; an intersection edge costs ``task_cost`` (one more task in the
-  sequence), so a detour through other manifolds must be paid for by the counts.
+  sequence) plus the failure terms of its two nodes, so a detour through other manifolds
+  must be paid for by the counts.
   Dijkstra from the start node to the goal node.
 * MDP: ``s⁺``/``s⁻`` → edge probabilities ``p`` (intersection edges:
-  ``regrasp_probability``; a failed task halves its section's ``p`` and its valid samples
-  count in ``s⁻``, departures explained in :class:`MDPRepMapPlanner`). A step succeeds
+  ``regrasp_probability``; a failed task halves the ``p`` of every edge at its section's
+  nodes, intersection edges included, and its valid samples leave ``s⁺``, departures
+  explained in :class:`MDPRepMapPlanner`). A step succeeds
   with ``p`` and then continues, fails with ``1 − p`` (value 0), and is discounted by
   ``γ``; ``V(goal) = reward``::
 
@@ -162,7 +164,11 @@ class _RepMapPlanner:
         """Counts come through :meth:`observe`; a solved task's section becomes proven
         (:meth:`proven_edges`) until a task through it fails; a failed task counts one
         failure at every node of its section (:attr:`c_fail`; each planner turns it into a
-        cost), and the next round crosses the task's node pairs through their other
+        cost on every edge at those nodes, the intersection edges included: a task whose two
+        ends lie in one component has a one-node section and crosses no intra-manifold
+        edge, so with the failure on intra edges only it was invisible, and ``mdp-repmap``
+        proposed one such slide of the hard ``crossing`` 25 times in a 60 s run), and the
+        next round crosses the task's node pairs through their other
         intersections, if any. The valid samples a failed task streamed (wherever they
         lie, not only in its section) go to :attr:`c_fail_valid`."""
         m = task.manifold
@@ -218,12 +224,16 @@ class MTGRepMapPlanner(_RepMapPlanner):
         so = MTGScoreOptions(self.options.v_minus, self.options.v_plus)
         scores = self._flat([mtg_node_scores(r.similarity[i], r.c_valid[i], r.c_obj[i],
                                              r.c_const[i], r.c_robot, so)
-                             + self.options.failure_cost * similarity_sum(r.similarity[i],
-                                                                          self.c_fail[i])
                              for i in range(r.n_foliations)])
+        fails = self._flat([similarity_sum(r.similarity[i], self.c_fail[i])
+                            for i in range(r.n_foliations)])
         g = self.graph
         w = g.pair_sums(scores)
         w[g.n_intra:] = self.options.task_cost
+        if fails.any():
+            # every edge, intersection edges too: a task whose section is one node
+            # crosses no intra edge of its manifold (see _RepMapPlanner.update)
+            w += self.options.failure_cost * g.pair_sums(fails)
         proven = self.proven_edges()
         if proven is not None:
             w[proven] = 0.0
@@ -287,8 +297,8 @@ class MDPRepMapPlanner(_RepMapPlanner):
         ``regrasp_probability``)."""
         s_plus, s_minus, fails = self._node_scores()
         p = mdp_edge_probabilities(s_plus, s_minus, self.graph.edges)
-        p *= np.exp2(-self.options.failure_weight * self.graph.pair_sums(fails))
         p[self.graph.is_inter] = self.options.regrasp_probability
+        p *= np.exp2(-self.options.failure_weight * self.graph.pair_sums(fails))
         proven = self.proven_edges()
         if proven is not None:
             p[proven] = 1.0
@@ -307,9 +317,9 @@ class MDPRepMapPlanner(_RepMapPlanner):
         cost -= np.log1p(plus)
         cost -= np.log(o.gamma)
         cost[untouched] = -np.log(0.5 * o.gamma)  # SPEC: 0.5 where all four sums are 0
-        if fails.any():
-            cost += (o.failure_weight * np.log(2.0)) * g.pair_sums(fails)
         cost[g.n_intra:] = -np.log(o.regrasp_probability * o.gamma)
+        if fails.any():  # on intersection edges too (see _RepMapPlanner.update)
+            cost += (o.failure_weight * np.log(2.0)) * g.pair_sums(fails)
         proven = self.proven_edges()
         if proven is not None:
             cost[proven] = -np.log(o.gamma)  # p = 1

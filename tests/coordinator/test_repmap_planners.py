@@ -535,3 +535,37 @@ def test_counted_feedback_gives_the_planner_the_same_evidence_as_samples(cls) ->
     for a, b in zip(by_samples.repmap.c_valid, by_counts.repmap.c_valid, strict=True):
         np.testing.assert_array_equal(a, b)
     assert by_samples.plan() == by_counts.plan()
+
+
+def one_node_problem() -> Problem:
+    """As :func:`problem`, but every grasp meets both placements at component 2, so each
+    grasp task's section is the single node (grasp, 2): its route crosses no intra-manifold
+    edge of the grasp manifold, only the two intersection edges."""
+    base = problem()
+    its = tuple(Intersection(it.placement, it.grasp, MEANS[[2, 2]])
+                for it in base.intersections)
+    return Problem("tiny1", "panda", base.scene, base.foliations, its, base.start, base.goal,
+                   cache_key="tiny1")
+
+
+@pytest.mark.parametrize("cls", [MTGRepMapPlanner, MDPRepMapPlanner])
+def test_a_failed_one_node_section_is_not_proposed_again(cls) -> None:
+    """A grasp task whose start and goal intersections lie in one component has no
+    intra-manifold edge: its failure (``c_fail`` at that one node) must still cost the
+    intersection edges into it. It did not (they were overwritten with the constant re-grasp
+    cost / probability), and ``mdp-repmap`` proposed the same failing slide of the hard
+    ``crossing`` 25 times in a row (quick bench, seed 0: ``c_fail`` 25 at one node)."""
+    prob = one_node_problem()
+    planner = cls(FoliatedRepMap(prob, tiny_roadmap()))
+    seen = []
+    for _ in range(2):
+        task = planner.plan().tasks[1]
+        np.testing.assert_array_equal(task.components, [2])
+        seen.append(task.manifold)
+        q = np.repeat(MEANS[[2]], 100, axis=0)
+        tags = np.zeros(len(q), np.uint8)  # a time-out: valid samples only
+        planner.observe(task, q, tags)
+        planner.update(task, TaskFeedback(False, q, tags))
+    assert seen[1] != seen[0]
+    # the third proposal is the grasp dissimilar to both that failed (G0 and G1 are similar)
+    assert planner.plan().tasks[1].manifold not in seen
