@@ -54,8 +54,13 @@ def reply_error(query: Any, code: ErrorCode, message: str) -> None:
 
 def error_of(reply: Any) -> ErrorReply:
     """The :class:`ErrorReply` of a Zenoh error reply (``reply.ok is None``); an
-    undecodable one becomes ``MALFORMED`` with a message saying so."""
+    undecodable one becomes ``MALFORMED`` with a message saying so, quoting the start of the
+    payload (Zenoh itself answers some failed queries, e.g. ``Timeout``, with plain text)."""
+    raw = payload_of(reply.err)
     try:
-        return ErrorReply.decode(payload_of(reply.err))
+        return ErrorReply.decode(raw)
     except MessageError as exc:
-        return ErrorReply(ErrorCode.MALFORMED, f"undecodable error reply: {exc}")
+        text = raw[:80].decode("utf-8", "replace")
+        return ErrorReply(ErrorCode.MALFORMED, f"undecodable error reply ({exc}); it reads "
+                                               f"{text!r} (from Zenoh or a foreign peer, not "
+                                               "a folifarm error message)")
