@@ -197,6 +197,12 @@ class _RepMapPlanner:
         proven[g.n_intra:] = False
         return proven
 
+    @property
+    def last_path(self) -> list[int] | None:
+        """Graph nodes of the last :meth:`plan`'s path, start to goal (a copy; ``None``
+        before the first): speculative dispatch deviates from it."""
+        return None if self._path is None else list(self._path)
+
     def _flat(self, per_foliation: list[NDArray[np.float64]]) -> NDArray[np.float64]:
         return np.concatenate([a.reshape(-1) for a in per_foliation])
 
@@ -237,6 +243,11 @@ class MTGRepMapPlanner(_RepMapPlanner):
         start, goal = self.repmap.start_node, self.repmap.goal_node
         self._path, _ = self.graph.shortest_path(self.edge_weights(), start, goal, self._path)
         return self.graph.sequence(self._path)
+
+    def path_costs(self) -> NDArray[np.float64]:
+        """The per-edge costs whose shortest path :meth:`plan` takes (:meth:`edge_weights`);
+        speculative dispatch ranks alternative sequences by them."""
+        return self.edge_weights()
 
 
 class MDPRepMapPlanner(_RepMapPlanner):
@@ -331,3 +342,9 @@ class MDPRepMapPlanner(_RepMapPlanner):
         self.values = self.options.goal_reward * np.exp(-dist)  # exp(−inf) = 0
         self._path = path[::-1]
         return self.graph.sequence(self._path)
+
+    def path_costs(self) -> NDArray[np.float64]:
+        """The per-edge costs whose shortest path :meth:`plan` takes (:meth:`edge_costs`
+        plus the seeded tie breaks); speculative dispatch ranks alternatives by them."""
+        costs = self.edge_costs()
+        return costs if self._ties is None else costs + self._ties

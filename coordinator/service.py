@@ -13,6 +13,11 @@ and serves
 * ``<p>/status`` — a :class:`FarmStatus` (workers, queue length, problems in flight).
 * the liveliness token ``<p>/alive/coordinator``.
 
+A request's ``speculative`` (nil: the coordinator's ``speculative`` default, off unless
+``folifarm coordinator --speculative``) plans it with speculative dispatch
+(:mod:`~folifarm.coordinator.speculative`, beyond the paper); the reply's summary says
+which, in ``speculative``, and :attr:`Coordinator.speculative_plans` counts them.
+
 With ``state_dir`` (``folifarm coordinator --state DIR``) the plans in flight are kept on
 disk (:class:`~folifarm.coordinator.plan_ledger.PlanLedger`): after a crash, a client
 sending the same request again gets the error ``interrupted`` once (not resumed).
@@ -68,11 +73,13 @@ class LoadOnce:
 
 class Coordinator:
     """Dispatcher + ``plan``/``status`` queryables on ``session`` (closed by :meth:`close`
-    when ``owns_session``)."""
+    when ``owns_session``). ``speculative``: plan the requests that do not say with
+    speculative dispatch (default off: the paper's loop)."""
 
     def __init__(self, session: Any, keys: Keys | None = None,
                  options: DispatchOptions | None = None, *, owns_session: bool = False,
-                 max_plans: int = 8, state_dir: str | None = None) -> None:
+                 max_plans: int = 8, state_dir: str | None = None,
+                 speculative: bool = False) -> None:
         self.session = session
         self.keys = keys or Keys()
         self.owns_session = owns_session
@@ -86,6 +93,10 @@ class Coordinator:
         #: experience directory of the RepMap planners' counts (``None``: none kept);
         #: every plan request of a RepMap planner loads it and adds its counts after
         self.experience_dir: str | None = None
+        #: default of the requests whose ``speculative`` is nil
+        self.speculative = bool(speculative)
+        #: plan requests planned with speculative dispatch so far
+        self.speculative_plans = 0
         self._closed = threading.Event()
         self._decls = [
             session.declare_queryable(self.keys.plan, self._on_plan),
@@ -122,13 +133,23 @@ class Coordinator:
             options = LoopOptions(max_loops=request.max_loops, time_limit=request.time_limit,
                                   rho=request.rho, seed=request.seed,
                                   wall_limit=request.wall_limit)
+            speculative = (self.speculative if request.speculative is None
+                           else request.speculative)
             with experience_around(planner, experience, problem):
-                result = solve_problem(problem, planner, self.backend, options)
+                if speculative:
+                    from folifarm.coordinator.speculative import solve_speculative
+
+                    with self._lock:
+                        self.speculative_plans += 1
+                    result = solve_speculative(problem, planner, self.backend, options)
+                else:
+                    result = solve_problem(problem, planner, self.backend, options)
                 result = replace(result, total_seconds=time.perf_counter() - t0)
         finally:
             with self._lock:
                 self._inflight.pop(rid, None)
-        return PlanReply(result.summary(), result.to_json_dict())
+        return PlanReply({**result.summary(), "speculative": speculative},
+                         result.to_json_dict())
 
     def close(self) -> None:
         if self._closed.is_set():

@@ -3,11 +3,12 @@ run, idle workers plan the tasks of the next-best alternative sequences; the fir
 sequence whose every task has a path wins and the others are cancelled.
 
 **Alternatives** (:func:`alternatives`) come from the task planner's own costs: for the
-RepMap planners (``mtg-repmap``: :meth:`edge_weights`, ``mdp-repmap``: :meth:`edge_costs`,
-over their :class:`RepMapGraph`) and ``mtg`` (its edge weights over the mode-transition
-graph), each mode switch (inter-manifold edge, or ``mtg`` edge) of the best path is banned
-in turn and the shortest path recomputed (Yen's first deviations); the distinct sequences
-are ranked by their cost under the planner's unchanged costs, the ``k`` cheapest kept.
+RepMap planners (their public ``path_costs()`` and ``last_path`` over their
+:class:`RepMapGraph`: ``mtg-repmap``'s edge weights, ``mdp-repmap``'s edge costs) and
+``mtg`` (its edge weights over the mode-transition graph), each mode switch
+(inter-manifold edge, or ``mtg`` edge) of the best path is banned in turn and the
+shortest path recomputed (Yen's first deviations); the distinct sequences are ranked by
+their cost under the planner's unchanged costs, the ``k`` cheapest kept.
 Other planners (``mdp``) have none: the round is the paper's.
 
 **A round** (:func:`solve_speculative`): the best sequence and up to ``max_alternatives``
@@ -79,12 +80,8 @@ class SpeculativeOptions:
 
 def _costs_and_graph(planner: Any) -> tuple[NDArray[np.float64], Any, str] | None:
     """(edge costs, graph, kind) of a planner that has alternatives."""
-    if hasattr(planner, "edge_weights") and hasattr(planner, "graph") and hasattr(
-            planner, "repmap"):
-        return planner.edge_weights(), planner.graph, "repmap"
-    if hasattr(planner, "edge_costs") and hasattr(planner, "graph") and hasattr(
-            planner, "repmap"):
-        return planner.edge_costs(), planner.graph, "repmap"
+    if hasattr(planner, "path_costs") and hasattr(planner, "last_path"):
+        return planner.path_costs(), planner.graph, "repmap"
     if hasattr(planner, "weights") and hasattr(planner, "graph") and hasattr(
             planner.graph, "adjacency"):
         return planner.weights + planner.options.hop_epsilon, planner.graph, "mtg"
@@ -106,7 +103,7 @@ def alternatives(planner: TaskPlanner, best: TaskSequence, k: int) -> list[TaskS
     costs, graph, kind = got
     found: dict[tuple, tuple[float, TaskSequence]] = {_seq_key(best): (-1.0, best)}
     if kind == "repmap":
-        path = getattr(planner, "_path", None)
+        path = planner.last_path
         if not path:
             return []
         edges = graph.path_edges(path)

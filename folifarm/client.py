@@ -92,27 +92,32 @@ class FarmClient:
 
     def solve(self, problem: str | Problem, *, planner: str = "mtg-repmap",
               max_loops: int = 100, time_limit: float = 2.0, rho: float = 0.8, seed: int = 0,
-              timeout: float = 3600.0, wall_limit: float | None = None) -> PlanResult:
+              timeout: float = 3600.0, wall_limit: float | None = None,
+              speculative: bool | None = None) -> PlanResult:
         """Plan ``problem`` (a shipped problem name, or a built :class:`Problem`, sent in
         full) on the farm; blocks until the plan arrives (see :meth:`request` for the
-        reply as sent). ``wall_limit``: optional budget of the whole solve (s)."""
+        reply as sent). ``wall_limit``: optional budget of the whole solve (s).
+        ``speculative``: plan with speculative dispatch (``None``: the coordinator's
+        default, off unless it runs with ``--speculative``)."""
         return PlanResult.from_json_dict(self.request(
             problem, planner=planner, max_loops=max_loops, time_limit=time_limit, rho=rho,
-            seed=seed, timeout=timeout, wall_limit=wall_limit).result)
+            seed=seed, timeout=timeout, wall_limit=wall_limit,
+            speculative=speculative).result)
 
     def request(self, problem: str | Problem, *, planner: str = "mtg-repmap",
                 max_loops: int = 100, time_limit: float = 2.0, rho: float = 0.8,
                 seed: int = 0, timeout: float = 3600.0,
-                wall_limit: float | None = None) -> PlanReply:
+                wall_limit: float | None = None,
+                speculative: bool | None = None) -> PlanReply:
         """:meth:`solve`, returning the :class:`PlanReply` message itself."""
         if isinstance(problem, Problem):
             request = PlanRequest(problem_bytes=problem.to_bytes(), planner=planner,
                                   max_loops=max_loops, time_limit=time_limit, rho=rho,
-                                  seed=seed, wall_limit=wall_limit)
+                                  seed=seed, wall_limit=wall_limit, speculative=speculative)
         else:
             request = PlanRequest(problem_name=problem, planner=planner, max_loops=max_loops,
                                   time_limit=time_limit, rho=rho, seed=seed,
-                                  wall_limit=wall_limit)
+                                  wall_limit=wall_limit, speculative=speculative)
         return PlanReply.decode(self._ask(self.keys.plan, request.encode(), timeout))
 
     def wait_for_workers(self, n: int, timeout: float = 60.0) -> FarmStatus:

@@ -182,12 +182,15 @@ def run_up(flags: ZenohFlags, workers: int, dispatch: DispatchOptions | None = N
 
 
 def run_coordinator(flags: ZenohFlags, dispatch: DispatchOptions | None = None,
-                    state_dir: str | None = None, experience: str | None = None) -> int:
+                    state_dir: str | None = None, experience: str | None = None, *,
+                    speculative: bool = False) -> int:
     """``folifarm coordinator``: the coordinator alone (workers join from anywhere);
     ``state_dir``: keep the plans in flight there (see :mod:`coordinator.plan_ledger`);
-    ``experience``: the experience directory (RepMap counts kept)."""
+    ``experience``: the experience directory (RepMap counts kept); ``speculative``: the
+    default of requests that do not say (speculative dispatch; off: the paper's loop)."""
     with Farm(flags, 0, dispatch, state_dir=state_dir) as farm:
         farm.coordinator.experience_dir = experience
+        farm.coordinator.speculative = speculative
         print(f"folifarm coordinator up: endpoint {farm.endpoint} (prefix {flags.prefix}); "
               "Ctrl-C stops", flush=True)
         _wait_for_signal()

@@ -272,7 +272,10 @@ class PlanRequest(WireMessage):
     ``problem_bytes`` (:meth:`Problem.to_bytes`: the bytes of a whole ``problem`` message,
     envelope included, see docs/protocol.md), the task planner's name and the loop options.
     ``seed``: in ``[0, 2**63 - 1]``. ``wall_limit``: optional budget of the whole solve in
-    seconds (nil or absent on the wire = none)."""
+    seconds (nil or absent on the wire = none). ``speculative``: optional, plan with
+    speculative dispatch (idle workers also plan the next-best task sequences; beyond the
+    paper): ``True``/``False``, or nil/absent = the coordinator's default (off unless it
+    runs with ``--speculative``)."""
 
     KIND: ClassVar[str] = "plan_request"
     problem_name: str | None = None
@@ -284,8 +287,11 @@ class PlanRequest(WireMessage):
     rho: float = 0.8
     seed: int = 0
     wall_limit: float | None = field(default=None, metadata=OPTIONAL)
+    speculative: bool | None = field(default=None, metadata=OPTIONAL)
 
     def __post_init__(self) -> None:
+        if self.speculative is not None and not isinstance(self.speculative, bool):
+            raise MessageError("plan request: speculative must be true, false or nil")
         if (self.problem_name is None) == (self.problem_bytes is None):
             raise MessageError("plan request: give exactly one of problem_name, problem_bytes")
         if self.max_loops < 1:

@@ -69,6 +69,9 @@ class PaperOptions:
     validate: bool = False
     """Check every returned plan under physics on the farm's workers after the runs
     (:mod:`folifarm.bench.paper_validate`)."""
+    speculative: bool = False
+    """Plan with speculative dispatch (beyond the paper; off: the paper-faithful loop, also
+    on a ``--connect`` farm whose coordinator defaults it on)."""
 
 
 PROFILES: dict[str, PaperOptions] = {
@@ -221,6 +224,7 @@ class EmbeddedExecutor:
     def run(self, spec: RunSpec, options: PaperOptions) -> dict[str, Any]:
         from folifarm.coordinator.loop import LoopOptions, solve_problem
         from folifarm.coordinator.planners import make_task_planner, uses_roadmap
+        from folifarm.coordinator.speculative import solve_speculative
 
         problem = self._problem(spec.problem)
         roadmap = self._roadmap_obj() if uses_roadmap(spec.planner) else None
@@ -236,9 +240,11 @@ class EmbeddedExecutor:
         # a second run must load the first's counts and does not save its own
         with experience_around(planner, exp_dir, problem, save=spec.phase is Phase.FIRST,
                                require=spec.phase is Phase.SECOND):
-            result = solve_problem(problem, planner, self.farm.backend, LoopOptions(
-                max_loops=options.max_loops, time_limit=spec.time_limit, seed=spec.seed,
-                wall_limit=options.wall_limit))
+            loop = LoopOptions(max_loops=options.max_loops, time_limit=spec.time_limit,
+                               seed=spec.seed, wall_limit=options.wall_limit)
+            result = (solve_speculative(problem, planner, self.farm.backend, loop)
+                      if options.speculative else
+                      solve_problem(problem, planner, self.farm.backend, loop))
         return _checked(result.summary(), result.to_json_dict() if result.success else None,
                         problem)
 
@@ -264,7 +270,7 @@ class RemoteExecutor:
         reply = self.client.request(spec.problem, planner=spec.planner,
                                   max_loops=options.max_loops, time_limit=spec.time_limit,
                                   seed=spec.seed, wall_limit=options.wall_limit,
-                                  timeout=timeout)
+                                  speculative=options.speculative, timeout=timeout)
         from folifarm.coordinator.construction import load_problem
 
         problem = load_problem(spec.problem)
@@ -355,7 +361,8 @@ def record_of(spec: RunSpec, summary: dict[str, Any] | None, *, options: PaperOp
         "motion_planner_seconds": float(s.get("motion_planner_seconds", 0.0)),
         "path_length": float(s.get("path_length", 0.0)),
         "max_loops": options.max_loops, "wall_limit": options.wall_limit,
-        "workers": workers, "commit": commit, "machine": machine, "error": error,
+        "speculative": options.speculative, "workers": workers, "commit": commit,
+        "machine": machine, "error": error,
         "finished_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
 

@@ -171,6 +171,8 @@ def _run_paper(args: argparse.Namespace) -> int:
         changes["time_limits"] = args.time_limits
     if args.validate:
         changes["validate"] = True
+    if args.speculative:
+        changes["speculative"] = True
     for name in ("runs", "workers", "in_flight", "max_loops", "connect", "prefix"):
         if getattr(args, name) is not None:
             changes[name] = getattr(args, name)
@@ -249,6 +251,10 @@ def _add_paper(sub: argparse._SubParsersAction) -> None:
                    "`folifarm validate`) on the farm's workers in parallel: plans kept in "
                    "OUT/plans, outcomes in OUT/validation.jsonl, each run's `validation` in "
                    "runs.jsonl, counts in summary.json/summary.md")
+    p.add_argument("--speculative", action="store_true",
+                   help="plan every run with speculative dispatch (beyond the paper: idle "
+                   "workers also plan the next-best task sequences); default off, the "
+                   "paper-faithful loop (also on a --connect farm that defaults it on)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-plots", action="store_true", help="skip the plots")
     p.add_argument("--summary-only", action="store_true",

@@ -39,7 +39,8 @@ def _solve(args: argparse.Namespace) -> int:
     with _client(args) as client:
         plan = client.solve(problem, planner=args.planner, max_loops=args.max_loops,
                             time_limit=args.time_limit, rho=args.rho, seed=args.seed,
-                            timeout=args.timeout, wall_limit=args.solve_time_limit)
+                            timeout=args.timeout, wall_limit=args.solve_time_limit,
+                            speculative=args.speculative)
     if args.out:
         Path(args.out).write_text(json.dumps(plan.to_json_dict()))
     if args.json:
@@ -97,6 +98,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                     help="wall-clock limit of the whole solve on the farm (default: none); "
                     "checked before each round, ends with status time_limit")
     sp.add_argument("--rho", type=float, default=0.8, help="Gaussian sampling probability")
+    sp.add_argument("--speculative", action=argparse.BooleanOptionalAction, default=None,
+                    help="plan with speculative dispatch (beyond the paper: idle workers also "
+                    "plan the next-best task sequences) or not (--no-speculative: the "
+                    "paper's loop); default: the coordinator's choice (off unless it runs "
+                    "with --speculative)")
     sp.add_argument("--seed", type=int, default=0,
                     help="seed of the planners (default 0; see `folifarm solve --help`)")
     sp.add_argument("--timeout", type=float, default=3600.0, metavar="SECONDS",

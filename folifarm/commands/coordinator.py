@@ -43,7 +43,7 @@ def _run(args: argparse.Namespace) -> int:
     from folifarm.farm import run_coordinator
 
     return run_coordinator(flags_from_args(args), dispatch_options(args), args.state,
-                           experience_dir(args))
+                           experience_dir(args), speculative=args.speculative)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -58,5 +58,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "same DIR, a client sending the same request again is told (error "
                    "'interrupted') that it was not resumed; sending it once more plans it")
     add_experience_argument(p)
+    p.add_argument("--speculative", action="store_true",
+                   help="plan requests that do not say otherwise with speculative dispatch "
+                   "(beyond the paper: idle workers also plan the next-best task sequences, "
+                   "the first complete one wins); default off: the paper's loop. A client "
+                   "chooses per request with `client solve --speculative/--no-speculative`")
     add_zenoh_arguments(p)
     p.set_defaults(func=_run)
