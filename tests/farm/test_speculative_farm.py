@@ -66,3 +66,18 @@ def test_a_bad_speculative_value_is_refused(farm2) -> None:
     finally:
         s.close()
     assert farm2.coordinator.speculative_plans == before
+
+
+def test_the_cli_flags_reach_the_request_and_the_default() -> None:
+    from folifarm.cli import build_parser
+
+    p = build_parser()
+    solve = ["client", "solve", "simple", "--connect", "tcp/127.0.0.1:1"]
+    assert p.parse_args(solve).speculative is None  # the coordinator's choice
+    assert p.parse_args([*solve, "--speculative"]).speculative is True
+    assert p.parse_args([*solve, "--no-speculative"]).speculative is False
+    assert p.parse_args(["coordinator"]).speculative is False
+    assert p.parse_args(["coordinator", "--speculative"]).speculative is True
+    paper = ["bench", "paper", "--out", "x"]
+    assert p.parse_args(paper).speculative is False  # paper-faithful unless asked
+    assert p.parse_args([*paper, "--speculative"]).speculative is True
