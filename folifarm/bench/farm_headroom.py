@@ -111,6 +111,19 @@ def _jobs(problem: Any, n: int, time_limit: float = 1.0) -> list[MotionJob]:
             for k in range(n)]
 
 
+def _cpu_seconds(pid: int) -> float:
+    """User + system CPU seconds of process ``pid`` so far (all its threads, Zenoh's Rust
+    ones included), from ``/proc``; ``nan`` where that is not readable."""
+    import os
+
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return float("nan")
+
+
 def _dispatch_phase(problem: Any, options: HeadroomOptions) -> dict[str, Any]:
     backend, endpoint, prefix = _backend(options)
     sim = SimProcess(SimOptions(endpoint, prefix, SimMode.EMPTY), options.workers)
@@ -118,10 +131,15 @@ def _dispatch_phase(problem: Any, options: HeadroomOptions) -> dict[str, Any]:
         _wait_alive(backend, options.workers)
         noop = lambda *a: None  # noqa: E731
         backend.solve_jobs(problem, _jobs(problem, 2 * options.workers), noop)  # warm
+        import os
+
         n = options.jobs or max(2000, 60 * options.workers)
+        jobs = _jobs(problem, n)
+        c0, s0 = _cpu_seconds(os.getpid()), _cpu_seconds(sim.process.pid)
         t0 = time.perf_counter()
-        out = backend.solve_jobs(problem, _jobs(problem, n), noop)
+        out = backend.solve_jobs(problem, jobs, noop)
         dt = time.perf_counter() - t0
+        c1, s1 = _cpu_seconds(os.getpid()), _cpu_seconds(sim.process.pid)
         assert all(o.result is not None for o in out)
         requeued = backend.status().requeued
     finally:
@@ -131,7 +149,13 @@ def _dispatch_phase(problem: Any, options: HeadroomOptions) -> dict[str, Any]:
     return {"jobs": n, "seconds": dt, "jobs_per_second": n / dt,
             "offer_p50_ms": float(np.percentile(lat, 50)),
             "offer_p99_ms": float(np.percentile(lat, 99)), "requeued": requeued,
-            "malformed": backend.malformed, "dropped": backend.batches_dropped}
+            "malformed": backend.malformed, "dropped": backend.batches_dropped,
+            # who limits the rate: CPU of this (coordinator) process and of the one
+            # simulated-workers process (one GIL: it saturates near 1 core) per job
+            "coordinator_cpu_ms_per_job": 1e3 * (c1 - c0) / n,
+            "coordinator_cpu_cores": (c1 - c0) / dt,
+            "sim_workers_cpu_ms_per_job": 1e3 * (s1 - s0) / n,
+            "sim_workers_cpu_cores": (s1 - s0) / dt}
 
 
 def _ingest_phase(problem: Any, options: HeadroomOptions, mode: SimMode) -> dict[str, Any]:
@@ -219,11 +243,15 @@ def run_headroom(options: HeadroomOptions) -> dict[str, Any]:
 
 
 def format_headroom(report: dict[str, Any]) -> str:
-    c = report["ingest_counted"]
+    c, d = report["ingest_counted"], report.get("dispatch", {})
     lines = [
         f"farm headroom with {report['workers']} simulated workers",
         f"  dispatch: {report['dispatch_jobs_per_second']:.0f} jobs/s, offer p50 "
-        f"{report['offer_p50_ms']:.2f} ms, p99 {report['offer_p99_ms']:.2f} ms",
+        f"{report['offer_p50_ms']:.2f} ms, p99 {report['offer_p99_ms']:.2f} ms; CPU per "
+        f"job: coordinator {d.get('coordinator_cpu_ms_per_job', float('nan')):.3f} ms "
+        f"({d.get('coordinator_cpu_cores', float('nan')):.2f} cores), simulated workers "
+        f"{d.get('sim_workers_cpu_ms_per_job', float('nan')):.3f} ms "
+        f"({d.get('sim_workers_cpu_cores', float('nan')):.2f} cores)",
         f"  ingest (counted by the workers): {report['ingest_samples_per_second'] / 1e6:.2f} "
         f"M samples/s, peak RSS {report['coordinator_peak_rss_mb']:.0f} MB, ledger exact "
         f"{c['ledger_exact']}",

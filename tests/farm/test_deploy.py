@@ -79,3 +79,6 @@ def test_bench_farm_simulated_workers_cli(tmp_path: Path, built_problems) -> Non
     assert report["dispatch_jobs_per_second"] > 0 and report["ingest_samples_per_second"] > 0
     assert report["false_requeues"] == 0 and report["malformed_batches"] == 0
     assert report["ingest_counted"]["ledger_exact"]
+    d = report["dispatch"]  # the CPU split says who limits the dispatch rate
+    assert d["coordinator_cpu_ms_per_job"] > 0 and d["sim_workers_cpu_ms_per_job"] > 0
+    assert "CPU per job" in r.stdout
