@@ -238,6 +238,7 @@ def test_smoke_profile_end_to_end(tmp_path: Path, capsys, built_problems) -> Non
     assert all(r["problem"] == "simple" and r["commit"] for r in records)
     assert all(r["tasks_attempted"] >= 1 and r["workers"] >= 1 for r in records)
     assert all(r["plan_check"] == "ok" for r in records if r["success"])
+    assert all(r["speculative"] is False for r in records)  # paper-faithful unless asked
     assert len(summary["rows"]) == 6 and summary["rows"][0]["runs"] == 1
     mtg_repmap = next(r for r in summary["rows"] if r["planner"] == "mtg-repmap")
     assert mtg_repmap["success_rate"] == 1.0  # simple is solved by every planner
@@ -245,6 +246,17 @@ def test_smoke_profile_end_to_end(tmp_path: Path, capsys, built_problems) -> Non
         assert (out / png).read_bytes()[:4] == b"\x89PNG"
     assert "Table I" in (out / "summary.md").read_text()
     assert "bench paper (smoke)" in capsys.readouterr().out
+
+
+@pytest.mark.slow  # ~10-20 s: a 2-worker farm, two solves of `simple`
+def test_smoke_with_speculative_dispatch(tmp_path: Path, built_problems) -> None:
+    built_problems("simple")
+    out = tmp_path / "bench"
+    assert main(["bench", "paper", "--profile", "smoke", "--planners", "mtg-repmap,mtg",
+                 "--speculative", "--out", str(out), "--no-progress", "--no-plots"]) == 0
+    records = read_runs(out / "runs.jsonl")
+    assert len(records) == 2 and all(r["speculative"] is True for r in records)
+    assert all(r["success"] and r["plan_check"] == "ok" for r in records)
 
 
 def test_plan_check_accepts_a_real_plan_and_rejects_a_broken_one(built_problems) -> None:
