@@ -160,15 +160,18 @@ def secure_flags(flags: ZenohFlags, directory: str) -> tuple[ZenohFlags, str]:
 
 
 def run_up(flags: ZenohFlags, workers: int, dispatch: DispatchOptions | None = None,
-           secure_dir: str | None = None, experience: str | None = None) -> int:
+           secure_dir: str | None = None, experience: str | None = None, *,
+           speculative: bool = False) -> int:
     """``folifarm up``: coordinator (router) + ``workers`` local workers until Ctrl-C;
     ``secure_dir``: TLS, authentication and access control (:func:`secure_flags`);
-    ``experience``: the coordinator's experience directory (RepMap counts kept)."""
+    ``experience``: the coordinator's experience directory (RepMap counts kept);
+    ``speculative``: the coordinator's default for requests that do not say."""
     worker_config = None
     if secure_dir is not None:
         flags, worker_config = secure_flags(flags, secure_dir)
     with Farm(flags, workers, dispatch, worker_config=worker_config) as farm:
         farm.coordinator.experience_dir = experience
+        farm.coordinator.speculative = speculative
         print(f"folifarm farm up: endpoint {farm.endpoint} (prefix {flags.prefix}), "
               f"{workers} local workers{', secure' if secure_dir else ''}; Ctrl-C stops",
               flush=True)

@@ -381,6 +381,15 @@ def run_paper_bench(options: PaperOptions, out: Path,
     runs_path = out / "runs.jsonl"
     specs = plan_runs(options)
     done = read_runs(runs_path)
+    keys = {s.key for s in specs}
+    other = [r for r in done if run_key(r) in keys
+             and bool(r.get("speculative", False)) is not options.speculative]
+    if other and not summary_only:  # resuming must not mix the two loops in one table
+        raise FolifarmError(
+            f"{out} holds {len(other)} runs planned with speculative dispatch "
+            f"{'off' if options.speculative else 'on'}; resume it "
+            f"{'without' if options.speculative else 'with'} --speculative, or use another "
+            "--out")
     todo = [] if summary_only else pending_runs(specs, done)
     commit, machine = git_commit(), machine_description()
     if summary_only and done:  # the summary names the code that produced the runs

@@ -22,7 +22,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.workers < 0:
         raise FolifarmError("--workers must not be negative")
     return run_up(flags_from_args(args), args.workers, dispatch_options(args), args.secure,
-                  experience_dir(args))
+                  experience_dir(args), speculative=args.speculative)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -41,5 +41,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "deploy/README.md")
     add_dispatch_arguments(p)
     add_experience_argument(p)
+    p.add_argument("--speculative", action="store_true",
+                   help="the coordinator plans requests that do not say otherwise with "
+                   "speculative dispatch (beyond the paper); default off: the paper's loop")
     add_zenoh_arguments(p)
     p.set_defaults(func=_run)

@@ -183,6 +183,10 @@ def test_resume_does_not_redo_finished_runs(tmp_path: Path) -> None:
     (part / "runs.jsonl").write_text("".join(json.dumps(r) + "\n" for r in done))
     s = run_paper_bench(opts, part, lambda: pytest.fail("executor started"), summary_only=True)
     assert sum(r["runs"] for r in s["rows"]) == 5 and s["commit"] == "c"
+    # resuming with --speculative a folder of paper-faithful runs would mix the two loops
+    with pytest.raises(FolifarmError, match="speculative dispatch off"):
+        run_paper_bench(replace(opts, speculative=True), part,
+                        lambda: pytest.fail("executor started"))
 
 
 def test_an_output_folder_gone_mid_run_is_a_clear_error(tmp_path: Path) -> None:
