@@ -160,15 +160,18 @@ def secure_flags(flags: ZenohFlags, directory: str) -> tuple[ZenohFlags, str]:
 
 
 def run_up(flags: ZenohFlags, workers: int, dispatch: DispatchOptions | None = None,
-           secure_dir: str | None = None, experience: str | None = None) -> int:
+           secure_dir: str | None = None, experience: str | None = None, *,
+           speculative: bool = False) -> int:
     """``folifarm up``: coordinator (router) + ``workers`` local workers until Ctrl-C;
     ``secure_dir``: TLS, authentication and access control (:func:`secure_flags`);
-    ``experience``: the coordinator's experience directory (RepMap counts kept)."""
+    ``experience``: the coordinator's experience directory (RepMap counts kept);
+    ``speculative``: the coordinator's default for requests that do not say."""
     worker_config = None
     if secure_dir is not None:
         flags, worker_config = secure_flags(flags, secure_dir)
     with Farm(flags, workers, dispatch, worker_config=worker_config) as farm:
         farm.coordinator.experience_dir = experience
+        farm.coordinator.speculative = speculative
         print(f"folifarm farm up: endpoint {farm.endpoint} (prefix {flags.prefix}), "
               f"{workers} local workers{', secure' if secure_dir else ''}; Ctrl-C stops",
               flush=True)
@@ -182,12 +185,15 @@ def run_up(flags: ZenohFlags, workers: int, dispatch: DispatchOptions | None = N
 
 
 def run_coordinator(flags: ZenohFlags, dispatch: DispatchOptions | None = None,
-                    state_dir: str | None = None, experience: str | None = None) -> int:
+                    state_dir: str | None = None, experience: str | None = None, *,
+                    speculative: bool = False) -> int:
     """``folifarm coordinator``: the coordinator alone (workers join from anywhere);
     ``state_dir``: keep the plans in flight there (see :mod:`coordinator.plan_ledger`);
-    ``experience``: the experience directory (RepMap counts kept)."""
+    ``experience``: the experience directory (RepMap counts kept); ``speculative``: the
+    default of requests that do not say (speculative dispatch; off: the paper's loop)."""
     with Farm(flags, 0, dispatch, state_dir=state_dir) as farm:
         farm.coordinator.experience_dir = experience
+        farm.coordinator.speculative = speculative
         print(f"folifarm coordinator up: endpoint {farm.endpoint} (prefix {flags.prefix}); "
               "Ctrl-C stops", flush=True)
         _wait_for_signal()
