@@ -35,8 +35,7 @@ from .conftest import wait_until
 pytestmark = pytest.mark.slow
 
 
-@pytest.fixture(scope="module")
-def secure_farm(tmp_path_factory, built_problems):
+def _start_secure_farm(tmp_path_factory, built_problems):
     built_problems("simple")
     d = tmp_path_factory.mktemp("secure")
     ep, prefix = f"tls/127.0.0.1:{free_port()}", f"sec-{secrets.token_hex(3)}"
@@ -46,8 +45,24 @@ def secure_farm(tmp_path_factory, built_problems):
     farm = Farm(flags, 1, worker=WorkerOptions(heartbeat_period=0.2),
                 worker_config=str(d / "worker.json5"))
     farm.wait_for_workers(1, timeout=90)
-    yield farm, d, ep, prefix
-    farm.close()
+    try:
+        yield farm, d, ep, prefix
+    finally:
+        farm.close()
+
+
+@pytest.fixture(scope="module")
+def secure_farm(tmp_path_factory, built_problems):
+    yield from _start_secure_farm(tmp_path_factory, built_problems)
+
+
+@pytest.fixture()
+def fresh_secure_farm(tmp_path_factory, built_problems):
+    """A secure farm of its own. The execution-check test got no answer to its plan request
+    for 300 s on the module's farm after the tests above it had run there, in the full
+    suite under load (it passes alone and after any one of them); not root-caused yet, see
+    the issue notes."""
+    yield from _start_secure_farm(tmp_path_factory, built_problems)
 
 
 def _open(d, role: str, **edits) -> zenoh.Session:
@@ -167,12 +182,12 @@ def test_folifarm_up_secure_end_to_end(tmp_path, built_problems) -> None:
         up.wait(timeout=30)
 
 
-def test_execution_checks_pass_the_access_control(secure_farm, tmp_path) -> None:
+def test_execution_checks_pass_the_access_control(fresh_secure_farm, tmp_path) -> None:
     """A client checks a plan on the secure farm's worker (``<p>/validate/<id>``); a
     client-role session cannot serve checks."""
     from folifarm.validation_client import FarmValidator, PlanCheck, ValidationError
 
-    farm, d, ep, prefix = secure_farm
+    farm, d, ep, prefix = fresh_secure_farm
     with FarmClient.connect(flags=ZenohFlags(config_file=str(d / "client.json5"),
                                              prefix=prefix)) as c:
         plan = c.solve("simple", planner="mtg", seed=1, timeout=300)
