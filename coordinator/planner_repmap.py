@@ -143,9 +143,7 @@ class _RepMapPlanner:
         comps = self.repmap.add_feedback(task.manifold, samples, tags)
         valid = comps[np.asarray(tags).reshape(-1) == SampleTag.VALID]
         if len(valid):
-            counts = np.bincount(valid, minlength=self.repmap.n_components)
-            prev = self._valid_of.get(task.key)
-            self._valid_of[task.key] = counts if prev is None else prev + counts
+            self._hold_valid(task, np.bincount(valid, minlength=self.repmap.n_components))
 
     def observe_counts(self, task: Task, counts: NDArray[np.int64]) -> None:
         """The same as :meth:`observe`, for samples a worker already classified and counted
@@ -153,8 +151,13 @@ class _RepMapPlanner:
         self.repmap.add_tag_counts(task.manifold, counts)
         valid = np.asarray(counts, dtype=np.int64)[:, SampleTag.VALID]
         if valid.any():
-            prev = self._valid_of.get(task.key)
-            self._valid_of[task.key] = valid.copy() if prev is None else prev + valid
+            self._hold_valid(task, valid.copy())
+
+    def _hold_valid(self, task: Task, valid: NDArray[np.int64]) -> None:
+        """Add ``valid`` (valid samples per component, ``[K]``) to what ``task`` streamed so
+        far, until :meth:`update` says whether it was evidence of success or failure."""
+        prev = self._valid_of.get(task.key)
+        self._valid_of[task.key] = valid if prev is None else prev + valid
 
     def _new_round(self) -> None:
         """Forget the valid samples of tasks whose outcome never came (not run)."""
