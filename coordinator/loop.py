@@ -89,6 +89,8 @@ def assemble(problem: Problem, sequence: TaskSequence,
             manifold=problem.manifold_name(task.manifold), coparam=problem.coparam(task.manifold),
             path=paths[task.key],
             tilt_tolerance_rad=fol.constraint.tilt_tolerance if grasp and fol.constraint
+            else None,
+            yaw_tolerance_rad=fol.constraint.yaw_tolerance if grasp and fol.constraint
             else None))
         if k + 1 < len(sequence.tasks) and task.goal.kind is EndKind.INTERSECTION:
             it = problem.intersections[task.goal.index]

@@ -41,6 +41,7 @@ class PlanStep:
     coparam: NDArray[np.float64] = field(repr=False)
     path: NDArray[np.float64] = field(repr=False)
     tilt_tolerance_rad: float | None = None
+    yaw_tolerance_rad: float | None = None  # None: the heading is free
     coparam_grasp: NDArray[np.float64] | None = field(default=None, repr=False)
     grasp_foliation: str | None = None
 
@@ -50,6 +51,8 @@ class PlanStep:
         if self.kind is StepKind.GRASP:
             out["X_ObjectHand"] = self.coparam.tolist()
             out["tilt_tolerance_rad"] = self.tilt_tolerance_rad
+            if self.yaw_tolerance_rad is not None:
+                out["yaw_tolerance_rad"] = self.yaw_tolerance_rad
         elif self.kind is StepKind.PLACEMENT:
             out["X_WorldObject"] = self.coparam.tolist()
         else:
@@ -69,7 +72,8 @@ class PlanStep:
         if kind is StepKind.GRASP:
             assert hand is not None
             return PlanStep(d["foliation"], kind, d["manifold"], hand, path,
-                            tilt_tolerance_rad=d.get("tilt_tolerance_rad"))
+                            tilt_tolerance_rad=d.get("tilt_tolerance_rad"),
+                            yaw_tolerance_rad=d.get("yaw_tolerance_rad"))
         world = np.asarray(d["X_WorldObject"], dtype=np.float64)
         if kind is StepKind.PLACEMENT:
             return PlanStep(d["foliation"], kind, d["manifold"], world, path)

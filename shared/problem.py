@@ -13,6 +13,7 @@ placement manifold ``placement`` and ``motion[-1]`` (grasp) in the grasp manifol
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Any
@@ -38,7 +39,9 @@ class FoliationKind(StrEnum):
 class GraspConstraintSpec:
     """Constraint shared by the manifolds of a grasp foliation.
 
-    ``tilt_tolerance`` (rad): roll/pitch bound of the object. ``slide_support``: name of the
+    ``tilt_tolerance`` (rad): roll/pitch bound of the object. ``yaw_tolerance`` (rad,
+    ``None``: free): bound of the object's heading about world z, from world x (see
+    :class:`~folifarm.shared.constraint.ManifoldConstraint`). ``slide_support``: name of the
     support the object slides on (``None``: orientation-only). ``slide_height`` (world z of
     the object base, m) and ``height_tolerance`` (m) bound the object's height.
     """
@@ -48,6 +51,15 @@ class GraspConstraintSpec:
     slide_height: float | None = None
     height_tolerance: float = 0.005
     slide_obstacle: str | None = None
+    yaw_tolerance: float | None = None
+
+
+def support_region(scene: Scene, support: str) -> tuple[float, float, float, float]:
+    """The top face of ``support`` inset by the object's radius (world x_lo, x_hi, y_lo,
+    y_hi, m): where the object's base centre may be while it slides on that support."""
+    s = scene.support(support)
+    r = scene.object.radius
+    return (s.x_range[0] + r, s.x_range[1] - r, s.y_range[0] + r, s.y_range[1] - r)
 
 
 @dataclass(frozen=True)
@@ -151,7 +163,16 @@ class Problem:
             return None
         c = fol.constraint
         return ManifoldConstraint.for_grasp(self.coparam(ref), c.tilt_tolerance,
-                                            c.slide_height, c.height_tolerance)
+                                            c.slide_height, c.height_tolerance, c.yaw_tolerance,
+                                            self.slide_region(c))
+
+    def slide_region(self, c: GraspConstraintSpec) -> tuple[float, float, float, float] | None:
+        """Where a sliding object's base centre may go (world x_lo, x_hi, y_lo, y_hi, m):
+        its support's top face inset by the object's radius, as grid cells are; ``None``
+        for an orientation-only grasp foliation."""
+        if c.slide_support is None or c.slide_height is None:
+            return None
+        return support_region(self.scene, c.slide_support)
 
     def intersections_by_pair(self) -> dict[str, int]:
         out: dict[str, int] = {}
@@ -173,7 +194,7 @@ class Problem:
                 "constraint": None if c is None else {
                     "tilt_tolerance": c.tilt_tolerance, "slide_support": c.slide_support,
                     "slide_height": c.slide_height, "height_tolerance": c.height_tolerance,
-                    "slide_obstacle": c.slide_obstacle},
+                    "slide_obstacle": c.slide_obstacle, "yaw_tolerance": c.yaw_tolerance},
             })
         its = np.array([[i.placement.foliation, i.placement.coparam, i.grasp.foliation,
                          i.grasp.coparam] for i in self.intersections], dtype=np.int64)
@@ -296,6 +317,16 @@ def _check(p: Problem) -> None:
         if f.similarity.shape != (n, n) or not np.all(np.isfinite(f.similarity)):
             raise bad(f"foliations[{i}].similarity",
                       f"expected a finite [{n}, {n}] array, got shape {list(f.similarity.shape)}")
+        c = f.constraint
+        if c is not None:
+            for name in ("tilt_tolerance", "height_tolerance", "yaw_tolerance"):
+                v = getattr(c, name)
+                if name == "yaw_tolerance" and v is None:
+                    continue
+                if (isinstance(v, bool) or not isinstance(v, int | float)
+                        or not math.isfinite(v) or v <= 0):
+                    raise bad(f"foliations[{i}].constraint.{name}",
+                              f"expected a finite positive number (rad or m), got {v!r}")
 
     def ref(field_: str, r: ManifoldRef, kind: FoliationKind | None = None) -> None:
         if not 0 <= r.foliation < len(p.foliations):

@@ -2,12 +2,15 @@
 
 The residual is :meth:`ManifoldConstraint.residual` of the tool pose ``X_WorldTool``:
 the 3-row orientation error ``R a − e_z`` (``R`` = ``R_WorldTool``, ``a`` the object's axis
-in the tool frame) plus, when sliding, the height row ``z_object − slide_height`` (m).
+in the tool frame) plus, when sliding, the height row ``z_object − slide_height`` (m),
+plus, when the heading is bounded, the yaw row ``b_y`` (``b = R x_o``, the object's x axis
+in the world).
 Its Jacobian comes from the tool's ``LOCAL_WORLD_ALIGNED`` Jacobian ``[J_v; J_w]``:
 
 * ``d(R a)/dq = −[R a]_× J_w`` (the axis turns with the tool's angular velocity);
 * ``d z_object/dq = J_v[z] + (ω × R o)_z`` with ``o`` the object origin in the tool frame,
-  i.e. ``J_v[2] + (R o)_y J_w[0] − (R o)_x J_w[1]``.
+  i.e. ``J_v[2] + (R o)_y J_w[0] − (R o)_x J_w[1]``;
+* ``d b_y/dq = (ω × b)_y = b_x J_w[2] − b_z J_w[0]``.
 
 A step is ``dq = −Jᵀ (J Jᵀ + λ² I)⁻¹ r`` (damped least squares; ``J Jᵀ`` is singular along
 the axis itself, the damping handles it), limited to ``max_step`` (rad, L2) and clipped into
@@ -33,7 +36,8 @@ from folifarm.workers import projection_kernel as _kernel
 
 
 def _compiled_args(robot: Robot, a: NDArray[np.float64], o: NDArray[np.float64],
-                   sliding: bool, h: float) -> tuple | None:
+                   sliding: bool, h: float, bx: NDArray[np.float64], yawed: bool,
+                   region: NDArray[np.float64], bounded: bool) -> tuple | None:
     """Arguments of the compiled projection, or ``None`` when the model has a joint other
     than a revolute one about a local axis (then Pinocchio's path is used)."""
     model = robot.model
@@ -50,7 +54,8 @@ def _compiled_args(robot: Robot, a: NDArray[np.float64], o: NDArray[np.float64],
     return (*kin, ancestors, int(frame.parentJoint),
             np.ascontiguousarray(frame.placement.rotation),
             np.ascontiguousarray(frame.placement.translation), np.ascontiguousarray(a),
-            np.ascontiguousarray(o), bool(sliding), float(h))
+            np.ascontiguousarray(o), bool(sliding), float(h), np.ascontiguousarray(bx),
+            bool(yawed), np.ascontiguousarray(region), bool(bounded))
 
 
 @dataclass(frozen=True)
@@ -96,6 +101,17 @@ class ConstraintProjector:
         self._ao = np.column_stack([self._a, self._o])
         self._sliding = constraint.slide_height is not None
         self._h = 0.0 if constraint.slide_height is None else float(constraint.slide_height)
+        self._bx = np.array(constraint.heading_axis_in_tool, dtype=float)
+        self._yawed = constraint.yaw_tolerance is not None
+        self._yaw_tan = (math.tan(constraint.yaw_tolerance)
+                         if constraint.yaw_tolerance is not None else 0.0)
+        self._ab = np.column_stack([self._a, self._o, self._bx])
+        self._bounded = constraint.slide_region is not None
+        self._region = np.array(constraint.slide_region if self._bounded
+                                else (0.0, 0.0, 0.0, 0.0), dtype=float)
+        # of the last evaluation: b_x (the yaw check needs its sign), the object's world x, y
+        self._last_bx = 1.0
+        self._last_xy = (0.0, 0.0)
         self._lower = robot.lower
         self._upper = robot.upper
         self._lam2 = options.damping ** 2 * np.eye(constraint.n_rows)
@@ -103,7 +119,9 @@ class ConstraintProjector:
         self._cos_tol = float(np.cos(constraint.tilt_tolerance))
         self._height_tol = float(constraint.height_tolerance)
         self.evaluations = 0  # residual evaluations (FK + Jacobian), for profiling
-        self._compiled = _compiled_args(robot, self._a, self._o, self._sliding, self._h)
+        self._compiled = _compiled_args(robot, self._a, self._o, self._sliding, self._h,
+                                        self._bx, self._yawed, self._region,
+                                        self._bounded)
 
     @property
     def n_rows(self) -> int:
@@ -120,22 +138,26 @@ class ConstraintProjector:
             pin.forwardKinematics(self._model, self._data, q)
             M = pin.updateFramePlacement(self._model, self._data, self._fid)
             J6 = None
-        # One product gives the object axis R a and (sliding) the object origin R o.
-        x, y, z, wx, wy, wz = (M.rotation @ self._ao).T.ravel().tolist()
+        # One product gives the object axis R a, the object origin R o and its x axis R x_o.
+        x, y, z, wx, wy, wz, bx, by, bz = (M.rotation @ self._ab).T.ravel().tolist()
+        self._last_bx = bx
+        self._last_xy = (M.translation[0] + wx, M.translation[1] + wy)
+        rows = [x, y, z - 1.0]
         if self._sliding:
-            r = np.array((x, y, z - 1.0, M.translation[2] + wz - self._h))
-        else:
-            r = np.array((x, y, z - 1.0))
+            rows.append(M.translation[2] + wz - self._h)
+        if self._yawed:
+            rows.append(by)
+        r = np.array(rows)
         if J6 is None:
             return r, None
-        # Rows 0-2: −[ra]_× Jw = ω × ra; row 3: J_v[z] + (ω × R o)_z.
+        # Rows 0-2: −[ra]_× Jw = ω × ra; height: J_v[z] + (ω × R o)_z; yaw: (ω × b)_y.
+        S = [(0.0, 0.0, 0.0, 0.0, z, -y), (0.0, 0.0, 0.0, -z, 0.0, x),
+             (0.0, 0.0, 0.0, y, -x, 0.0)]
         if self._sliding:
-            S = np.array(((0.0, 0.0, 0.0, 0.0, z, -y), (0.0, 0.0, 0.0, -z, 0.0, x),
-                          (0.0, 0.0, 0.0, y, -x, 0.0), (0.0, 0.0, 1.0, wy, -wx, 0.0)))
-        else:
-            S = np.array(((0.0, 0.0, 0.0, 0.0, z, -y), (0.0, 0.0, 0.0, -z, 0.0, x),
-                          (0.0, 0.0, 0.0, y, -x, 0.0)))
-        return r, S @ J6
+            S.append((0.0, 0.0, 1.0, wy, -wx, 0.0))
+        if self._yawed:
+            S.append((0.0, 0.0, 0.0, -bz, 0.0, bx))
+        return r, np.array(S) @ J6
 
     def residual(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         """Residual at configuration ``q`` (rad); equals ``constraint.residual(fk(q))``."""
@@ -151,13 +173,11 @@ class ConstraintProjector:
         """Whether ``q`` lies on the manifold within the constraint's tolerances."""
         if self._compiled is not None:
             self.evaluations += 1
-            r = _kernel.residual(np.asarray(q, dtype=float), *self._compiled)
-        else:
-            r, _ = self._evaluate(q, False)
-        # cos(tilt) = (R a)_z = r[2] + 1
-        if r[2] + 1.0 < self._cos_tol:
-            return False
-        return not (self._sliding and abs(r[3]) > self._height_tol)
+            Q = np.asarray(q, dtype=float).reshape(1, -1)
+            return bool(_kernel.first_unsatisfied(Q, *self._compiled, self._cos_tol,
+                                                  self._height_tol, self._yaw_tan) < 0)
+        r, _ = self._evaluate(q, False)
+        return self._within_tolerance(r)
 
     def all_satisfied(self, Q: NDArray[np.float64]) -> bool:
         """Whether every row of ``Q`` ``[m, dof]`` satisfies :meth:`satisfied` (rows in the
@@ -165,7 +185,7 @@ class ConstraintProjector:
         if self._compiled is None:
             return all(self.satisfied(q) for q in Q)
         i = _kernel.first_unsatisfied(np.ascontiguousarray(Q, dtype=float), *self._compiled,
-                                      self._cos_tol, self._height_tol)
+                                      self._cos_tol, self._height_tol, self._yaw_tan)
         self.evaluations += len(Q) if i < 0 else i + 1
         return bool(i < 0)
 
@@ -192,7 +212,7 @@ class ConstraintProjector:
         if self._compiled is not None:  # the same iteration, compiled (projection_kernel)
             q, ok, J, n = _kernel.project(q, *self._compiled, lower, upper, opts.tolerance,
                                           opts.max_iterations, self._lam2s, opts.max_step,
-                                          self._cos_tol, self._height_tol)
+                                          self._cos_tol, self._height_tol, self._yaw_tan)
             self.evaluations += n
             return q, bool(ok), J if ok else None
         if (q < lower).any() or (q > upper).any():
@@ -223,8 +243,11 @@ class ConstraintProjector:
         return q, bool(r @ r <= tol2) and self._within_tolerance(r), None
 
     def _dls_step(self, J: NDArray[np.float64], r: NDArray[np.float64]) -> NDArray[np.float64]:
-        """``Jᵀ (J Jᵀ + λ² I)⁻¹ r`` with the 3×3/4×4 solve written out (Cholesky)."""
+        """``Jᵀ (J Jᵀ + λ² I)⁻¹ r`` with the 3×3/4×4 solve written out (Cholesky; 5 rows,
+        sliding with a bounded heading, go through ``np.linalg.solve``)."""
         A = J @ J.T
+        if len(r) == 5:
+            return J.T @ np.linalg.solve(A + self._lam2, r)
         return J.T @ _spd_solve(A.tolist(), r.tolist(), self._lam2s)
 
     def tangent(self, J: NDArray[np.float64], d: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -234,9 +257,20 @@ class ConstraintProjector:
         return d - self._dls_step(J, J @ d)
 
     def _within_tolerance(self, r: NDArray[np.float64]) -> bool:
+        """The constraint's own tolerances at residual ``r`` (the last evaluation's): tilt
+        (``cos(tilt) = (R a)_z = r[2] + 1``), height, heading (``b_x > 0`` and
+        ``|b_y| ≤ tan(yaw_tolerance) b_x``), and the object's base centre over the region."""
         if r[2] + 1.0 < self._cos_tol:
             return False
-        return not (self._sliding and abs(r[3]) > self._height_tol)
+        if self._bounded:
+            x, y = self._last_xy
+            x_lo, x_hi, y_lo, y_hi = self._region
+            if not (x_lo <= x <= x_hi and y_lo <= y <= y_hi):
+                return False
+        if self._sliding and abs(r[3]) > self._height_tol:
+            return False
+        return not (self._yawed and (self._last_bx <= 0.0
+                                     or abs(r[-1]) > self._yaw_tan * self._last_bx))
 
 
 def _spd_solve(A: list[list[float]], b: list[float], lam2: float) -> NDArray[np.float64]:

@@ -42,6 +42,7 @@ from folifarm.shared.problem import (
     Intersection,
     ManifoldRef,
     Problem,
+    support_region,
 )
 from folifarm.shared.robot import load_panda
 from folifarm.shared.scene import Scene, scene_from_dict
@@ -106,7 +107,8 @@ class _HeldWorlds:
     def get(self, robot, scene: Scene, clearance: float, side: GraspSide,
             X_ObjectHand: NDArray[np.float64]) -> tuple[CollisionWorld, object]:
         key = (X_ObjectHand.tobytes(), side.tilt_tolerance, side.slide_height,
-               side.height_tolerance, side.slide_obstacle)
+               side.height_tolerance, side.slide_obstacle, side.yaw_tolerance,
+               side.slide_region)
         if key not in self.items:
             self.items[key] = (held_world(robot, scene, X_ObjectHand, side, clearance),
                                grasp_constraint(X_ObjectHand, side))
@@ -193,7 +195,9 @@ def build_problem(spec: ProblemSpec, seed: int = 0, workers: int | None = None,
                 coparams[fs.name], c.tilt_tolerance,  # type: ignore[union-attr]
                 None if slide is None else slide.height + lift,
                 c.height_tolerance,  # type: ignore[union-attr]
-                None if slide is None else slide.obstacle)
+                None if slide is None else slide.obstacle,
+                c.yaw_tolerance,  # type: ignore[union-attr]
+                None if slide is None else support_region(scene, slide.name))
     chunks: list[tuple[int, int, _Chunk]] = []
     scene_dict = scene.to_dict()
     for pi, pname in enumerate(names):
@@ -254,7 +258,8 @@ def build_problem(spec: ProblemSpec, seed: int = 0, workers: int | None = None,
             foliations.append(Foliation(
                 fs.name, fs.kind, poses, similarity_matrix(poses),
                 GraspConstraintSpec(c.tilt_tolerance, c.slide_on, side.slide_height,  # type: ignore[union-attr]
-                                    c.height_tolerance, side.slide_obstacle),  # type: ignore[union-attr]
+                                    c.height_tolerance, side.slide_obstacle,  # type: ignore[union-attr]
+                                    c.yaw_tolerance),  # type: ignore[union-attr]
                 n_generated=len(coparams[fs.name])))
         else:
             ps = fs.placements

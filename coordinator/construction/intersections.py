@@ -43,6 +43,8 @@ class GraspSide:
     slide_height: float | None
     height_tolerance: float
     slide_obstacle: str | None
+    yaw_tolerance: float | None = None
+    slide_region: tuple[float, float, float, float] | None = None  # see support_region
 
 
 class PlacementIntersector:
@@ -119,4 +121,5 @@ def held_world(robot: Robot, scene: Scene, X_ObjectHand: NDArray[np.float64], si
 
 def grasp_constraint(X_ObjectHand: NDArray[np.float64], side: GraspSide) -> ManifoldConstraint:
     return ManifoldConstraint.for_grasp(X_ObjectHand, side.tilt_tolerance, side.slide_height,
-                                        side.height_tolerance)
+                                        side.height_tolerance, side.yaw_tolerance,
+                                        side.slide_region)

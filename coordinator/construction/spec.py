@@ -57,6 +57,7 @@ class ConstraintSpec:
     tilt_tolerance: float = 0.1
     slide_on: str | None = None
     height_tolerance: float = 0.005
+    yaw_tolerance: float | None = None  # rad; None: the object's heading is free
 
 
 @dataclass(frozen=True)
@@ -210,7 +211,8 @@ def _foliation(d: Any, i: int, scene: Scene) -> FoliationSpec:
                           yaw_range_deg=_nums(g.get("yaw_range_deg", [0.0, 360.0]),
                                               f"{f}.grasps.yaw_range_deg", 2))  # type: ignore[arg-type]
     c = _map(d.get("constraint", {}), f"{f}.constraint")
-    _unknown(c, {"tilt_tolerance", "slide_on", "height_tolerance"}, f"{f}.constraint")
+    _unknown(c, {"tilt_tolerance", "slide_on", "height_tolerance", "yaw_tolerance"},
+             f"{f}.constraint")
     slide = c.get("slide_on")
     if slide is not None:
         if not isinstance(slide, str):
@@ -221,7 +223,9 @@ def _foliation(d: Any, i: int, scene: Scene) -> FoliationSpec:
                             lo=1e-4, hi=math.pi),
         slide_on=slide,
         height_tolerance=_num(c.get("height_tolerance", 0.005),
-                              f"{f}.constraint.height_tolerance", lo=1e-4, hi=0.2))
+                              f"{f}.constraint.height_tolerance", lo=1e-4, hi=0.2),
+        yaw_tolerance=None if c.get("yaw_tolerance") is None else
+        _num(c["yaw_tolerance"], f"{f}.constraint.yaw_tolerance", lo=1e-3, hi=1.5))
     return FoliationSpec(name, kind, grasps=grasps, constraint=cons,
                          min_placements=_int(d.get("min_placements", 0), f"{f}.min_placements"))
 

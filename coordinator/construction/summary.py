@@ -42,7 +42,8 @@ def problem_summary(problem: Problem, build_seconds: float, cached: bool) -> dic
             out["constraint"] = {"tilt_tolerance_rad": c.tilt_tolerance,
                                  "slide_support": c.slide_support,
                                  "slide_height": c.slide_height,
-                                 "height_tolerance": c.height_tolerance}
+                                 "height_tolerance": c.height_tolerance,
+                                 "yaw_tolerance_rad": c.yaw_tolerance}
         return out
 
     return {

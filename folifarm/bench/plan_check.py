@@ -73,6 +73,9 @@ def _check_step(k: int, step: dict[str, Any], path: NDArray[np.float64], problem
         if fol.constraint is not None and step.get("tilt_tolerance_rad") != \
                 fol.constraint.tilt_tolerance:
             raise _PlanDefectError(f"{where}: tilt_tolerance_rad is not the problem's")
+        if fol.constraint is not None and step.get("yaw_tolerance_rad") != \
+                fol.constraint.yaw_tolerance:
+            raise _PlanDefectError(f"{where}: yaw_tolerance_rad is not the problem's")
         world = CollisionWorld(robot, problem.scene, problem.object_state(ref))
         cons = problem.constraint(ref)
         for q in path:

@@ -137,3 +137,26 @@ def test_finger_opening_on_the_wire(built_problems) -> None:
         body["finger_opening"] = bad
         with pytest.raises(MessageError, match=r"problem\.finger_opening"):
             Problem.from_bytes(codec.pack("problem", body))
+
+
+def test_heading_bound_survives_the_wire_and_a_bad_one_is_refused() -> None:
+    import dataclasses
+
+    from folifarm.coordinator.construction.builder import load_problem
+    from folifarm.shared.errors import MessageError
+    from folifarm.shared.problem import Problem
+    p = load_problem("simple")
+    gi = next(i for i, f in enumerate(p.foliations) if f.constraint is not None)
+    fols = list(p.foliations)
+    fols[gi] = dataclasses.replace(fols[gi], constraint=dataclasses.replace(
+        fols[gi].constraint, yaw_tolerance=0.25))
+    bounded = dataclasses.replace(p, foliations=tuple(fols))
+    back = Problem.from_wire(bounded.to_wire())
+    assert back.foliations[gi].constraint.yaw_tolerance == 0.25
+    ref = type(p.start.manifold)(gi, 0)
+    c = back.constraint(ref)
+    assert c.yaw_tolerance == 0.25 and c.n_rows == 5 and c.slide_region is not None
+    wire = bounded.to_wire()
+    wire["foliations"][gi]["constraint"]["yaw_tolerance"] = float("nan")
+    with pytest.raises(MessageError, match="yaw_tolerance"):
+        Problem.from_wire(wire)

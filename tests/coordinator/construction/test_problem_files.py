@@ -44,6 +44,12 @@ CASES = {
     "slide on a support that does not exist": (
         lambda r: r["foliations"][1]["constraint"].update(slide_on="floor"),
         "foliations[1].constraint.slide_on"),
+    "heading bound not a number": (
+        lambda r: r["foliations"][1]["constraint"].update(yaw_tolerance="tight"),
+        "foliations[1].constraint.yaw_tolerance: expected a number"),
+    "heading bound too wide": (
+        lambda r: r["foliations"][1]["constraint"].update(yaw_tolerance=2.0),
+        "foliations[1].constraint.yaw_tolerance"),
     "unknown key": (lambda r: r.update(colour="red"), "problem.colour"),
     "finger opening too wide": (
         lambda r: r.update(robot={"name": "panda", "finger_opening": 0.2}),
