@@ -10,14 +10,22 @@ tasks' paths joined by the intersections' approach motions.
 
 from __future__ import annotations
 
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from folifarm.coordinator.motion_backend import MotionBackend
+from folifarm.coordinator.motion_backend import (
+    CountsCallback,
+    FeedbackCallback,
+    JobOutcome,
+    MotionBackend,
+)
 from folifarm.coordinator.plan_result import PlanResult, PlanStatus, PlanStep, StepKind
 from folifarm.coordinator.tasks import (
     EndKind,
@@ -29,6 +37,7 @@ from folifarm.coordinator.tasks import (
     capabilities,
 )
 from folifarm.shared.motion_job import MotionJob
+from folifarm.shared.motion_result import MotionStatus
 from folifarm.shared.problem import FoliationKind, Problem
 from folifarm.shared.robot import load_panda
 
@@ -104,6 +113,172 @@ def assemble(problem: Problem, sequence: TaskSequence,
     return tuple(steps)
 
 
+class LoopRounds:
+    """The bookkeeping of one solve's rounds, shared by :func:`solve_problem` and
+    :func:`~folifarm.coordinator.speculative.solve_speculative`: the wall limit and the task
+    planner's :meth:`plan`, the jobs' feedback into the planner, the round's outcomes
+    (paths, :meth:`update`, counters), the progress lines and the :class:`PlanResult`.
+
+    **Timing** (s, ``time.perf_counter``). Task-planner time is every second spent in the
+    task planner: :meth:`plan` (and whatever a caller times with :meth:`planner_time`, e.g.
+    speculative alternatives), ``observe``/``observe_counts`` while jobs run, ``update``
+    after them. It is charged to the round whose :meth:`plan` it precedes: a round's entry of
+    ``task_planner_seconds_per_loop`` is the previous round's observe + update time plus its
+    own plan; what follows the last round (its observe + update, a :meth:`plan` that found
+    no sequence) is added to the last entry, or is the only entry when no round ran.
+    ``motion_planner_seconds``: the time inside :meth:`motion` minus the observe time within
+    it. Feedback callbacks may run on several threads (speculative rounds): they observe
+    under :attr:`lock`, which also guards the time counter."""
+
+    def __init__(self, problem: Problem, planner: TaskPlanner, backend: MotionBackend,
+                 options: LoopOptions) -> None:
+        self.robot = load_panda(problem.finger_opening)
+        self.t0 = time.perf_counter()
+        self.problem, self.planner, self.backend, self.options = (problem, planner, backend,
+                                                                  options)
+        self.caps = capabilities(planner)
+        self.gaussians = self.caps.gaussians()
+        # farm ingest: workers classify and count their samples themselves (issue 14)
+        self.classifier = self.caps.classifier() if backend.accepts_counts else None
+        self.lock = threading.Lock()  # the planner's counts, fed by several calls at once
+        self.paths: dict[tuple, NDArray[np.float64]] = {}
+        self.status, self.message, self.loops = PlanStatus.MAX_LOOPS, "", 0
+        self.steps: tuple[PlanStep, ...] = ()
+        self.attempted = self.failed_total = 0
+        self.motion_seconds = 0.0
+        self.tp_per_loop: list[float] = []
+        self._planner_s = 0.0  # task-planner time not yet charged to a round
+        self._tp = 0.0  # the current round's task-planner time
+
+    def plan(self) -> TaskSequence | None:
+        """The round's task sequence; ``None`` (and the status set) when the wall limit has
+        run out or the planner finds none: the solve ends, the round is not counted."""
+        wall = self.options.wall_limit
+        if wall is not None and time.perf_counter() - self.t0 > wall:
+            self.status = PlanStatus.TIME_LIMIT
+            self.message = (f"the whole-solve time limit ({wall:g} s) ran out after "
+                            f"{self.loops} loops")
+            return None
+        t_plan = time.perf_counter()
+        try:
+            sequence = self.planner.plan()
+        except NoTaskSequenceError as exc:
+            self.status, self.message = PlanStatus.NO_SEQUENCE, str(exc)
+            return None
+        finally:
+            self._planner_s += time.perf_counter() - t_plan
+        return sequence
+
+    @contextmanager
+    def planner_time(self) -> Iterator[None]:
+        """Count the block as task-planner time (take :attr:`lock` first where callbacks of
+        several threads may count at once)."""
+        t1 = time.perf_counter()
+        yield
+        self._planner_s += time.perf_counter() - t1
+
+    def callbacks(self, task_of: dict[str, Task]) -> tuple[FeedbackCallback, CountsCallback]:
+        """``on_feedback``/``on_counts`` feeding the jobs ``task_of`` (job id → task) into
+        the planner (observe time counted as task-planner time)."""
+        caps = self.caps
+
+        def on_feedback(job: MotionJob, samples: Any, tags: Any) -> None:
+            if caps.observes:
+                with self.lock, self.planner_time():
+                    caps.observe(task_of[job.job_id], np.asarray(samples), np.asarray(tags))
+
+        def on_counts(job: MotionJob, counts: Any) -> None:
+            with self.lock, self.planner_time():
+                caps.observe_counts(task_of[job.job_id], counts)
+
+        return on_feedback, on_counts
+
+    def solve_jobs(self, jobs: list[MotionJob], on_feedback: FeedbackCallback,
+                   on_counts: CountsCallback, cancel: threading.Event | None = None
+                   ) -> list[JobOutcome]:
+        """One :meth:`MotionBackend.solve_jobs` call (none for no jobs): counted feedback
+        when the backend :attr:`~MotionBackend.accepts_counts` and the planner counts,
+        ``cancel`` passed on when given (a backend that accepts counts takes it)."""
+        if not jobs:
+            return []
+        kw: dict[str, Any] = {} if cancel is None else {"cancel": cancel}
+        if self.classifier is not None:
+            kw.update(classifier=self.classifier, on_counts=on_counts)
+        return self.backend.solve_jobs(self.problem, jobs, on_feedback, **kw)
+
+    @contextmanager
+    def motion(self) -> Iterator[None]:
+        """The round's motion planning: ends its task-planner time; the block's time, less
+        the observe time within it, is motion-planner time."""
+        self._tp, self._planner_s = self._planner_s, 0.0
+        t_motion = time.perf_counter()
+        yield
+        self.motion_seconds += time.perf_counter() - t_motion - self._planner_s
+
+    def finish_round(self, loop: int, n_tasks: int, task_of: dict[str, Task],
+                     outcomes: Iterable[JobOutcome], progress: ProgressCallback | None,
+                     cancelled: frozenset[str] = frozenset()) -> None:
+        """Report the round's outcomes to the planner, in order, and count the round.
+
+        An outcome that says nothing about its task is skipped: not run, ``COULD_NOT_RUN``,
+        or ``CANCELLED`` for a job in ``cancelled`` (stopped because another sequence won);
+        a solved one's path is kept. ``n_tasks``: the length of the round's sequence."""
+        failed = 0
+        t1 = time.perf_counter()
+        for outcome in outcomes:
+            res = outcome.result
+            if res is None or not res.status.is_planning_outcome:
+                continue  # not run, or could not run: nothing learnt about the task
+            if res.status is MotionStatus.CANCELLED and outcome.job.job_id in cancelled:
+                continue  # stopped because another sequence won: nothing learnt
+            task = task_of[outcome.job.job_id]
+            self.attempted += 1
+            if res.solved:
+                self.paths[task.key] = res.path
+            else:
+                failed += 1
+            self.planner.update(task, TaskFeedback(res.solved, res.samples, res.tags,
+                                                   res.path if res.solved else None))
+        self._planner_s += time.perf_counter() - t1
+        self.failed_total += failed
+        self.tp_per_loop.append(self._tp)
+        self.loops = loop
+        if progress is not None:
+            progress(LoopProgress(loop, n_tasks, len(task_of), failed, self._tp,
+                                  self.motion_seconds))
+
+    def complete(self, sequences: Sequence[TaskSequence]) -> bool:
+        """Whether one of ``sequences`` has a path for every task; the first such is the
+        plan (status ``SOLVED``)."""
+        for seq in sequences:
+            if all(t.key in self.paths for t in seq.tasks):
+                self.status = PlanStatus.SOLVED
+                self.steps = assemble(self.problem, seq, self.paths)
+                return True
+        return False
+
+    def result(self) -> PlanResult:
+        """The solve's :class:`PlanResult` (the time after the last round charged to it)."""
+        if self.status is PlanStatus.MAX_LOOPS:
+            self.message = f"no task sequence was fully planned in {self.options.max_loops} loops"
+        tp_per_loop = list(self.tp_per_loop)
+        if self._planner_s and tp_per_loop:
+            tp_per_loop[-1] += self._planner_s
+        elif self._planner_s:
+            tp_per_loop.append(self._planner_s)
+        robot = self.robot
+        return PlanResult(
+            status=self.status, problem=self.problem.name, planner=self.caps.name,
+            loops=self.loops, wall_seconds=time.perf_counter() - self.t0,
+            task_planner_seconds=float(sum(tp_per_loop)),
+            motion_planner_seconds=self.motion_seconds,
+            task_planner_seconds_per_loop=tuple(tp_per_loop), steps=self.steps,
+            robot=self.problem.robot, joint_names=tuple(robot.joint_names),
+            tool_frame=robot.tool_frame, seed=self.options.seed, message=self.message,
+            fixed_joints=robot.fixed_joints, tasks_attempted=self.attempted,
+            tasks_failed=self.failed_total)
+
+
 def solve_problem(problem: Problem, planner: TaskPlanner, backend: MotionBackend,
                   options: LoopOptions = LoopOptions(),
                   progress: ProgressCallback | None = None) -> PlanResult:
@@ -113,97 +288,19 @@ def solve_problem(problem: Problem, planner: TaskPlanner, backend: MotionBackend
     planner (one ``progress`` call each); a round in which the task planner finds no
     sequence (``no_sequence``) or that the wall limit stops before it starts is not
     counted. ``options.wall_limit`` is checked before each round: a round that has begun
-    is finished."""
-    robot = load_panda(problem.finger_opening)
-    t0 = time.perf_counter()
-    caps = capabilities(planner)
-    gaussians = caps.gaussians()
-    observe = caps.observe if caps.observes else None
-    # farm ingest: workers classify and count their samples themselves (issue 14)
-    classifier = caps.classifier() if getattr(backend, "accepts_counts", False) else None
-    paths: dict[tuple, NDArray[np.float64]] = {}
-    tp_per_loop: list[float] = []
-    motion_seconds = 0.0
-    status, message, steps, loops = PlanStatus.MAX_LOOPS, "", (), 0
-    pending_update = 0.0
-    attempted = failed_total = 0
+    is finished. Timings: :class:`LoopRounds`."""
+    rounds = LoopRounds(problem, planner, backend, options)
     for loop in range(1, options.max_loops + 1):
-        if options.wall_limit is not None and time.perf_counter() - t0 > options.wall_limit:
-            status = PlanStatus.TIME_LIMIT
-            message = (f"the whole-solve time limit ({options.wall_limit:g} s) ran out after "
-                       f"{loops} loops")
+        sequence = rounds.plan()
+        if sequence is None:
             break
-        t_plan = time.perf_counter()
-        try:
-            sequence = planner.plan()
-        except NoTaskSequenceError as exc:
-            # not a round: nothing was planned and no progress line is shown; its time
-            # (the last update and the failed search) goes to the previous round
-            pending_update += time.perf_counter() - t_plan
-            status, message = PlanStatus.NO_SEQUENCE, str(exc)
-            break
-        tp = pending_update + time.perf_counter() - t_plan
-        todo = [(k, t) for k, t in enumerate(sequence.tasks) if t.key not in paths]
-        jobs = [_job(problem, t, loop, k, options, gaussians) for k, t in todo]
+        todo = [(k, t) for k, t in enumerate(sequence.tasks) if t.key not in rounds.paths]
+        jobs = [_job(problem, t, loop, k, options, rounds.gaussians) for k, t in todo]
         task_of = {j.job_id: t for j, (_, t) in zip(jobs, todo, strict=True)}
-        t_update = 0.0
-
-        def on_feedback(job: MotionJob, samples, tags, _task_of=task_of) -> None:
-            nonlocal t_update
-            if observe is not None:
-                t1 = time.perf_counter()
-                observe(_task_of[job.job_id], np.asarray(samples), np.asarray(tags))
-                t_update += time.perf_counter() - t1
-
-        def on_counts(job: MotionJob, counts, _task_of=task_of) -> None:
-            nonlocal t_update
-            t1 = time.perf_counter()
-            caps.observe_counts(_task_of[job.job_id], counts)
-            t_update += time.perf_counter() - t1
-
-        t_motion = time.perf_counter()
-        if not jobs:
-            outcomes = []
-        elif classifier is not None:
-            outcomes = backend.solve_jobs(problem, jobs, on_feedback,  # type: ignore[call-arg]
-                                          classifier=classifier, on_counts=on_counts)
-        else:
-            outcomes = backend.solve_jobs(problem, jobs, on_feedback)
-        motion_seconds += time.perf_counter() - t_motion - t_update
-        failed = 0
-        t1 = time.perf_counter()
-        for outcome in outcomes:
-            res = outcome.result
-            if res is None or not res.status.is_planning_outcome:
-                continue  # not run, or could not run: nothing learnt about the task
-            task = task_of[outcome.job.job_id]
-            attempted += 1
-            if res.solved:
-                paths[task.key] = res.path
-            else:
-                failed += 1
-            planner.update(task, TaskFeedback(res.solved, res.samples, res.tags,
-                                              res.path if res.solved else None))
-        pending_update = t_update + time.perf_counter() - t1
-        failed_total += failed
-        tp_per_loop.append(tp)
-        loops = loop
-        if progress is not None:
-            progress(LoopProgress(loop, len(sequence), len(jobs), failed, tp, motion_seconds))
-        if all(t.key in paths for t in sequence.tasks):
-            status, steps = PlanStatus.SOLVED, assemble(problem, sequence, paths)
+        on_feedback, on_counts = rounds.callbacks(task_of)
+        with rounds.motion():
+            outcomes = rounds.solve_jobs(jobs, on_feedback, on_counts)
+        rounds.finish_round(loop, len(sequence), task_of, outcomes, progress)
+        if rounds.complete([sequence]):
             break
-    if status is PlanStatus.MAX_LOOPS:
-        message = f"no task sequence was fully planned in {options.max_loops} loops"
-    if pending_update and tp_per_loop:
-        tp_per_loop[-1] += pending_update
-    elif pending_update:
-        tp_per_loop.append(pending_update)
-    return PlanResult(
-        status=status, problem=problem.name, planner=caps.name,
-        loops=loops, wall_seconds=time.perf_counter() - t0,
-        task_planner_seconds=float(sum(tp_per_loop)), motion_planner_seconds=motion_seconds,
-        task_planner_seconds_per_loop=tuple(tp_per_loop), steps=steps, robot=problem.robot,
-        joint_names=tuple(robot.joint_names), tool_frame=robot.tool_frame, seed=options.seed,
-        message=message, fixed_joints=robot.fixed_joints, tasks_attempted=attempted,
-        tasks_failed=failed_total)
+    return rounds.result()

@@ -6,9 +6,7 @@ with ``--local``, or on the Zenoh worker farm), reports tagged samples through
 :class:`JobOutcome` per job. Once one job of the sequence fails, a backend may cancel or
 skip the others (their outcome is then ``CANCELLED`` or ``NOT_RUN``).
 
-A backend whose ``accepts_counts`` is true also takes ``classifier=`` (a
-:class:`~folifarm.shared.components.ComponentModel`) and ``on_counts=``: its workers
-classify their samples and stream per-component tag counts (the farm's ingest path).
+Every backend says whether it takes more than that (:attr:`MotionBackend.accepts_counts`).
 """
 
 from __future__ import annotations
@@ -37,6 +35,17 @@ class JobOutcome:
 
 
 class MotionBackend(Protocol):
+    accepts_counts: bool = False
+    """``True``: :meth:`solve_jobs` also takes the keyword arguments ``classifier=`` (a
+    :class:`~folifarm.shared.components.ComponentModel`) with ``on_counts=`` (its workers
+    classify their samples and stream per-component tag counts: the farm's ingest path) and
+    ``cancel=`` (a ``threading.Event``: once set, the call's jobs are withdrawn or cancelled;
+    speculative dispatch needs it). ``False`` (the default): :meth:`solve_jobs` is called
+    with ``on_feedback`` alone (raw samples, counted by the coordinator), and speculative
+    dispatch falls back to the paper's loop. The loop reads the attribute: a class that
+    subclasses this protocol inherits ``False``; one that implements it structurally states
+    it (``accepts_counts = False``)."""
+
     def solve_jobs(self, problem: Problem, jobs: Sequence[MotionJob],
                    on_feedback: FeedbackCallback) -> list[JobOutcome]:
         """Plan ``jobs`` (the unsolved tasks of one sequence) and return their outcomes in

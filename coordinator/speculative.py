@@ -29,7 +29,6 @@ to the workers' timing (which sequence finishes first).
 from __future__ import annotations
 
 import threading
-import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -38,25 +37,21 @@ from numpy.typing import NDArray
 
 from folifarm.coordinator.loop import (
     LoopOptions,
-    LoopProgress,
+    LoopRounds,
     ProgressCallback,
     _job,
-    assemble,
     solve_problem,
 )
 from folifarm.coordinator.motion_backend import JobOutcome, MotionBackend
-from folifarm.coordinator.plan_result import PlanResult, PlanStatus
+from folifarm.coordinator.plan_result import PlanResult
 from folifarm.coordinator.tasks import (
     NoTaskSequenceError,
-    TaskFeedback,
+    Task,
     TaskPlanner,
     TaskSequence,
-    capabilities,
 )
 from folifarm.shared.motion_job import MotionJob
-from folifarm.shared.motion_result import MotionStatus
 from folifarm.shared.problem import Problem
-from folifarm.shared.robot import load_panda
 
 BANNED = 1e12
 """Cost given to a banned edge when looking for an alternative (finite: Dijkstra still
@@ -146,34 +141,20 @@ class _Round:
     """One speculative round: a :meth:`solve_jobs` call per sequence, in threads, until a
     sequence is complete (then the other calls are cancelled) or every call returned."""
 
-    def __init__(self, problem: Problem, backend: MotionBackend, caps: Any, classifier: Any,
-                 lock: threading.Lock, seqs: list[TaskSequence],
-                 calls: list[list[tuple[MotionJob, Any]]],
-                 paths: dict[tuple, NDArray[np.float64]]) -> None:
-        self.problem, self.backend, self.caps = problem, backend, caps
-        self.classifier, self.lock, self.seqs, self.calls = classifier, lock, seqs, calls
-        self.paths = paths
+    def __init__(self, rounds: LoopRounds, seqs: list[TaskSequence],
+                 calls: list[list[tuple[MotionJob, Task]]]) -> None:
+        self.rounds, self.seqs, self.calls = rounds, seqs, calls
         self.task_of = {j.job_id: t for c in calls for j, t in c}
+        self.on_feedback, self.on_counts = rounds.callbacks(self.task_of)
         self.cancels = [threading.Event() for _ in seqs]
         self.results: dict[int, list[JobOutcome]] = {}
         self.done = threading.Condition()
 
-    def on_feedback(self, job: MotionJob, samples: Any, tags: Any) -> None:
-        with self.lock:
-            self.caps.observe(self.task_of[job.job_id], np.asarray(samples), np.asarray(tags))
-
-    def on_counts(self, job: MotionJob, counts: Any) -> None:
-        with self.lock:
-            self.caps.observe_counts(self.task_of[job.job_id], counts)
-
     def _call(self, si: int) -> None:
         jobs = [j for j, _ in self.calls[si]]
-        kw: dict[str, Any] = {"cancel": self.cancels[si]}
-        if self.classifier is not None:
-            kw.update(classifier=self.classifier, on_counts=self.on_counts)
         try:
-            out = (self.backend.solve_jobs(self.problem, jobs, self.on_feedback, **kw)
-                   if jobs else [])
+            out = self.rounds.solve_jobs(jobs, self.on_feedback, self.on_counts,
+                                         cancel=self.cancels[si])
         except Exception:  # noqa: BLE001 - a broken call: nothing learnt from it
             out = [JobOutcome(j, None) for j in jobs]
         with self.done:
@@ -185,7 +166,7 @@ class _Round:
                    for si in range(len(self.seqs))]
         for th in threads:
             th.start()
-        solved = set(self.paths)
+        solved = set(self.rounds.paths)
         winner: int | None = None
         with self.done:
             while len(self.results) < len(self.seqs) and winner is None:
@@ -204,10 +185,35 @@ class _Round:
         for th in threads:
             th.join()
 
+    def outcomes(self) -> tuple[list[JobOutcome], frozenset[str]]:
+        """Every call's outcomes, in (sequence, task) order, and the ids of the jobs of the
+        cancelled calls."""
+        out = [o for si in range(len(self.seqs)) for o in self.results.get(si, [])]
+        cancelled = frozenset(j.job_id for si, c in enumerate(self.calls)
+                              if self.cancels[si].is_set() for j, _ in c)
+        return out, cancelled
+
 
 def _alive_workers(backend: MotionBackend) -> int:
     status = getattr(backend, "status", None)
     return len(status().alive_workers) if status is not None else 1
+
+
+def _sequences(planner: TaskPlanner, best: TaskSequence, solved: set[tuple], workers: int,
+               spec: SpeculativeOptions) -> list[TaskSequence]:
+    """``best`` and the alternatives whose new tasks fit the idle workers (module
+    docstring); ``solved``: the keys of the tasks that have a path."""
+    idle = workers - len({t.key for t in best.tasks} - solved)
+    seqs = [best]
+    if idle > 0:
+        for alt in alternatives(planner, best, spec.max_alternatives):
+            taken = {t.key for s in seqs for t in s.tasks} | solved
+            extra = len({t.key for t in alt.tasks} - taken)
+            if extra == 0 or extra > idle:
+                continue
+            seqs.append(alt)
+            idle -= extra
+    return seqs
 
 
 def solve_speculative(problem: Problem, planner: TaskPlanner, backend: MotionBackend,
@@ -215,93 +221,38 @@ def solve_speculative(problem: Problem, planner: TaskPlanner, backend: MotionBac
                       spec: SpeculativeOptions | None = None,
                       progress: ProgressCallback | None = None) -> PlanResult:
     """The planning loop with speculative dispatch (module docstring); the paper's loop
-    when ``spec.enabled`` is false or the backend cannot cancel a call."""
+    when ``spec.enabled`` is false or the backend cannot cancel a call (its
+    :attr:`~folifarm.coordinator.motion_backend.MotionBackend.accepts_counts` is false).
+    Rounds, outcomes and timings are kept as in the paper's loop
+    (:class:`~folifarm.coordinator.loop.LoopRounds`; choosing the alternatives is
+    task-planner time)."""
     options = options or LoopOptions()
     spec = spec or SpeculativeOptions()
-    if not spec.enabled or not getattr(backend, "accepts_counts", False):
+    if not spec.enabled or not backend.accepts_counts:
         return solve_problem(problem, planner, backend, options, progress)
-    robot = load_panda(problem.finger_opening)
-    t0 = time.perf_counter()
-    caps = capabilities(planner)
-    gaussians = caps.gaussians()
-    classifier = caps.classifier()
-    lock = threading.Lock()  # the planner's counts, fed by several calls at once
-    paths: dict[tuple, NDArray[np.float64]] = {}
-    tp_per_loop: list[float] = []
-    motion_seconds = 0.0
-    status, message, steps, loops = PlanStatus.MAX_LOOPS, "", (), 0
-    attempted = failed_total = 0
+    rounds = LoopRounds(problem, planner, backend, options)
     for loop in range(1, options.max_loops + 1):
-        if options.wall_limit is not None and time.perf_counter() - t0 > options.wall_limit:
-            status = PlanStatus.TIME_LIMIT
-            message = (f"the whole-solve time limit ({options.wall_limit:g} s) ran out after "
-                       f"{loops} loops")
+        best = rounds.plan()
+        if best is None:
             break
-        t_plan = time.perf_counter()
-        try:
-            best = planner.plan()
-        except NoTaskSequenceError as exc:
-            status, message = PlanStatus.NO_SEQUENCE, str(exc)
-            break
-        n_workers = spec.workers or _alive_workers(backend)
-        idle = n_workers - len({t.key for t in best.tasks} - set(paths))
-        seqs = [best]
-        if idle > 0:
-            for alt in alternatives(planner, best, spec.max_alternatives):
-                taken = {t.key for s in seqs for t in s.tasks} | set(paths)
-                extra = len({t.key for t in alt.tasks} - taken)
-                if extra == 0 or extra > idle:
-                    continue
-                seqs.append(alt)
-                idle -= extra
-        tp = time.perf_counter() - t_plan
+        with rounds.planner_time():
+            seqs = _sequences(planner, best, set(rounds.paths),
+                              spec.workers or _alive_workers(backend), spec)
         # jobs: each unsolved task once, in the first sequence that has it
         owner: dict[tuple, int] = {}
-        calls: list[list[tuple[MotionJob, Any]]] = [[] for _ in seqs]
+        calls: list[list[tuple[MotionJob, Task]]] = [[] for _ in seqs]
         for si, seq in enumerate(seqs):
             for k, t in enumerate(seq.tasks):
-                if t.key in paths or t.key in owner:
+                if t.key in rounds.paths or t.key in owner:
                     continue
                 owner[t.key] = si
-                calls[si].append((_job(problem, t, loop, 100 * si + k, options, gaussians), t))
-        rnd = _Round(problem, backend, caps, classifier, lock, seqs, calls, paths)
-        t_motion = time.perf_counter()
-        rnd.run()
-        task_of, results, cancels = rnd.task_of, rnd.results, rnd.cancels
-        motion_seconds += time.perf_counter() - t_motion
-        failed = 0
-        for si in range(len(seqs)):
-            for o in results.get(si, []):
-                res = o.result
-                if res is None or not res.status.is_planning_outcome:
-                    continue
-                if res.status is MotionStatus.CANCELLED and cancels[si].is_set():
-                    continue  # stopped because another sequence won: nothing learnt
-                task = task_of[o.job.job_id]
-                attempted += 1
-                if res.solved:
-                    paths[task.key] = res.path
-                else:
-                    failed += 1
-                with lock:
-                    planner.update(task, TaskFeedback(res.solved, res.samples, res.tags,
-                                                      res.path if res.solved else None))
-        failed_total += failed
-        tp_per_loop.append(tp)
-        loops = loop
-        if progress is not None:
-            progress(LoopProgress(loop, len(best), len(task_of), failed, tp, motion_seconds))
-        complete = [s for s in seqs if all(t.key in paths for t in s.tasks)]
-        if complete:
-            status, steps = PlanStatus.SOLVED, assemble(problem, complete[0], paths)
+                calls[si].append((_job(problem, t, loop, 100 * si + k, options,
+                                       rounds.gaussians), t))
+        rnd = _Round(rounds, seqs, calls)
+        with rounds.motion():
+            rnd.run()
+        outcomes, cancelled = rnd.outcomes()
+        rounds.finish_round(loop, len(best), rnd.task_of, outcomes, progress, cancelled)
+        if rounds.complete(seqs):
             break
-    if status is PlanStatus.MAX_LOOPS:
-        message = f"no task sequence was fully planned in {options.max_loops} loops"
-    return PlanResult(
-        status=status, problem=problem.name, planner=caps.name,
-        loops=loops, wall_seconds=time.perf_counter() - t0,
-        task_planner_seconds=float(sum(tp_per_loop)), motion_planner_seconds=motion_seconds,
-        task_planner_seconds_per_loop=tuple(tp_per_loop), steps=steps, robot=problem.robot,
-        joint_names=tuple(robot.joint_names), tool_frame=robot.tool_frame, seed=options.seed,
-        message=message, fixed_joints=robot.fixed_joints, tasks_attempted=attempted,
-        tasks_failed=failed_total)
+    return rounds.result()

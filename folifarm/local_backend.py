@@ -18,6 +18,13 @@ from folifarm.workers.planner import PlannerOptions
 
 
 class LocalBackend:
+    """A :class:`~folifarm.coordinator.motion_backend.MotionBackend` planning in this
+    process."""
+
+    accepts_counts = False
+    """Raw feedback only: no classifier/counts, no ``cancel`` (jobs run one after the
+    other)."""
+
     def __init__(self, base_options: PlannerOptions | None = None) -> None:
         self.planners = JobPlanners(load_panda(), base_options)
 

@@ -157,7 +157,7 @@ class ZenohBackend:
 
     # -- MotionBackend --------------------------------------------------------------------
     accepts_counts = True
-    """:meth:`solve_jobs` takes ``classifier``/``on_counts`` (counted feedback)."""
+    """:meth:`solve_jobs` takes ``classifier``/``on_counts`` (counted feedback) and ``cancel``."""
 
     def solve_jobs(self, problem: Problem, jobs: Sequence[MotionJob],
                    on_feedback: FeedbackCallback, *,

@@ -32,6 +32,8 @@ class _Recording:
 class _Backend:
     """Every job: ``status`` (no path); counts the calls."""
 
+    accepts_counts = False
+
     def __init__(self, status: MotionStatus) -> None:
         self.status = status
         self.calls = 0

@@ -128,6 +128,8 @@ def test_plan_succeeds_when_a_worker_is_killed(simple) -> None:
         totals = {"fed": 0}
 
         class KillingBackend:  # the real backend; kills a worker on the first batch
+            accepts_counts = False
+
             def solve_jobs(self, problem, jobs, on_feedback):
                 def wrapped(job, samples, tags):
                     totals["fed"] += len(tags)
