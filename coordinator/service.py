@@ -13,8 +13,9 @@ and serves
 * ``<p>/status`` — a :class:`FarmStatus` (workers, queue length, problems in flight).
 * the liveliness token ``<p>/alive/coordinator``.
 
-A request's ``speculative`` (nil: the coordinator's ``speculative`` default, off unless
-``folifarm coordinator --speculative``) plans it with speculative dispatch
+A request's ``speculative`` (nil: the coordinator's ``speculative`` default: off for
+this class unless given, on for ``folifarm coordinator``/``up`` unless
+``--no-speculative``) plans it with speculative dispatch
 (:mod:`~folifarm.coordinator.speculative`, beyond the paper); the reply's summary says
 which, in ``speculative``, and :attr:`Coordinator.speculative_plans` counts them.
 

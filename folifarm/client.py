@@ -98,7 +98,7 @@ class FarmClient:
         full) on the farm; blocks until the plan arrives (see :meth:`request` for the
         reply as sent). ``wall_limit``: optional budget of the whole solve (s).
         ``speculative``: plan with speculative dispatch (``None``: the coordinator's
-        default, off unless it runs with ``--speculative``)."""
+        default, on unless it runs with ``--no-speculative``)."""
         return PlanResult.from_json_dict(self.request(
             problem, planner=planner, max_loops=max_loops, time_limit=time_limit, rho=rho,
             seed=seed, timeout=timeout, wall_limit=wall_limit,

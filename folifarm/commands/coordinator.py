@@ -58,10 +58,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "same DIR, a client sending the same request again is told (error "
                    "'interrupted') that it was not resumed; sending it once more plans it")
     add_experience_argument(p)
-    p.add_argument("--speculative", action="store_true",
+    p.add_argument("--speculative", action=argparse.BooleanOptionalAction, default=True,
                    help="plan requests that do not say otherwise with speculative dispatch "
                    "(beyond the paper: idle workers also plan the next-best task sequences, "
-                   "the first complete one wins); default off: the paper's loop. A client "
-                   "chooses per request with `client solve --speculative/--no-speculative`")
+                   "the first complete one wins); on by default, --no-speculative: the "
+                   "paper's loop. A client chooses per request with "
+                   "`client solve --speculative/--no-speculative`")
     add_zenoh_arguments(p)
     p.set_defaults(func=_run)

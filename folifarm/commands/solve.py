@@ -42,8 +42,10 @@ def _solve(args: argparse.Namespace) -> int:
                           wall_limit=args.solve_time_limit)
     from folifarm.coordinator.experience import experience_around
 
-    if args.local and getattr(args, "speculative", False):
+    speculative = getattr(args, "speculative", None)
+    if args.local and speculative:
         raise FolifarmError("--speculative needs the worker farm (drop --local)")
+    speculative = not args.local if speculative is None else speculative
     with experience_around(planner, args.experience, problem) as exp:
         if exp.loaded:
             print(f"experience: loaded the counts of earlier runs from {args.experience}",
@@ -63,7 +65,7 @@ def _solve(args: argparse.Namespace) -> int:
                 raise FolifarmError("the embedded worker farm is not available in this build; "
                                     "use --local") from None
             result = solve_embedded(problem, planner, options, getattr(args, "workers", None),
-                                    _progress, speculative=getattr(args, "speculative", False))
+                                    _progress, speculative=speculative)
         result = replace(result, total_seconds=process_seconds())
     if exp.saved is not None:
         print(f"experience: counts saved to {exp.saved}", file=sys.stderr)
@@ -110,11 +112,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="plan in this process instead of on an embedded worker farm")
     p.add_argument("--workers", type=int, default=None,
                    help="worker processes of the embedded farm (default: one per core)")
-    p.add_argument("--speculative", action="store_true",
+    p.add_argument("--speculative", action=argparse.BooleanOptionalAction, default=None,
                    help="beyond the paper: idle workers also plan the tasks of the next-best "
                    "task sequences (by the task planner's own costs); the first sequence "
-                   "fully planned wins, the others are cancelled. Off (default): the "
-                   "paper's loop, one sequence at a time")
+                   "fully planned wins, the others are cancelled. On by default on the "
+                   "worker farm (off with --local, which has no idle workers); "
+                   "--no-speculative: the paper's loop, one sequence at a time")
     p.add_argument("--seed", type=int, default=0,
                    help="seed of the planners (default 0): the task planner's tie-breaks and "
                    "the motion planners' random draws (each job's seed derives from it). A "

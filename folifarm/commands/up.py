@@ -41,8 +41,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "deploy/README.md")
     add_dispatch_arguments(p)
     add_experience_argument(p)
-    p.add_argument("--speculative", action="store_true",
+    p.add_argument("--speculative", action=argparse.BooleanOptionalAction, default=True,
                    help="the coordinator plans requests that do not say otherwise with "
-                   "speculative dispatch (beyond the paper); default off: the paper's loop")
+                   "speculative dispatch (beyond the paper); on by default, "
+                   "--no-speculative: the paper's loop")
     add_zenoh_arguments(p)
     p.set_defaults(func=_run)
