@@ -98,15 +98,21 @@ class MDPRepMapOptions:
     more task in the sequence (the authors' code: 0.5); ``failure_weight``: halvings of an
     edge's probability per (similarity-weighted) failed task at each of its two nodes;
     ``failed_valid_weight``: what one valid sample of a failed task counts in ``s⁻`` (it
-    never counts in ``s⁺``; see :func:`mdp_node_scores`)."""
+    never counts in ``s⁺``; see :func:`mdp_node_scores`); ``end_failure_weight``:
+    halvings, per similarity-weighted failed task, of the probability of the intersections
+    at a failed task's two end placements for grasps like its own (a departure from the
+    paper, see :class:`MDPRepMapPlanner`)."""
 
     gamma: float = 0.99
     goal_reward: float = 100.0
     regrasp_probability: float = 0.5
     failure_weight: float = 1.0
     failed_valid_weight: float = 0.0
+    end_failure_weight: float = 3.0
 
     def __post_init__(self) -> None:
+        if not (np.isfinite(self.end_failure_weight) and self.end_failure_weight >= 0.0):
+            raise ValueError("end_failure_weight must be a non-negative number")
         if not 0.0 < self.gamma < 1.0:
             raise ValueError("gamma must be in (0, 1)")
         if not 0.0 < self.regrasp_probability <= 1.0:
@@ -291,6 +297,37 @@ class MDPRepMapPlanner(_RepMapPlanner):
         # them outweigh every informed-initialisation seed, and the explored free space
         # looked worse than walls (crossing seed 0, sequential seed 2: 60 s time-outs in a
         # 3-seed bench); so by default a failed region is only as good as an untried one.
+        # A failed task also halves (``end_failure_weight``) the probability of the
+        # intersections at its two end placements for every grasp of its foliation,
+        # weighted by the grasps' similarity to its own: on the redesigned ``crossing``
+        # (issue 10 quick bench, 0/5 solved in 60 s) the slide start cell -> cells[6] was
+        # proposed in 15 of 26 loops, with slide[85] 9 times and then with one similar
+        # grasp after another, each through another section (the other IK solution of an
+        # end, other components), while the valid samples of solved slides in similar
+        # grasps (``s⁺ = S @ C_valid``) kept those sections near p = 1: the failure halving
+        # reached only the nodes of the section that failed, and failures, unlike
+        # successes, did not carry over to similar grasps. (A quarter of a failure at every
+        # node of the failed manifold did not stop it: slide[89] was proposed 10 times.)
+        self.end_failures = np.zeros(len(repmap.problem.intersections))
+        its = repmap.problem.intersections
+        self._it_place = np.array([[i.placement.foliation, i.placement.coparam] for i in its],
+                                  dtype=np.int64).reshape(-1, 2)
+        self._it_grasp = np.array([[i.grasp.foliation, i.grasp.coparam] for i in its],
+                                  dtype=np.int64).reshape(-1, 2)
+
+    def update(self, task: Task, feedback: TaskFeedback) -> None:
+        """:meth:`_RepMapPlanner.update`, and a failed task's end intersections: see
+        :attr:`end_failures` (the comment in ``__init__``)."""
+        if not feedback.solved and self.options.end_failure_weight:
+            S = self.repmap.similarity[task.manifold.foliation]
+            for end in (task.start, task.goal):
+                if end.kind is not EndKind.INTERSECTION:
+                    continue
+                p = self._it_place[end.index]
+                mask = ((self._it_place[:, 0] == p[0]) & (self._it_place[:, 1] == p[1])
+                        & (self._it_grasp[:, 0] == task.manifold.foliation))
+                self.end_failures[mask] += S[task.manifold.coparam, self._it_grasp[mask, 1]]
+        super().update(task, feedback)
 
     def _node_scores(self) -> tuple[NDArray[np.float64], NDArray[np.float64],
                                     NDArray[np.float64]]:
@@ -313,6 +350,7 @@ class MDPRepMapPlanner(_RepMapPlanner):
         p = mdp_edge_probabilities(s_plus, s_minus, self.graph.edges)
         p[self.graph.is_inter] = self.options.regrasp_probability
         p *= np.exp2(-self.options.failure_weight * self.graph.pair_sums(fails))
+        p *= np.exp2(-self.options.end_failure_weight * self._end_failure_per_edge())
         proven = self.proven_edges()
         if proven is not None:
             p[proven] = 1.0
@@ -334,10 +372,19 @@ class MDPRepMapPlanner(_RepMapPlanner):
         cost[g.n_intra:] = -np.log(o.regrasp_probability * o.gamma)
         if fails.any():  # on intersection edges too (see _RepMapPlanner.update)
             cost += (o.failure_weight * np.log(2.0)) * g.pair_sums(fails)
+        if self.end_failures.any():
+            cost += (o.end_failure_weight * np.log(2.0)) * self._end_failure_per_edge()
         proven = self.proven_edges()
         if proven is not None:
             cost[proven] = -np.log(o.gamma)  # p = 1
         return cost
+
+    def _end_failure_per_edge(self) -> NDArray[np.float64]:
+        """:attr:`end_failures` on the graph's edges (an inter edge shared by several
+        intersections takes the largest)."""
+        out = np.zeros(len(self.graph.edges))
+        np.maximum.at(out, self.graph.intersection_edge, self.end_failures)
+        return out
 
     def plan(self) -> TaskSequence:
         """The greedy policy of the exact values: the shortest path to the goal under

@@ -41,6 +41,8 @@ class RepMapGraph:
         self.pair_intersections: list[NDArray[np.int64]] = [
             np.flatnonzero(inverse.reshape(-1) == k) for k in range(len(inter))]
         self.n_intra = len(intra)
+        #: the undirected edge of every intersection (intersections of one node pair share it)
+        self.intersection_edge = self.n_intra + np.asarray(inverse, dtype=np.int64).reshape(-1)
         #: undirected edges: intra first, then inter, ``[E, 2]``
         self.edges = np.concatenate([intra, inter]) if len(inter) else intra
         self.is_inter = np.zeros(len(self.edges), dtype=bool)

@@ -569,3 +569,42 @@ def test_a_failed_one_node_section_is_not_proposed_again(cls) -> None:
     assert seen[1] != seen[0]
     # the third proposal is the grasp dissimilar to both that failed (G0 and G1 are similar)
     assert planner.plan().tasks[1].manifold not in seen
+
+
+def test_mdp_failure_lowers_the_end_intersections_of_similar_grasps() -> None:
+    """A failed grasp task halves (``end_failure_weight`` per similarity-weighted failure)
+    the probability of the intersections at its two end placements for grasps like its
+    own, whatever section they lead to: on the redesigned ``crossing`` the same start cell
+    -> cells[6] slide was proposed in 15 of 26 loops with one similar grasp after another,
+    each through a section the failures had not reached."""
+    prob = problem()
+    planner = MDPRepMapPlanner(FoliatedRepMap(prob, tiny_roadmap()),
+                               MDPRepMapOptions(end_failure_weight=1.0))
+    seq = planner.plan()
+    task = seq.tasks[1]
+    g = task.manifold.coparam
+    p0 = planner.edge_probabilities().copy()
+    planner.update(task, TaskFeedback(False, np.zeros((0, 7)), np.zeros(0, np.uint8)))
+    p1 = planner.edge_probabilities()
+    graph = planner.graph
+    S = planner.repmap.similarity[task.manifold.foliation]
+    for k, it in enumerate(prob.intersections):  # both placements are the task's ends
+        e = graph.intersection_edge[k]
+        assert planner.end_failures[k] == pytest.approx(S[g, it.grasp.coparam])
+        # (the section's own failure term, c_fail, may lower it further)
+        assert p1[e] <= p0[e] * 2.0 ** -S[g, it.grasp.coparam] + 1e-12, k
+    # the failed grasp's own ends are at least halved, the dissimilar grasp's barely move
+    own = [graph.intersection_edge[k] for k, it in enumerate(prob.intersections)
+           if it.grasp.coparam == g]
+    far = [graph.intersection_edge[k] for k, it in enumerate(prob.intersections)
+           if S[g, it.grasp.coparam] < 0.05]
+    assert own and all(p1[e] <= p0[e] / 2 + 1e-12 for e in own)
+    assert far and all(p1[e] >= 0.95 * p0[e] for e in far)
+    # off: the intersections keep the re-grasp probability
+    off = MDPRepMapPlanner(FoliatedRepMap(prob, tiny_roadmap()),
+                           MDPRepMapOptions(end_failure_weight=0.0))
+    t = off.plan().tasks[1]
+    off.update(t, TaskFeedback(False, np.zeros((0, 7)), np.zeros(0, np.uint8)))
+    assert not off.end_failures.any()
+    with pytest.raises(ValueError, match="end_failure_weight"):
+        MDPRepMapOptions(end_failure_weight=-1.0)
