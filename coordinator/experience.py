@@ -65,6 +65,9 @@ SUFFIX = ".experience.npz"
 
 #: float evidence arrays kept by the RepMap planners (not the repmap), per foliation
 _PLANNER_ARRAYS = ("c_fail", "c_fail_valid")
+#: per-intersection planner arrays (``mdp-repmap``'s ``end_failures``; zeros for a planner
+#: without one)
+_INTERSECTION_ARRAYS = ("end_failures",)
 
 _thread_locks: dict[str, threading.Lock] = {}
 _thread_locks_guard = threading.Lock()
@@ -125,6 +128,10 @@ def _counts(planner: Any) -> dict[str, NDArray]:
         for i in range(r.n_foliations):
             out[f"{name}_{i}"] = (np.asarray(fail[i], float).copy() if fail is not None
                                   else np.zeros(r.c_valid[i].shape))
+    for name in _INTERSECTION_ARRAYS:
+        a = getattr(planner, name, None)
+        out[name] = (np.asarray(a, float).copy() if a is not None
+                     else np.zeros(len(r.problem.intersections)))
     return out
 
 
@@ -141,6 +148,10 @@ def _add(planner: Any, arrays: dict[str, NDArray]) -> None:
         if fail is not None:
             for i in range(r.n_foliations):
                 fail[i][...] += arrays[f"{name}_{i}"]
+    for name in _INTERSECTION_ARRAYS:
+        a = getattr(planner, name, None)
+        if a is not None:
+            a[...] += arrays[name]
 
 
 def _header(planner: Any, problem: Problem) -> dict[str, Any]:
@@ -150,7 +161,8 @@ def _header(planner: Any, problem: Problem) -> dict[str, Any]:
                               f"not {problem.name!r}")
     return {"format": FORMAT_NAME, "version": FORMAT_VERSION, "problem": problem.name,
             "problem_key": problem_key(problem), "roadmap_key": roadmap_key(r.roadmap),
-            "n_components": r.n_components, "n_coparams": [int(n) for n in r.n_coparams]}
+            "n_components": r.n_components, "n_coparams": [int(n) for n in r.n_coparams],
+            "n_intersections": len(r.problem.intersections)}
 
 
 # -- file ---------------------------------------------------------------------------------
@@ -194,6 +206,9 @@ def _read(path: Path, expected: dict[str, Any]) -> tuple[dict[str, Any], dict[st
     for i, n in enumerate(sizes):  # added later in version 1: absent means none yet
         arrays.setdefault(f"c_fail_valid_{i}", np.zeros((n, K)))
         shapes[f"c_fail_valid_{i}"] = (n, K)
+    for name in _INTERSECTION_ARRAYS:  # added later in version 1, likewise
+        arrays.setdefault(name, np.zeros(expected["n_intersections"]))
+        shapes[name] = (expected["n_intersections"],)
     for name, shape in shapes.items():
         a = arrays.get(name)
         if a is None or a.shape != shape or a.dtype.kind not in "iuf":
@@ -272,7 +287,8 @@ def save_experience(planner: Any, directory: str | os.PathLike, problem: Problem
         old_header, arrays = _read(path, header) if path.is_file() else ({}, None)
         total = delta if arrays is None else {k: arrays[k] + delta[k] for k in delta}
         # c_solved may drop (a failure clears a proven section): never below 0
-        total = {k: (v if k.startswith("c_fail") else np.maximum(v, 0).astype(np.int64))
+        total = {k: (v if k.startswith("c_fail") or k in _INTERSECTION_ARRAYS
+                     else np.maximum(v, 0).astype(np.int64))
                  for k, v in total.items()}
         header = dict(header, runs=int(old_header.get("runs", 0)) + 1,
                       samples=int(sum(total[k].sum() for k in total

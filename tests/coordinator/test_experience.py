@@ -67,6 +67,9 @@ def test_round_trip_keeps_what_motion_planning_counted(cls, tmp_path: Path) -> N
     assert second.repmap.total_counts()[SampleTag.OBJECT_COLLISION] == 7
     if cls is MDPRepMapPlanner:
         assert second.c_fail[1].sum() > 0  # failure evidence kept too
+        # and the failed task's end intersections (per intersection, not per node)
+        assert second.end_failures.sum() > 0
+        np.testing.assert_array_equal(second.end_failures, first.end_failures)
     # the failed task's 30 valid samples stay failure evidence after loading
     assert second.c_fail_valid[1].sum() == 30
     header = xp.experience_summary(tmp_path, prob)
@@ -202,9 +205,11 @@ def test_a_file_from_before_c_fail_valid_loads_as_no_failed_valid_samples(tmp_pa
     _run(first, 30, 7)
     path = save_experience(first, tmp_path, prob)
     with np.load(path, allow_pickle=False) as z:
-        old = {k: z[k] for k in z.files if not k.startswith("c_fail_valid")}
+        old = {k: z[k] for k in z.files
+               if not k.startswith("c_fail_valid") and k != "end_failures"}
     np.savez(path, **old)  # as written before the array existed
     second = MDPRepMapPlanner(FoliatedRepMap(prob, tiny_roadmap()))
     assert load_experience(second, tmp_path, prob) is True
     assert second.repmap.total_counts()[SampleTag.VALID] == 30
     assert all(c.sum() == 0 for c in second.c_fail_valid)
+    assert not second.end_failures.any()
