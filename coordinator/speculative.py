@@ -149,13 +149,19 @@ class _Round:
         self.cancels = [threading.Event() for _ in seqs]
         self.results: dict[int, list[JobOutcome]] = {}
         self.done = threading.Condition()
+        #: exceptions of the calls (e.g. the backend closed at shutdown): :meth:`run`
+        #: raises the first after every call has ended, as the paper loop's call would
+        self.errors: list[Exception] = []
 
     def _call(self, si: int) -> None:
         jobs = [j for j, _ in self.calls[si]]
         try:
             out = self.rounds.solve_jobs(jobs, self.on_feedback, self.on_counts,
                                          cancel=self.cancels[si])
-        except Exception:  # noqa: BLE001 - a broken call: nothing learnt from it
+        except Exception as exc:  # noqa: BLE001 - re-raised by run(), as the paper loop would
+            self.errors.append(exc)
+            for ev in self.cancels:  # the other calls stop too
+                ev.set()
             out = [JobOutcome(j, None) for j in jobs]
         with self.done:
             self.results[si] = out
@@ -184,6 +190,8 @@ class _Round:
                     ev.set()
         for th in threads:
             th.join()
+        if self.errors:
+            raise self.errors[0]
 
     def outcomes(self) -> tuple[list[JobOutcome], frozenset[str]]:
         """Every call's outcomes, in (sequence, task) order, and the ids of the jobs of the

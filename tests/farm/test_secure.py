@@ -199,8 +199,12 @@ def test_execution_checks_pass_the_access_control(fresh_secure_farm, tmp_path) -
 
         v = FarmValidator(c.session, c.keys, workers, timeout=120)
         raw = json.dumps(plan.to_json_dict()).encode()
+        before = workers()
         reply = v.check(PlanCheck(raw, load_problem("simple")))
-        assert reply.report.executed and reply.worker_id == workers()[0]
+        # the worker that was alive before the check answered it (asked after the check,
+        # the status may briefly miss it: in one CI run on 2 busy cores the worker was
+        # counted as gone for missed heartbeats while its simulation process started)
+        assert reply.report.executed and reply.worker_id in before
         rogue = _open(d, "client")
         try:
             q = rogue.declare_queryable(c.keys.validate("rogue"),

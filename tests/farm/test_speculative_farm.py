@@ -76,10 +76,10 @@ def test_the_cli_flags_reach_the_request_and_the_default() -> None:
     assert p.parse_args(solve).speculative is None  # the coordinator's choice
     assert p.parse_args([*solve, "--speculative"]).speculative is True
     assert p.parse_args([*solve, "--no-speculative"]).speculative is False
-    assert p.parse_args(["coordinator"]).speculative is False
-    assert p.parse_args(["coordinator", "--speculative"]).speculative is True
-    assert p.parse_args(["up"]).speculative is False
-    assert p.parse_args(["up", "--speculative"]).speculative is True
+    assert p.parse_args(["coordinator"]).speculative is True  # on unless --no-speculative
+    assert p.parse_args(["coordinator", "--no-speculative"]).speculative is False
+    assert p.parse_args(["up"]).speculative is True
+    assert p.parse_args(["up", "--no-speculative"]).speculative is False
     paper = ["bench", "paper", "--out", "x"]
     assert p.parse_args(paper).speculative is False  # paper-faithful unless asked
     assert p.parse_args([*paper, "--speculative"]).speculative is True
