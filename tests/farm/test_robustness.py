@@ -4,6 +4,7 @@ workers started before the coordinator; a coordinator restart without restarting
 from __future__ import annotations
 
 import secrets
+import time
 
 import msgpack
 import pytest
@@ -43,7 +44,14 @@ def _errors(replies) -> list:
 
 def test_malformed_payloads_everywhere(farm, simple) -> None:
     keys = farm.coordinator.keys
+    # every worker's pid (a worker counted before its first heartbeat has none yet: in
+    # one CI run the set was {pid, None} and the comparison at the end failed)
+    deadline = time.monotonic() + 30
+    while not all(w.pid for w in farm.coordinator.status().alive_workers):
+        assert time.monotonic() < deadline, "a worker never reported its pid"
+        time.sleep(0.1)
     pids = {w.pid for w in farm.coordinator.status().alive_workers}
+    assert None not in pids
     # a real result, to be replayed later as a stale one
     done = farm.backend.solve_jobs(simple, quick_jobs(simple, 2), lambda *a: None)
     s = open_session(ZenohFlags(connect=(farm.endpoint,), mode=ZenohMode.CLIENT))
