@@ -98,7 +98,6 @@ class ConstraintProjector:
         self._fid = robot.tool_frame_id
         self._a = np.array(constraint.axis_in_tool, dtype=float)
         self._o = np.array(constraint.X_ToolObject[:3, 3], dtype=float)
-        self._ao = np.column_stack([self._a, self._o])
         self._sliding = constraint.slide_height is not None
         self._h = 0.0 if constraint.slide_height is None else float(constraint.slide_height)
         self._bx = np.array(constraint.heading_axis_in_tool, dtype=float)
