@@ -154,20 +154,6 @@ def project(q0, kin_parent, kin_R, kin_t, kin_axis, kin_iq, ancestors, tool_join
 
 
 @njit(cache=True, nogil=True)
-def residual(q, kin_parent, kin_R, kin_t, kin_axis, kin_iq, ancestors, tool_joint, tR, tt,
-             a, o, sliding, h, bx, yawed, region, bounded):
-    nj = kin_parent.shape[0]
-    oR = np.empty((nj, 3, 3))
-    ot = np.empty((nj, 3))
-    r = np.zeros(3 + int(sliding) + int(yawed))
-    aux = np.zeros(3)
-    J = np.zeros((1, 1))
-    _evaluate(q, kin_parent, kin_R, kin_t, kin_axis, kin_iq, ancestors, tool_joint, tR, tt,
-              a, o, sliding, h, bx, yawed, oR, ot, r, J, aux, False)
-    return r
-
-
-@njit(cache=True, nogil=True)
 def first_unsatisfied(Q, kin_parent, kin_R, kin_t, kin_axis, kin_iq, ancestors, tool_joint,
                       tR, tt, a, o, sliding, h, bx, yawed, region, bounded, cos_tol, height_tol,
                       yaw_tan):
