@@ -49,8 +49,8 @@ def plot_success(summary: dict[str, Any], path: Path) -> Path:
             r = index.get((pr, pl))
             v = 100 * r["success_rate"] if r else np.nan
             vals.append(v)
-            lo.append(v - 100 * r["success_ci95"][0] if r else 0)
-            hi.append(100 * r["success_ci95"][1] - v if r else 0)
+            lo.append(max(0.0, v - 100 * r["success_ci95"][0]) if r else 0)
+            hi.append(max(0.0, 100 * r["success_ci95"][1] - v) if r else 0)
         ax.bar(x - 0.4 + (j + 0.5) * width, vals, width, yerr=[lo, hi], capsize=2,
                label=pl, edgecolor="0.2", linewidth=0.5)
     ax.set_xticks(x, problems)

@@ -48,6 +48,10 @@ def test_wilson_interval_reference_values() -> None:
     assert wilson_interval(0, 5) == pytest.approx((0.0, 0.4345), abs=1e-4)
     assert wilson_interval(5, 5) == pytest.approx((0.5655, 1.0), abs=1e-4)
     assert wilson_interval(0, 0) == (0.0, 1.0)
+    # exact at the ends (10/10 gave 1 - 1e-16: a negative error bar crashed the plots)
+    for n in range(1, 60):
+        assert wilson_interval(n, n)[1] == 1.0
+        assert wilson_interval(0, n)[0] == 0.0
     with pytest.raises(ValueError):
         wilson_interval(6, 5)
 
