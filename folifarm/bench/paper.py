@@ -29,7 +29,7 @@ import time
 import traceback
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from enum import StrEnum
 from pathlib import Path
 from typing import Any
@@ -107,6 +107,31 @@ class RunSpec:
     @property
     def key(self) -> tuple[str, str, int, float, str]:
         return (self.problem, self.planner, self.seed, float(self.time_limit), self.phase)
+
+
+#: the file in a bench folder that records the options it was run with
+OPTIONS_FILE = "bench.json"
+
+
+def stored_options(out: Path) -> PaperOptions | None:
+    """The :class:`PaperOptions` a bench folder was run with (its ``bench.json``; ``None``
+    when there is none or it is unreadable): resuming or summarising a folder without
+    ``--profile`` starts from them, not from the ``quick`` profile's."""
+    try:
+        data = json.loads((out / OPTIONS_FILE).read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(data, dict):
+        return None
+    kw: dict[str, Any] = {}
+    for f in fields(PaperOptions):
+        if f.name in data:
+            v = data[f.name]
+            kw[f.name] = tuple(v) if isinstance(v, list) else v
+    try:
+        return PaperOptions(**kw)
+    except TypeError:
+        return None
 
 
 def plan_runs(options: PaperOptions) -> list[RunSpec]:
@@ -395,10 +420,12 @@ def run_paper_bench(options: PaperOptions, out: Path,
     if summary_only and done:  # the summary names the code that produced the runs
         commit, machine = str(done[-1].get("commit", commit)), str(done[-1].get("machine",
                                                                                 machine))
-    (out / "bench.json").write_text(json.dumps(
-        {**{k: v for k, v in asdict(options).items()}, "commit": commit, "machine": machine,
-         "total_runs": len(specs), "finished_runs": len(specs) - len(pending_runs(specs, done))
-         if summary_only else len(specs)}, indent=2, default=str))
+    if not (summary_only and (out / OPTIONS_FILE).is_file()):  # the record of what ran
+        (out / OPTIONS_FILE).write_text(json.dumps(
+            {**{k: v for k, v in asdict(options).items()}, "commit": commit,
+             "machine": machine, "total_runs": len(specs),
+             "finished_runs": len(specs) - len(pending_runs(specs, done))
+             if summary_only else len(specs)}, indent=2, default=str))
     wanted = {s.key for s in specs}
     from folifarm.bench import paper_validate as pv  # --validate: the hooks below only
 

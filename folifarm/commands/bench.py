@@ -145,11 +145,14 @@ def _run_paper(args: argparse.Namespace) -> int:
     from dataclasses import replace
     from pathlib import Path
 
-    from folifarm.bench.paper import PROFILES, run_paper_bench
+    from folifarm.bench.paper import PROFILES, run_paper_bench, stored_options
     from folifarm.coordinator.construction import shipped_problems
     from folifarm.coordinator.planners import PLANNER_NAMES
 
-    options = PROFILES[args.profile]
+    # an existing folder resumes (or, --summary-only, summarises) what it was run with,
+    # unless --profile says otherwise
+    stored = None if args.profile is not None else stored_options(Path(args.out))
+    options = stored if stored is not None else PROFILES[args.profile or "quick"]
     changes: dict = {"progress": not args.no_progress, "plots": not args.no_plots}
     if args.problems is not None:
         known = set(shipped_problems())
@@ -215,8 +218,10 @@ def _add_paper(sub: argparse._SubParsersAction) -> None:
         "solve, plus experience pairs for the RepMap planners on sequential and crossing "
         "(about 30 min on 2 cores); paper = the paper's protocol, 50 runs, 2 s, 100 loops, "
         "no cap.")
-    p.add_argument("--profile", choices=("smoke", "quick", "paper"), default="quick",
-                   help="preset of what to run (default quick); the flags below override it")
+    p.add_argument("--profile", choices=("smoke", "quick", "paper"), default=None,
+                   help="preset of what to run (default: quick, or for an existing --out "
+                   "the options it was run with, from its bench.json); the flags below "
+                   "override it")
     p.add_argument("--problems", type=_csv(str, "problem"), default=None,
                    help="comma-separated problems (default: the profile's)")
     p.add_argument("--planners", type=_csv(str, "planner"), default=None,

@@ -223,6 +223,28 @@ def test_a_raising_run_is_recorded_as_an_error(tmp_path: Path) -> None:
     assert "Runs that raised" in (tmp_path / "summary.md").read_text()
 
 
+def test_a_folder_is_summarised_with_the_options_it_ran_with(tmp_path: Path) -> None:
+    """``--summary-only`` (or a resume) without ``--profile`` takes the folder's own options
+    (its bench.json), not the quick profile's: a 10-run ``paper``-profile bench of two
+    planners used to be summarised as 0 runs, and its bench.json overwritten."""
+    opts = PaperOptions(profile="paper", problems=("crossing",),
+                        planners=("mtg-repmap", "mdp-repmap"), runs=7, wall_limit=None,
+                        experience_problems=(), progress=False, plots=False)
+    run_paper_bench(opts, tmp_path, lambda: _FakeExecutor([]))
+    stored = (tmp_path / "bench.json").read_text()
+    (tmp_path / "summary.json").unlink()
+    assert main(["bench", "paper", "--out", str(tmp_path), "--summary-only", "--no-plots",
+                 "--no-progress"]) == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert sorted((r["planner"], r["runs"]) for r in summary["rows"]) == [
+        ("mdp-repmap", 7), ("mtg-repmap", 7)]
+    assert (tmp_path / "bench.json").read_text() == stored
+    # an explicit --profile still wins (here: none of the quick profile's runs are done)
+    assert main(["bench", "paper", "--profile", "quick", "--out", str(tmp_path),
+                 "--summary-only", "--no-plots", "--no-progress"]) == 0
+    assert json.loads((tmp_path / "summary.json").read_text())["rows"] == []
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--planners", "mtg,nope"], "--planners: unknown planner 'nope'"),
     (["--problems", "nowhere"], "--problems: unknown problem 'nowhere'"),
