@@ -95,7 +95,15 @@ class MTGRepMapOptions:
 class MDPRepMapOptions:
     """``gamma``: discount per edge (SPEC: 0.99); ``goal_reward``: ``V(goal)`` (SPEC: 100);
     ``regrasp_probability``: success probability of an inter-manifold edge, i.e. of one
-    more task in the sequence (the authors' code: 0.5); ``failure_weight``: halvings of an
+    more task in the sequence (the authors' code: 0.5; 0.9 here, a departure: an
+    intersection is a configuration checked valid in both manifolds when the problem is
+    built, and the risk of the tasks on either side is already in their intra edges; at 0.5
+    one re-grasp cost as much as two failure halvings, and on the hard ``crossing`` the
+    planner kept proposing two-slide plans whose first slide failed, 21 of 27 plans in one
+    traced run; seeds 10-19, 60 s each on 2 workers: 7/10 solved, median 22.5 loops at 0.5,
+    9/10 and 9 loops at 0.9, against ``mtg-repmap``'s 5/5 and 10 on seeds 10-14; the
+    re-grasps in place that cheap re-grasps invite are removed by
+    :meth:`RepMapGraph.without_null_sections`); ``failure_weight``: halvings of an
     edge's probability per (similarity-weighted) failed task at each of its two nodes;
     ``failed_valid_weight``: what one valid sample of a failed task counts in ``s⁻`` (it
     never counts in ``s⁺``; see :func:`mdp_node_scores`); ``end_failure_weight``:
@@ -105,7 +113,7 @@ class MDPRepMapOptions:
 
     gamma: float = 0.99
     goal_reward: float = 100.0
-    regrasp_probability: float = 0.5
+    regrasp_probability: float = 0.9
     failure_weight: float = 1.0
     failed_valid_weight: float = 0.0
     end_failure_weight: float = 3.0
@@ -212,6 +220,15 @@ class _RepMapPlanner:
         proven[g.n_intra:] = False
         return proven
 
+    def _manifold_evidence(self) -> NDArray[np.bool_]:
+        """Flat ``[n_nodes]``: nodes whose own manifold counted an object collision, a
+        constraint violation or a failed task there (arm-vs-scene hits, shared by every
+        manifold, are not manifold-specific): what justifies a detour through another
+        manifold (:meth:`RepMapGraph.without_null_sections`)."""
+        r = self.repmap
+        return self._flat([(r.c_obj[i] + r.c_const[i] + self.c_fail[i]) > 0
+                           for i in range(r.n_foliations)]).astype(bool)
+
     @property
     def last_path(self) -> list[int] | None:
         """Graph nodes of the last :meth:`plan`'s path, start to goal (a copy; ``None``
@@ -260,7 +277,9 @@ class MTGRepMapPlanner(_RepMapPlanner):
     def plan(self) -> TaskSequence:
         self._new_round()
         start, goal = self.repmap.start_node, self.repmap.goal_node
-        self._path, _ = self.graph.shortest_path(self.edge_weights(), start, goal, self._path)
+        w = self.edge_weights()
+        path, _ = self.graph.shortest_path(w, start, goal, self._path)
+        self._path = self.graph.without_null_sections(path, w, self._manifold_evidence())
         return self.graph.sequence(self._path)
 
     def path_costs(self) -> NDArray[np.float64]:
@@ -400,7 +419,8 @@ class MDPRepMapPlanner(_RepMapPlanner):
             costs += self._ties
         path, dist = self.graph.shortest_path(costs, goal, start, hint)
         self.values = self.options.goal_reward * np.exp(-dist)  # exp(−inf) = 0
-        self._path = path[::-1]
+        self._path = self.graph.without_null_sections(path[::-1], costs,
+                                                      self._manifold_evidence())
         return self.graph.sequence(self._path)
 
     def path_costs(self) -> NDArray[np.float64]:

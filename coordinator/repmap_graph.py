@@ -19,7 +19,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from folifarm.coordinator.foliated_repmap import FoliatedRepMap
 from folifarm.coordinator.tasks import End, NoTaskSequenceError, Task, TaskSequence
-from folifarm.shared.problem import ManifoldRef
+from folifarm.shared.problem import FoliationKind, ManifoldRef
 
 
 class RepMapGraph:
@@ -65,6 +65,9 @@ class RepMapGraph:
         # inter edge lookup: (min node, max node) -> distinct pair index
         self._pair_index = {(int(a), int(b)): k for k, (a, b) in enumerate(inter)}
         self._rotation = np.zeros(len(inter), dtype=np.int64)
+        self._base = base
+        self._is_placement = np.array([f.kind is FoliationKind.PLACEMENT
+                                       for f in repmap.problem.foliations], dtype=bool)
 
     @property
     def n_nodes(self) -> int:
@@ -132,6 +135,53 @@ class RepMapGraph:
         """Use the next intersection of the same node pair after a failure at this one."""
         a, b = sorted(int(x) for x in self.repmap.inter_edges[intersection])
         self._rotation[self.pair_of(a, b)] += 1
+
+    def without_null_sections(self, node_path: list[int], costs: NDArray[np.float64],
+                              evidence: NDArray[np.bool_]) -> list[int]:
+        """``node_path`` without its *null sections*: a grasp section entered from a
+        placement and left back into the same placement (the object is put down where it
+        was picked up, so the re-grasp moved nothing) is replaced by the cheapest path
+        (under ``costs``) inside that placement between the two intersections' nodes,
+        unless that path crosses a node with ``evidence`` (flat ``[n_nodes]``: counted
+        collisions or failed tasks there), i.e. unless the counts say the detour is needed.
+
+        Why (issue 10 item 2, "no detours back through manifolds already left unless the
+        counts say so"): the graph cannot tell that a re-grasp in place is no progress, and
+        an untried roadmap hop inside the placement can cost more than the two intersection
+        edges of such a detour (``mdp-repmap``: ``−log 0.5`` per untried hop against
+        ``−2 log regrasp_probability``)."""
+        path = [int(n) for n in node_path]
+        K = self.repmap.n_components
+        B = len(self._base)
+        while True:
+            f, t, _ = self.repmap.node_parts(np.asarray(path, dtype=np.int64))
+            m = f * (1 << 32) + t
+            bounds = [0, *(np.flatnonzero(m[1:] != m[:-1]) + 1).tolist(), len(path)]
+            secs = list(zip(bounds[:-1], bounds[1:], strict=True))
+            for i in range(1, len(secs) - 1):
+                (a0, a1), (b0, _) = secs[i - 1], secs[i + 1]
+                if m[a0] != m[b0] or not self._is_placement[f[a0]]:
+                    continue
+                first = path[a0] - path[a0] % K  # node of component 0 of the placement
+                mi = first // K  # its manifold index: its intra edges are [mi B, (mi+1) B)
+                g = csr_matrix((np.concatenate([costs[mi * B:(mi + 1) * B]] * 2),
+                                (np.concatenate([self._base[:, 0], self._base[:, 1]]),
+                                 np.concatenate([self._base[:, 1], self._base[:, 0]]))),
+                               shape=(K, K))
+                u, v = path[a1 - 1] - first, path[b0] - first
+                _, pred = dijkstra(g, directed=True, indices=u, return_predecessors=True)
+                if u != v and pred[v] < 0:
+                    continue
+                inside = [v]
+                while inside[-1] != u:
+                    inside.append(int(pred[inside[-1]]))
+                inside = [first + x for x in inside[::-1]]
+                if evidence[inside].any():
+                    continue
+                path = path[:a1 - 1] + inside + path[b0 + 1:]
+                break
+            else:
+                return path
 
     def sequence(self, node_path: list[int]) -> TaskSequence:
         """Split a node path (start node … goal node) into tasks at inter-manifold edges."""

@@ -296,7 +296,7 @@ def test_no_detour_back_through_the_start_placement_unless_the_counts_say_so(cls
     """The grasps also meet the start placement at components 6 and 10: a route back
     through P0 between them avoids the grasps' components 7–9 (P0's components 2–5 are
     known to be bad, so the grasp is taken at component 1). A few object collisions
-    counted at 7–9 are not worth two more tasks; many are."""
+    counted at 7–9 are not worth two more tasks to MTG; many are, to both."""
     prob, roadmap = long_problem(also_meet_p0_at=(6, 10))
     planner = cls(FoliatedRepMap(prob, roadmap))
     planner.repmap.add_counts(ManifoldRef(0, 0), np.repeat([2, 3, 4, 5], 100),
@@ -309,7 +309,11 @@ def test_no_detour_back_through_the_start_placement_unless_the_counts_say_so(cls
 
     assert [t.manifold.foliation for t in planner.plan().tasks] == [0, 1, 2]
     count(1)
-    assert [t.manifold.foliation for t in planner.plan().tasks] == [0, 1, 2]
+    if cls is MTGRepMapPlanner:  # a re-grasp costs MTG ten collisions (task_cost)
+        assert [t.manifold.foliation for t in planner.plan().tasks] == [0, 1, 2]
+    # (mdp-repmap, regrasp_probability 0.9: two more tasks cost −4 log 0.9 ≈ 0.42, less
+    # than the first collisions counted on 7–9 add to the grasps' edges there; at 0.5 the
+    # threshold was 2 collisions per component)
     count(50)
     detour = planner.plan()
     check_sequence(detour, prob)
@@ -608,3 +612,44 @@ def test_mdp_failure_lowers_the_end_intersections_of_similar_grasps() -> None:
     assert not off.end_failures.any()
     with pytest.raises(ValueError, match="end_failure_weight"):
         MDPRepMapOptions(end_failure_weight=-1.0)
+
+
+def _null_detour_planner(p0_evidence: bool) -> tuple[Problem, MDPRepMapPlanner]:
+    """``long_problem`` with the grasps also meeting P0 at components 6 and 10; the grasps'
+    components 1–6 well explored (valid), 7–9 blocked (object collisions), P0's 6–10
+    explored (valid) and 1–6 untried: the cheapest MDP route takes a grasp at 1, puts the
+    cup back on P0 at 6 (a null section: it moved nothing), and re-grasps at 10."""
+    prob, roadmap = long_problem(also_meet_p0_at=(6, 10))
+    planner = MDPRepMapPlanner(FoliatedRepMap(prob, roadmap))
+    rm = planner.repmap
+    for g in range(3):
+        rm.add_counts(ManifoldRef(1, g), np.repeat([1, 2, 3, 4, 5, 6], 200),
+                      np.full(1200, SampleTag.VALID, np.uint8))
+        rm.add_counts(ManifoldRef(1, g), np.repeat([7, 8, 9], 50),
+                      np.full(150, SampleTag.OBJECT_COLLISION, np.uint8))
+    rm.add_counts(ManifoldRef(0, 0), np.repeat([6, 7, 8, 9, 10], 200),
+                  np.full(1000, SampleTag.VALID, np.uint8))
+    if p0_evidence:
+        rm.add_counts(ManifoldRef(0, 0), np.repeat([3, 4], 20),
+                      np.full(40, SampleTag.OBJECT_COLLISION, np.uint8))
+    return prob, planner
+
+
+def test_a_regrasp_in_place_is_no_detour_unless_the_counts_say_so() -> None:
+    """A grasp section that leaves P0 and comes back to P0 moves nothing: it is replaced by
+    the transit inside P0 between its two ends, unless collisions counted on that transit
+    say the detour is needed."""
+    prob, planner = _null_detour_planner(p0_evidence=False)
+    g = planner.graph
+    costs = planner.edge_costs()
+    raw, _ = g.shortest_path(costs, planner.repmap.start_node, planner.repmap.goal_node)
+    assert [t.manifold.foliation for t in g.sequence(raw).tasks] == [0, 1, 0, 1, 2]
+    seq = planner.plan()
+    check_sequence(seq, prob)
+    assert [t.manifold.foliation for t in seq.tasks] == [0, 1, 2]
+    np.testing.assert_array_equal(seq.tasks[0].components, np.arange(11))  # P0 0 → 10
+    # collisions counted on P0's components 3-4: the detour around them is kept
+    prob, planner = _null_detour_planner(p0_evidence=True)
+    seq = planner.plan()
+    check_sequence(seq, prob)
+    assert [t.manifold.foliation for t in seq.tasks] == [0, 1, 0, 1, 2]
