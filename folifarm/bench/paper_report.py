@@ -54,19 +54,23 @@ def format_markdown(summary: dict[str, Any], records: Sequence[dict[str, Any]],
             f"{_f(r['median_seconds'])} | {_f(r['mean_seconds'])} | "
             f"{_f(r['median_loops'], '{:g}')} | {_f(r['failed_task_fraction'], '{:.0%}')} | "
             f"{_f(r['median_path_length'])} |")
-    t1 = table_one(summary["rows"])
+    t1 = table_one(summary["rows"], records)
     lines += ["", "## Table I: informed vs uniform initialisation (median s of solved runs)",
               ""]
     if t1:
         lines += ["| problem | planner | time limit (s) | informed | uniform | informed faster "
-                  "| success informed / uniform |", "|---|---|---|---|---|---|---|"]
+                  "| p (Mann–Whitney) | success informed / uniform |",
+                  "|---|---|---|---|---|---|---|---|"]
         for t in t1:
             fast = {True: "yes", False: "**no**", None: "–"}[t["informed_faster"]]
             lines.append(
                 f"| {t['problem']} | {t['planner']} | {t['time_limit']:g} | "
                 f"{_f(t['informed_median_seconds'])} | {_f(t['uniform_median_seconds'])} | "
-                f"{fast} | {100 * t['informed_success_rate']:.0f} % / "
+                f"{fast} | {_f(t['p_value'])} | {100 * t['informed_success_rate']:.0f} % / "
                 f"{100 * t['uniform_success_rate']:.0f} % |")
+        lines += ["", "p: two-sided Mann–Whitney U test of the two planners' wall times over "
+                  "all runs (an unsolved run ranked slowest); a small p says the difference "
+                  "is unlikely to be chance."]
     else:
         lines.append("(no `X-repmap` / `X-repmap-uniform` pair in this bench)")
     lines += ["", "## Experience: first vs second run of each seed (median s of all runs, "
@@ -87,7 +91,7 @@ def format_markdown(summary: dict[str, Any], records: Sequence[dict[str, Any]],
                 f"{_f(d['second_median_loops'], '{:g}')} |")
     else:
         lines.append("(no experience pairs in this bench)")
-    targets = check_targets(summary)
+    targets = check_targets(summary, records=records)
     if targets:
         lines += ["", "## Targets (issue 10), at the largest motion time limit", "",
                   "| target | measured | met |", "|---|---|---|"]

@@ -14,7 +14,12 @@ for the format):
   row's runs (``None`` when no task was attempted);
 * experience ``first_median_seconds`` / ``second_median_seconds``: over *every* run of the
   phase, an unsolved run counted at its wall time (at least the whole-solve cap), so that a
-  first run that timed out and a second that solved count as the speed-up they are.
+  first run that timed out and a second that solved count as the speed-up they are;
+* Table I ``p_value``: the two-sided Mann–Whitney U test of informed vs uniform wall
+  times over every run, an unsolved run ranked slower than every solved one (a rank test
+  needs no more than that order): how likely a difference of medians at least this large
+  is when initialisation makes none (with 5 runs each, no difference is significant
+  below p ≈ 0.008, all five of one side faster than all five of the other).
 """
 
 from __future__ import annotations
@@ -23,6 +28,9 @@ import math
 import statistics
 from collections.abc import Iterable, Sequence
 from typing import Any
+
+import numpy as np
+from scipy.stats import mannwhitneyu
 
 Z95 = 1.959963984540054  # two-sided 95 % normal quantile
 
@@ -140,9 +148,39 @@ def experience_details(records: Sequence[dict[str, Any]]) -> list[dict[str, Any]
             for (p, q), v in out.items()]
 
 
-def table_one(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+def rank_test_p(a: Sequence[dict[str, Any]], b: Sequence[dict[str, Any]]) -> float | None:
+    """Two-sided Mann–Whitney U p-value of the wall times of runs ``a`` vs runs ``b``, an
+    unsolved run ranked after every solved one (``None`` with fewer than 2 runs a side)."""
+    if len(a) < 2 or len(b) < 2:
+        return None
+
+    def times(runs: Sequence[dict[str, Any]]) -> list[float]:
+        return [float(r["wall_seconds"]) if r["success"] else math.inf for r in runs]
+
+    x, y = times(a), times(b)
+    if len(set(x + y)) == 1:
+        return 1.0  # all equal (e.g. every run unsolved): no evidence of a difference
+    # ranks only: replace inf by a value above every finite time (scipy's tie correction
+    # then treats the unsolved runs as the ties they are)
+    finite = [v for v in x + y if math.isfinite(v)]
+    top = (max(finite) if finite else 0.0) + 1.0
+    x = [v if math.isfinite(v) else top for v in x]
+    y = [v if math.isfinite(v) else top for v in y]
+    return float(mannwhitneyu(np.array(x), np.array(y), alternative="two-sided").pvalue)
+
+
+def _plain_runs(records: Sequence[dict[str, Any]], problem: str, planner: str,
+                time_limit: float) -> list[dict[str, Any]]:
+    """The runs of one summary row: not experience second runs (see :func:`summarize`)."""
+    return [x for x in records if x["problem"] == problem and x["planner"] == planner
+            and float(x["time_limit"]) == time_limit and (x.get("phase") or "") != "second"]
+
+
+def table_one(rows: Sequence[dict[str, Any]],
+              records: Sequence[dict[str, Any]] | None = None) -> list[dict[str, Any]]:
     """Table I: each ``X-repmap`` row next to its ``X-repmap-uniform`` row (same problem and
-    time limit): informed vs uniform initialisation, median seconds and success rate."""
+    time limit): informed vs uniform initialisation, median seconds and success rate; with
+    the run ``records``, also ``p_value`` (:func:`rank_test_p` of the two rows' runs)."""
     index = {(r["problem"], r["planner"], r["time_limit"]): r for r in rows}
     out = []
     for r in rows:
@@ -152,12 +190,18 @@ def table_one(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
         if u is None:
             continue
         a, b = r["median_seconds"], u["median_seconds"]
-        out.append({"problem": r["problem"], "planner": r["planner"],
-                    "time_limit": r["time_limit"],
-                    "informed_median_seconds": a, "uniform_median_seconds": b,
-                    "informed_success_rate": r["success_rate"],
-                    "uniform_success_rate": u["success_rate"],
-                    "informed_faster": None if a is None or b is None else a < b})
+        t = {"problem": r["problem"], "planner": r["planner"],
+             "time_limit": r["time_limit"],
+             "informed_median_seconds": a, "uniform_median_seconds": b,
+             "informed_success_rate": r["success_rate"],
+             "uniform_success_rate": u["success_rate"],
+             "informed_faster": None if a is None or b is None else a < b}
+        if records is not None:
+            t["p_value"] = rank_test_p(_plain_runs(records, r["problem"], r["planner"],
+                                                   r["time_limit"]),
+                                       _plain_runs(records, u["problem"], u["planner"],
+                                                   u["time_limit"]))
+        out.append(t)
     return out
 
 
@@ -175,10 +219,11 @@ def _s(v: float | None) -> str:
     return "–" if v is None else f"{v:.2f} s"
 
 
-def check_targets(summary: dict[str, Any], hard: Sequence[str] = ("sequential", "crossing")
-                  ) -> list[dict[str, Any]]:
+def check_targets(summary: dict[str, Any], hard: Sequence[str] = ("sequential", "crossing"),
+                  records: Sequence[dict[str, Any]] | None = None) -> list[dict[str, Any]]:
     """The issue-10 targets against ``summary`` (rows at the largest motion time limit):
-    ``{"target", "measured", "met"}`` each (``met`` ``None`` when the rows are missing)."""
+    ``{"target", "measured", "met"}`` each (``met`` ``None`` when the rows are missing);
+    with the run ``records``, Table I's measurement also gives its rank-test p-value."""
     rows, out = summary["rows"], []
 
     def add(target: str, measured: str, met: bool | None) -> None:
@@ -216,9 +261,11 @@ def check_targets(summary: dict[str, Any], hard: Sequence[str] = ("sequential", 
             add(f"{problem}: mdp-repmap success >= mtg-repmap - 5 points",
                 f"{_pct(a['success_rate'])} vs {_pct(b['success_rate'])}",
                 a["success_rate"] >= b["success_rate"] - 0.05 - 1e-12)
-    for t in table_one(rows):
+    for t in table_one(rows, records):
+        p = t.get("p_value")
         add(f"Table I, {t['problem']} / {t['planner']}: informed init lowers the median time",
-            f"{_s(t['informed_median_seconds'])} vs uniform {_s(t['uniform_median_seconds'])}",
+            f"{_s(t['informed_median_seconds'])} vs uniform {_s(t['uniform_median_seconds'])}"
+            + ("" if p is None else f" (Mann–Whitney p = {p:.2f})"),
             t["informed_faster"])
     for e in summary["experience"]:
         if e["problem"] not in hard:

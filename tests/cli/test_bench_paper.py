@@ -25,6 +25,7 @@ from folifarm.bench.paper import (
 from folifarm.bench.paper_stats import (
     check_targets,
     failed_task_fraction,
+    rank_test_p,
     summarize,
     table_one,
     wilson_interval,
@@ -106,6 +107,30 @@ def test_summary_arithmetic_on_hand_made_runs(tmp_path: Path) -> None:
     assert t["met"] is False  # 50 % vs 75 %
     t = targets["experience, crossing / mtg-repmap: second run >= 2x faster (median)"]
     assert t["met"] is True  # 3 s vs 34 s
+
+
+def test_table_one_rank_test_by_hand() -> None:
+    """Mann–Whitney U, two-sided: five runs all faster than five others is the most extreme
+    of C(10, 5) = 252 orderings, p = 2/252; an unsolved run ranks slowest; identical
+    samples give p = 1; too few runs give no p."""
+    fast = [_rec("crossing", "mtg-repmap", k, True, 1.0 + k, 1, 1, 0) for k in range(5)]
+    slow = [_rec("crossing", "mtg-repmap-uniform", k, True, 10.0 + k, 1, 1, 0)
+            for k in range(5)]
+    assert rank_test_p(fast, slow) == pytest.approx(2 / 252)
+    # an unsolved uniform run (wall 2 s: it stopped early) still ranks after every solved one
+    slow[0] = _rec("crossing", "mtg-repmap-uniform", 0, False, 2.0, 1, 1, 1)
+    assert rank_test_p(fast, slow) == pytest.approx(2 / 252, rel=0.5)
+    assert rank_test_p(fast, slow) < 0.05
+    assert rank_test_p(fast, fast) == pytest.approx(1.0)
+    assert rank_test_p(fast[:1], slow) is None
+    rows = summarize(fast + slow, commit="c", machine="m")["rows"]
+    t1 = table_one(rows, fast + slow)
+    assert t1[0]["informed_faster"] is True and t1[0]["p_value"] < 0.05
+    assert "p_value" not in table_one(rows)[0]
+    targets = {t["target"]: t for t in check_targets({"rows": rows, "experience": []},
+                                                     records=fast + slow)}
+    assert "Mann–Whitney p = 0.0" in targets[
+        "Table I, crossing / mtg-repmap: informed init lowers the median time"]["measured"]
 
 
 def test_twenty_points_above_the_baseline_is_met_at_exactly_twenty() -> None:
