@@ -11,7 +11,8 @@ every tagged sample of every task, as the samples stream in) and search one spar
   sequence) plus the failure terms of its two nodes, so a detour through other manifolds
   must be paid for by the counts.
   Dijkstra from the start node to the goal node.
-* MDP: ``s⁺``/``s⁻`` → edge probabilities ``p`` (intersection edges:
+* MDP: ``s⁺``/``s⁻`` → edge probabilities ``p`` (by default with a Beta(1, 1) prior,
+  :class:`~folifarm.coordinator.repmap_scores.ProbabilityPrior`; intersection edges:
   ``regrasp_probability``; a failed task halves the ``p`` of every edge at its section's
   nodes, intersection edges included, and its valid samples leave ``s⁺``, departures
   explained in :class:`MDPRepMapPlanner`). A step succeeds
@@ -55,6 +56,7 @@ from folifarm.coordinator.repmap_scores import (
     V_MINUS,
     V_PLUS,
     MTGScoreOptions,
+    ProbabilityPrior,
     mdp_edge_probabilities,
     mdp_node_scores,
     mtg_node_scores,
@@ -109,7 +111,10 @@ class MDPRepMapOptions:
     never counts in ``s⁺``; see :func:`mdp_node_scores`); ``end_failure_weight``:
     halvings, per similarity-weighted failed task, of the probability of the intersections
     at a failed task's two end placements for grasps like its own (a departure from the
-    paper, see :class:`MDPRepMapPlanner`)."""
+    paper, see :class:`MDPRepMapPlanner`); ``prior``: the count → probability formula,
+    :class:`~folifarm.coordinator.repmap_scores.ProbabilityPrior` (``BETA``, a departure:
+    the paper's form made informed initialisation's collision seeds *raise* the
+    probability of the edges they reached; ``PAPER`` for the paper-faithful form)."""
 
     gamma: float = 0.99
     goal_reward: float = 100.0
@@ -117,8 +122,11 @@ class MDPRepMapOptions:
     failure_weight: float = 1.0
     failed_valid_weight: float = 0.0
     end_failure_weight: float = 3.0
+    prior: ProbabilityPrior = ProbabilityPrior.BETA
 
     def __post_init__(self) -> None:
+        if not isinstance(self.prior, ProbabilityPrior):
+            raise ValueError(f"prior must be one of {[p.value for p in ProbabilityPrior]}")
         if not (np.isfinite(self.end_failure_weight) and self.end_failure_weight >= 0.0):
             raise ValueError("end_failure_weight must be a non-negative number")
         if not 0.0 < self.gamma < 1.0:
@@ -366,7 +374,7 @@ class MDPRepMapPlanner(_RepMapPlanner):
         """Success probability of every undirected edge (intersection edges:
         ``regrasp_probability``)."""
         s_plus, s_minus, fails = self._node_scores()
-        p = mdp_edge_probabilities(s_plus, s_minus, self.graph.edges)
+        p = mdp_edge_probabilities(s_plus, s_minus, self.graph.edges, self.options.prior)
         p[self.graph.is_inter] = self.options.regrasp_probability
         p *= np.exp2(-self.options.failure_weight * self.graph.pair_sums(fails))
         p *= np.exp2(-self.options.end_failure_weight * self._end_failure_per_edge())
@@ -383,11 +391,16 @@ class MDPRepMapPlanner(_RepMapPlanner):
         plus = g.pair_sums(s_plus)
         total = g.pair_sums(s_minus)
         total += plus
-        untouched = total == 0.0
-        cost = np.log1p(total)
-        cost -= np.log1p(plus)
-        cost -= np.log(o.gamma)
-        cost[untouched] = -np.log(0.5 * o.gamma)  # SPEC: 0.5 where all four sums are 0
+        if o.prior is ProbabilityPrior.BETA:
+            cost = np.log(total + 2.0)  # p = (1 + s⁺) / (2 + s⁺ + s⁻)
+            cost -= np.log1p(plus)
+            cost -= np.log(o.gamma)
+        else:
+            untouched = total == 0.0
+            cost = np.log1p(total)
+            cost -= np.log1p(plus)
+            cost -= np.log(o.gamma)
+            cost[untouched] = -np.log(0.5 * o.gamma)  # SPEC: 0.5 where all four sums are 0
         cost[g.n_intra:] = -np.log(o.regrasp_probability * o.gamma)
         if fails.any():  # on intersection edges too (see _RepMapPlanner.update)
             cost += (o.failure_weight * np.log(2.0)) * g.pair_sums(fails)

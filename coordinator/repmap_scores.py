@@ -5,13 +5,24 @@ MTG: ``s(n(i,θ,j)) = v⁺·C_robot[j] + Σ_θ' S[θ,θ'] (v⁻·C_valid + v⁺�
 one matrix product ``S @ (…)`` per foliation; edge weight ``s_m + s_n``.
 
 MDP: ``s⁺ = S @ C_valid``, ``s⁻ = C_robot + S @ (C_obj + C_const)`` (the valid samples of
-failed tasks moved from ``s⁺`` to ``s⁻``, see :func:`mdp_node_scores`); edge probability
-``(1 + s⁺_m + s⁺_n) / (1 + s⁺_m + s⁺_n + s⁻_m + s⁻_n)``, or 0.5 where all four are 0.
+failed tasks moved from ``s⁺`` to ``s⁻``, see :func:`mdp_node_scores`); edge probability,
+with ``s⁺ = s⁺_m + s⁺_n`` and ``s⁻ = s⁻_m + s⁻_n`` (:class:`ProbabilityPrior`):
+
+* ``PAPER`` (SPEC §5): ``(1 + s⁺) / (1 + s⁺ + s⁻)``, or 0.5 where both are 0;
+* ``BETA`` (the default of ``mdp-repmap``, a departure): ``(1 + s⁺) / (2 + s⁺ + s⁻)``, the
+  mean of a Beta(1, 1) prior updated by the counts: 0.5 untouched, as in the paper, and
+  continuous. The paper's form jumps from 0.5 (nothing counted) to ``1 / (1 + s⁻) ≈ 1``
+  for an edge that only a little similarity-weighted *negative* evidence reaches: informed
+  initialisation's object-collision seeds, spread by similarity, made 3 159 edges of the
+  hard ``crossing`` more likely (up to p = 0.98) than untouched ones, and the first plan
+  of ``mdp-repmap`` took two of them (p = 0.89) — the seeds steered towards the obstacles
+  they were meant to steer away from.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import StrEnum
 
 import numpy as np
 from numpy.typing import NDArray
@@ -71,6 +82,14 @@ def mdp_node_scores(similarity: NDArray[np.float64], c_valid: NDArray[np.int64],
     return s_plus, s_minus
 
 
+class ProbabilityPrior(StrEnum):
+    """How ``mdp-repmap`` turns the counts of an edge into its success probability (module
+    docstring)."""
+
+    PAPER = "paper"
+    BETA = "beta"
+
+
 def mtg_edge_weights(scores: NDArray[np.float64], edges: NDArray[np.int64]
                      ) -> NDArray[np.float64]:
     """Weights ``s_m + s_n`` of ``edges`` ``[E, 2]`` (node ids into the flat ``scores``)."""
@@ -78,9 +97,14 @@ def mtg_edge_weights(scores: NDArray[np.float64], edges: NDArray[np.int64]
 
 
 def mdp_edge_probabilities(s_plus: NDArray[np.float64], s_minus: NDArray[np.float64],
-                           edges: NDArray[np.int64]) -> NDArray[np.float64]:
-    """Success probabilities of ``edges`` ``[E, 2]`` from flat ``s⁺``/``s⁻`` node arrays."""
+                           edges: NDArray[np.int64],
+                           prior: ProbabilityPrior = ProbabilityPrior.PAPER
+                           ) -> NDArray[np.float64]:
+    """Success probabilities of ``edges`` ``[E, 2]`` from flat ``s⁺``/``s⁻`` node arrays
+    (``prior``: the formula, see the module docstring)."""
     plus = s_plus[edges[:, 0]] + s_plus[edges[:, 1]]
     minus = s_minus[edges[:, 0]] + s_minus[edges[:, 1]]
+    if prior is ProbabilityPrior.BETA:
+        return (1.0 + plus) / (2.0 + plus + minus)
     p = (1.0 + plus) / (1.0 + plus + minus)
     return np.where(plus + minus == 0.0, 0.5, p)

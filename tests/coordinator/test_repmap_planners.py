@@ -13,6 +13,7 @@ from folifarm.coordinator.planner_repmap import (
     MDPRepMapPlanner,
     MTGRepMapPlanner,
 )
+from folifarm.coordinator.repmap_scores import ProbabilityPrior
 from folifarm.coordinator.roadmap import Roadmap, RoadmapMetadata
 from folifarm.coordinator.roadmap_gmm import GaussianComponents, precision_cholesky_of
 from folifarm.coordinator.roadmap_graph import ComponentGraph
@@ -417,6 +418,29 @@ def test_mdp_failures_keep_lowering_the_probability() -> None:
     assert seen[0] < 0.5 and seen[1] < seen[0] / 3 and seen[2] < seen[1] / 3
     costs = planner.edge_costs()
     np.testing.assert_allclose(costs, -np.log(0.99 * planner.edge_probabilities()))
+
+
+@pytest.mark.parametrize("prior", list(ProbabilityPrior))
+def test_mdp_costs_are_minus_log_of_the_probabilities_for_either_prior(
+        prior: ProbabilityPrior) -> None:
+    """edge_costs() computes -log(γ p) in fewer passes; it must agree with
+    edge_probabilities() for both count formulas, untouched and counted edges alike."""
+    prob = problem()
+    planner = MDPRepMapPlanner(FoliatedRepMap(prob, tiny_roadmap()),
+                               MDPRepMapOptions(prior=prior))
+    task = planner.plan().tasks[1]
+    q = np.repeat(MEANS[[2, 3]], 20, axis=0)
+    tags = np.zeros(len(q), np.uint8)
+    tags[::4] = SampleTag.OBJECT_COLLISION
+    planner.observe(task, q, tags)
+    p = planner.edge_probabilities()
+    assert (p == 0.5).any() and (p != 0.5).any()
+    np.testing.assert_allclose(planner.edge_costs(), -np.log(0.99 * p))
+
+
+def test_mdp_options_refuse_an_unknown_prior() -> None:
+    with pytest.raises(ValueError, match="prior"):
+        MDPRepMapOptions(prior="laplace")  # type: ignore[arg-type]
 
 
 def test_a_proven_section_that_fails_is_no_longer_proven() -> None:

@@ -7,6 +7,7 @@ import pytest
 
 from folifarm.coordinator.repmap_scores import (
     MTGScoreOptions,
+    ProbabilityPrior,
     mdp_edge_probabilities,
     mdp_node_scores,
     mtg_edge_weights,
@@ -63,3 +64,24 @@ def test_failure_spreads_to_similar_not_dissimilar() -> None:
     _, s_minus = mdp_node_scores(S3, z, obj, z, np.zeros(2, np.int64))
     p = mdp_edge_probabilities(np.zeros(6), s_minus.reshape(-1), np.array([[1, 3], [4, 5]]))
     assert p[0] < 0.5 and p[1] == 0.5
+
+
+def test_the_beta_prior_by_hand_and_negative_evidence_never_raises_p() -> None:
+    """BETA: ``(1 + s⁺) / (2 + s⁺ + s⁻)``: 0.5 untouched like the paper's form, but a little
+    negative evidence lowers p (the paper's form jumps to ``1 / (1 + s⁻)`` ≈ 1)."""
+    edges = np.array([[0, 1]])
+    zero = np.zeros(2)
+    beta = ProbabilityPrior.BETA
+    assert mdp_edge_probabilities(zero, zero, edges, beta)[0] == 0.5
+    s_plus, s_minus = np.array([10.0, 4.0]), np.array([6.5, 2.5])
+    assert mdp_edge_probabilities(s_plus, s_minus, edges, beta)[0] == pytest.approx(
+        (1 + 14) / (2 + 14 + 9))
+    tiny = np.array([0.05, 0.0])
+    assert mdp_edge_probabilities(zero, tiny, edges)[0] > 0.9  # the paper's jump
+    assert mdp_edge_probabilities(zero, tiny, edges, beta)[0] < 0.5
+    # monotone: more negative evidence, lower p; more positive, higher p
+    minus = np.linspace(0.0, 5.0, 11)
+    p = [mdp_edge_probabilities(zero, np.array([m, 0.0]), edges, beta)[0] for m in minus]
+    assert np.all(np.diff(p) < 0)
+    p = [mdp_edge_probabilities(np.array([m, 0.0]), zero, edges, beta)[0] for m in minus]
+    assert np.all(np.diff(p) > 0) and p[-1] < 1.0
