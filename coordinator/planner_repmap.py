@@ -11,8 +11,9 @@ every tagged sample of every task, as the samples stream in) and search one spar
   sequence) plus the failure terms of its two nodes, so a detour through other manifolds
   must be paid for by the counts.
   Dijkstra from the start node to the goal node.
-* MDP: ``s⁺``/``s⁻`` → edge probabilities ``p`` (by default with a Beta(1, 1) prior,
-  :class:`~folifarm.coordinator.repmap_scores.ProbabilityPrior`; intersection edges:
+* MDP: ``s⁺``/``s⁻`` → edge probabilities ``p`` (negative evidence alone never raises
+  ``p`` above the untouched 0.5: :class:`~folifarm.coordinator.repmap_scores.ProbabilityPrior`;
+  intersection edges:
   ``regrasp_probability``; a failed task halves the ``p`` of every edge at its section's
   nodes, intersection edges included, and its valid samples leave ``s⁺``, departures
   explained in :class:`MDPRepMapPlanner`). A step succeeds
@@ -112,8 +113,8 @@ class MDPRepMapOptions:
     halvings, per similarity-weighted failed task, of the probability of the intersections
     at a failed task's two end placements for grasps like its own (a departure from the
     paper, see :class:`MDPRepMapPlanner`); ``prior``: the count → probability formula,
-    :class:`~folifarm.coordinator.repmap_scores.ProbabilityPrior` (``BETA``, a departure:
-    the paper's form made informed initialisation's collision seeds *raise* the
+    :class:`~folifarm.coordinator.repmap_scores.ProbabilityPrior` (``MONOTONE``, a
+    departure: the paper's form made informed initialisation's collision seeds *raise* the
     probability of the edges they reached; ``PAPER`` for the paper-faithful form)."""
 
     gamma: float = 0.99
@@ -122,7 +123,7 @@ class MDPRepMapOptions:
     failure_weight: float = 1.0
     failed_valid_weight: float = 0.0
     end_failure_weight: float = 3.0
-    prior: ProbabilityPrior = ProbabilityPrior.BETA
+    prior: ProbabilityPrior = ProbabilityPrior.MONOTONE
 
     def __post_init__(self) -> None:
         if not isinstance(self.prior, ProbabilityPrior):
@@ -391,8 +392,10 @@ class MDPRepMapPlanner(_RepMapPlanner):
         plus = g.pair_sums(s_plus)
         total = g.pair_sums(s_minus)
         total += plus
-        if o.prior is ProbabilityPrior.BETA:
-            cost = np.log(total + 2.0)  # p = (1 + s⁺) / (2 + s⁺ + s⁻)
+        if o.prior is not ProbabilityPrior.PAPER:
+            # p = (1 + s⁺) / (2 + s⁺ + s⁻), for MONOTONE only where s⁺ = 0
+            prior = 2.0 if o.prior is ProbabilityPrior.BETA else np.where(plus == 0.0, 2.0, 1.0)
+            cost = np.log(total + prior)
             cost -= np.log1p(plus)
             cost -= np.log(o.gamma)
         else:

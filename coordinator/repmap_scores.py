@@ -9,14 +9,19 @@ failed tasks moved from ``s⁺`` to ``s⁻``, see :func:`mdp_node_scores`); edge
 with ``s⁺ = s⁺_m + s⁺_n`` and ``s⁻ = s⁻_m + s⁻_n`` (:class:`ProbabilityPrior`):
 
 * ``PAPER`` (SPEC §5): ``(1 + s⁺) / (1 + s⁺ + s⁻)``, or 0.5 where both are 0;
-* ``BETA`` (the default of ``mdp-repmap``, a departure): ``(1 + s⁺) / (2 + s⁺ + s⁻)``, the
-  mean of a Beta(1, 1) prior updated by the counts: 0.5 untouched, as in the paper, and
-  continuous. The paper's form jumps from 0.5 (nothing counted) to ``1 / (1 + s⁻) ≈ 1``
-  for an edge that only a little similarity-weighted *negative* evidence reaches: informed
-  initialisation's object-collision seeds, spread by similarity, made 3 159 edges of the
-  hard ``crossing`` more likely (up to p = 0.98) than untouched ones, and the first plan
-  of ``mdp-repmap`` took two of them (p = 0.89) — the seeds steered towards the obstacles
-  they were meant to steer away from.
+* ``MONOTONE`` (the default of ``mdp-repmap``, a departure): the paper's form, except that
+  an edge with no positive evidence (``s⁺ = 0``) gets ``1 / (2 + s⁻)``: negative evidence
+  alone never raises p above the untouched 0.5. The paper's form jumps from 0.5 (nothing
+  counted) to ``1 / (1 + s⁻) ≈ 1`` for an edge that only a little similarity-weighted
+  *negative* evidence reaches: informed initialisation's object-collision seeds, spread by
+  similarity, made 3 159 edges of the hard ``crossing`` more likely (up to p = 0.98) than
+  untouched ones, and the first plan of ``mdp-repmap`` took two of them (p = 0.89) — the
+  seeds steered towards the obstacles they were meant to steer away from;
+* ``BETA``: ``(1 + s⁺) / (2 + s⁺ + s⁻)``, the mean of a Beta(1, 1) prior updated by the
+  counts, continuous everywhere; it also weakens positive evidence (a few valid samples
+  give p ≈ 0.6–0.9 where the paper's form gives 1), and on ``crossing`` (10 seeds, 60 s
+  cap, 2 workers) it made ``mdp-repmap`` slower: median 32.0 s against 20.2 s with
+  ``PAPER`` (uniform initialisation: 37.1 s against 13.4 s).
 """
 
 from __future__ import annotations
@@ -87,6 +92,7 @@ class ProbabilityPrior(StrEnum):
     docstring)."""
 
     PAPER = "paper"
+    MONOTONE = "monotone"
     BETA = "beta"
 
 
@@ -106,5 +112,7 @@ def mdp_edge_probabilities(s_plus: NDArray[np.float64], s_minus: NDArray[np.floa
     minus = s_minus[edges[:, 0]] + s_minus[edges[:, 1]]
     if prior is ProbabilityPrior.BETA:
         return (1.0 + plus) / (2.0 + plus + minus)
+    if prior is ProbabilityPrior.MONOTONE:
+        return (1.0 + plus) / (np.where(plus == 0.0, 2.0, 1.0) + plus + minus)
     p = (1.0 + plus) / (1.0 + plus + minus)
     return np.where(plus + minus == 0.0, 0.5, p)

@@ -85,3 +85,21 @@ def test_the_beta_prior_by_hand_and_negative_evidence_never_raises_p() -> None:
     assert np.all(np.diff(p) < 0)
     p = [mdp_edge_probabilities(np.array([m, 0.0]), zero, edges, beta)[0] for m in minus]
     assert np.all(np.diff(p) > 0) and p[-1] < 1.0
+
+
+def test_the_monotone_prior_is_the_papers_form_except_without_positive_evidence() -> None:
+    edges = np.array([[0, 1]])
+    zero = np.zeros(2)
+    mono = ProbabilityPrior.MONOTONE
+    assert mdp_edge_probabilities(zero, zero, edges, mono)[0] == 0.5
+    assert mdp_edge_probabilities(zero, np.array([0.05, 0.0]), edges, mono)[0] == (
+        pytest.approx(1 / 2.05))
+    assert mdp_edge_probabilities(zero, np.array([3.0, 0.0]), edges, mono)[0] == (
+        pytest.approx(1 / 5))
+    s_plus, s_minus = np.array([10.0, 4.0]), np.array([6.5, 2.5])
+    for sp in (s_plus, np.array([0.01, 0.0])):
+        np.testing.assert_allclose(mdp_edge_probabilities(sp, s_minus, edges, mono),
+                                   mdp_edge_probabilities(sp, s_minus, edges))
+    minus = np.linspace(0.0, 5.0, 11)
+    p = [mdp_edge_probabilities(zero, np.array([m, 0.0]), edges, mono)[0] for m in minus]
+    assert np.all(np.diff(p) < 0) and p[0] == 0.5
