@@ -11,9 +11,8 @@ every tagged sample of every task, as the samples stream in) and search one spar
   sequence) plus the failure terms of its two nodes, so a detour through other manifolds
   must be paid for by the counts.
   Dijkstra from the start node to the goal node.
-* MDP: ``s⁺``/``s⁻`` → edge probabilities ``p`` (negative evidence alone never raises
-  ``p`` above the untouched 0.5: :class:`~folifarm.coordinator.repmap_scores.ProbabilityPrior`;
-  intersection edges:
+* MDP: ``s⁺``/``s⁻`` → edge probabilities ``p`` (the paper's formula by default,
+  :class:`~folifarm.coordinator.repmap_scores.ProbabilityPrior`; intersection edges:
   ``regrasp_probability``; a failed task halves the ``p`` of every edge at its section's
   nodes, intersection edges included, and its valid samples leave ``s⁺``, departures
   explained in :class:`MDPRepMapPlanner`). A step succeeds
@@ -113,9 +112,9 @@ class MDPRepMapOptions:
     halvings, per similarity-weighted failed task, of the probability of the intersections
     at a failed task's two end placements for grasps like its own (a departure from the
     paper, see :class:`MDPRepMapPlanner`); ``prior``: the count → probability formula,
-    :class:`~folifarm.coordinator.repmap_scores.ProbabilityPrior` (``MONOTONE``, a
-    departure: the paper's form made informed initialisation's collision seeds *raise* the
-    probability of the edges they reached; ``PAPER`` for the paper-faithful form)."""
+    :class:`~folifarm.coordinator.repmap_scores.ProbabilityPrior` (default ``PAPER``; the
+    alternatives, which stop informed initialisation's collision seeds from *raising* the
+    probability of the edges they reach, measured no better)."""
 
     gamma: float = 0.99
     goal_reward: float = 100.0
@@ -123,7 +122,7 @@ class MDPRepMapOptions:
     failure_weight: float = 1.0
     failed_valid_weight: float = 0.0
     end_failure_weight: float = 3.0
-    prior: ProbabilityPrior = ProbabilityPrior.MONOTONE
+    prior: ProbabilityPrior = ProbabilityPrior.PAPER
 
     def __post_init__(self) -> None:
         if not isinstance(self.prior, ProbabilityPrior):

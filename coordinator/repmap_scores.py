@@ -8,20 +8,25 @@ MDP: ``s⁺ = S @ C_valid``, ``s⁻ = C_robot + S @ (C_obj + C_const)`` (the val
 failed tasks moved from ``s⁺`` to ``s⁻``, see :func:`mdp_node_scores`); edge probability,
 with ``s⁺ = s⁺_m + s⁺_n`` and ``s⁻ = s⁻_m + s⁻_n`` (:class:`ProbabilityPrior`):
 
-* ``PAPER`` (SPEC §5): ``(1 + s⁺) / (1 + s⁺ + s⁻)``, or 0.5 where both are 0;
-* ``MONOTONE`` (the default of ``mdp-repmap``, a departure): the paper's form, except that
-  an edge with no positive evidence (``s⁺ = 0``) gets ``1 / (2 + s⁻)``: negative evidence
-  alone never raises p above the untouched 0.5. The paper's form jumps from 0.5 (nothing
-  counted) to ``1 / (1 + s⁻) ≈ 1`` for an edge that only a little similarity-weighted
-  *negative* evidence reaches: informed initialisation's object-collision seeds, spread by
-  similarity, made 3 159 edges of the hard ``crossing`` more likely (up to p = 0.98) than
-  untouched ones, and the first plan of ``mdp-repmap`` took two of them (p = 0.89) — the
-  seeds steered towards the obstacles they were meant to steer away from;
+* ``PAPER`` (SPEC §5; the default): ``(1 + s⁺) / (1 + s⁺ + s⁻)``, or 0.5 where both are 0.
+  It jumps from 0.5 (nothing counted) to ``1 / (1 + s⁻) ≈ 1`` for an edge that only a
+  little similarity-weighted *negative* evidence reaches: informed initialisation's
+  object-collision seeds, spread by similarity, make 3 159 edges of the hard ``crossing``
+  more likely (up to p = 0.98) than untouched ones, and the first plan of ``mdp-repmap``
+  takes two of them (p = 0.89);
+* ``MONOTONE``: the paper's form, except that an edge with no positive evidence
+  (``s⁺ = 0``) gets ``1 / (2 + s⁻)``: negative evidence alone never raises p above 0.5;
 * ``BETA``: ``(1 + s⁺) / (2 + s⁺ + s⁻)``, the mean of a Beta(1, 1) prior updated by the
   counts, continuous everywhere; it also weakens positive evidence (a few valid samples
-  give p ≈ 0.6–0.9 where the paper's form gives 1), and on ``crossing`` (10 seeds, 60 s
-  cap, 2 workers) it made ``mdp-repmap`` slower: median 32.0 s against 20.2 s with
-  ``PAPER`` (uniform initialisation: 37.1 s against 13.4 s).
+  give p ≈ 0.6–0.9 where the paper's form gives 1).
+
+Neither alternative measured better (2026-12-20, ``crossing``, seeds 0-9, 2 s per task, 60
+s cap, 2 workers; solved, median s with unsolved runs last, median loops): informed
+``PAPER`` 8/10, 20.2 s, 9 loops; ``BETA`` 10/10, 32.0 s, 13.5; ``MONOTONE`` 7/10, 30.4 s,
+14; uniform initialisation ``PAPER`` 9/10, 13.4 s, 6; ``BETA`` 8/10, 37.1 s, 17;
+``MONOTONE`` 10/10, 28.4 s, 12.5 (no difference significant: Mann–Whitney p ≥ 0.18). So the
+paper's form stays; the jump also draws the planner to the neighbourhood of what was
+explored, which may be what it is good for.
 """
 
 from __future__ import annotations
