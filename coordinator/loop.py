@@ -147,6 +147,7 @@ class LoopRounds:
         self.status, self.message, self.loops = PlanStatus.MAX_LOOPS, "", 0
         self.steps: tuple[PlanStep, ...] = ()
         self.attempted = self.failed_total = 0
+        self.grasp_attempted = self.grasp_failed = 0  # the same, tasks in grasp manifolds
         self.motion_seconds = 0.0
         self.tp_per_loop: list[float] = []
         self._planner_s = 0.0  # task-planner time not yet charged to a round
@@ -235,10 +236,13 @@ class LoopRounds:
                 continue  # stopped because another sequence won: nothing learnt
             task = task_of[outcome.job.job_id]
             self.attempted += 1
+            grasp = self.problem.foliations[task.manifold.foliation].kind is FoliationKind.GRASP
+            self.grasp_attempted += grasp
             if res.solved:
                 self.paths[task.key] = res.path
             else:
                 failed += 1
+                self.grasp_failed += grasp
             self.planner.update(task, TaskFeedback(res.solved, res.samples, res.tags,
                                                    res.path if res.solved else None))
         self._planner_s += time.perf_counter() - t1
@@ -278,7 +282,8 @@ class LoopRounds:
             robot=self.problem.robot, joint_names=tuple(robot.joint_names),
             tool_frame=robot.tool_frame, seed=self.options.seed, message=self.message,
             fixed_joints=robot.fixed_joints, tasks_attempted=self.attempted,
-            tasks_failed=self.failed_total)
+            tasks_failed=self.failed_total, grasp_tasks_attempted=self.grasp_attempted,
+            grasp_tasks_failed=self.grasp_failed)
 
 
 def solve_problem(problem: Problem, planner: TaskPlanner, backend: MotionBackend,

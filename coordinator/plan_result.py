@@ -101,6 +101,10 @@ class PlanResult:
     # (jobs cancelled or never run after a failure of their sequence are not counted)
     tasks_attempted: int = 0
     tasks_failed: int = 0
+    # the same, for the tasks inside grasp manifolds (the constrained motions: slides,
+    # drags; placement transits move the arm alone and rarely fail)
+    grasp_tasks_attempted: int = 0
+    grasp_tasks_failed: int = 0
     fixed_joints: tuple[tuple[str, float], ...] = ()
     total_seconds: float | None = None
 
@@ -130,7 +134,9 @@ class PlanResult:
                 "motion_planner_seconds": round(self.motion_planner_seconds, 4),
                 "path_length": round(self.path_length, 4), "n_tasks": len(self.steps),
                 "seed": self.seed, "message": self.message,
-                "tasks_attempted": self.tasks_attempted, "tasks_failed": self.tasks_failed}
+                "tasks_attempted": self.tasks_attempted, "tasks_failed": self.tasks_failed,
+                "grasp_tasks_attempted": self.grasp_tasks_attempted,
+                "grasp_tasks_failed": self.grasp_tasks_failed}
 
     @staticmethod
     def from_json_dict(d: dict[str, Any]) -> PlanResult:
@@ -158,7 +164,9 @@ class PlanResult:
                                    for k, v in dict(d.get("fixed_joints", {})).items()),
                 total_seconds=(float(d["total_seconds"]) if "total_seconds" in d else None),
                 tasks_attempted=int(d.get("tasks_attempted", 0)),
-                tasks_failed=int(d.get("tasks_failed", 0)))
+                tasks_failed=int(d.get("tasks_failed", 0)),
+                grasp_tasks_attempted=int(d.get("grasp_tasks_attempted", 0)),
+                grasp_tasks_failed=int(d.get("grasp_tasks_failed", 0)))
         except (KeyError, TypeError, ValueError, AssertionError) as exc:
             raise FolifarmError(f"malformed plan document: {type(exc).__name__}: {exc}") \
                 from exc

@@ -381,6 +381,8 @@ def record_of(spec: RunSpec, summary: dict[str, Any] | None, *, options: PaperOp
         "loops": int(s.get("loops", 0)),
         "tasks_attempted": attempted, "tasks_failed": failed,
         "failed_task_fraction": failed / attempted if attempted else None,
+        "grasp_tasks_attempted": int(s.get("grasp_tasks_attempted", 0)),
+        "grasp_tasks_failed": int(s.get("grasp_tasks_failed", 0)),
         "wall_seconds": float(s.get("wall_seconds", 0.0)),
         "task_planner_seconds": float(s.get("task_planner_seconds", 0.0)),
         "motion_planner_seconds": float(s.get("motion_planner_seconds", 0.0)),

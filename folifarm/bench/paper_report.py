@@ -39,12 +39,14 @@ def format_markdown(summary: dict[str, Any], records: Sequence[dict[str, Any]],
         "(counted as failures)",
         "- success: solved/runs with the 95 % Wilson interval; times (s, wall clock of the "
         "whole solve) and path length (rad) over the solved runs; loops over all runs; "
-        "failed tasks = failed / attempted motion tasks pooled over the row's runs. Several "
-        "runs are in flight at once on one farm, so wall times include sharing the workers.",
+        "failed tasks = failed / attempted motion tasks pooled over the row's runs; failed "
+        "grasp tasks = the same over the tasks inside grasp manifolds (the constrained "
+        "slides and drags; placement transits move the arm alone). Several runs are in "
+        "flight at once on one farm, so wall times include sharing the workers.",
         "", "## Per problem and planner", "",
         "| problem | planner | time limit (s) | runs | success | 95 % CI | median s | mean s "
-        "| median loops | failed tasks | median path |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| median loops | failed tasks | failed grasp tasks | median path |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in summary["rows"]:
         lo, hi = r["success_ci95"]
@@ -53,6 +55,7 @@ def format_markdown(summary: dict[str, Any], records: Sequence[dict[str, Any]],
             f"{100 * r['success_rate']:.0f} % | [{100 * lo:.0f}, {100 * hi:.0f}] | "
             f"{_f(r['median_seconds'])} | {_f(r['mean_seconds'])} | "
             f"{_f(r['median_loops'], '{:g}')} | {_f(r['failed_task_fraction'], '{:.0%}')} | "
+            f"{_f(r.get('failed_grasp_task_fraction'), '{:.0%}')} | "
             f"{_f(r['median_path_length'])} |")
     t1 = table_one(summary["rows"], records)
     lines += ["", "## Table I: informed vs uniform initialisation (median s of solved runs)",

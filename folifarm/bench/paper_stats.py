@@ -11,7 +11,10 @@ for the format):
   (wall seconds of the whole solve; rad); ``None`` when no run solved;
 * ``median_loops``: over every run (an unsolved run counts the loops it used);
 * ``failed_task_fraction``: failed motion tasks / attempted motion tasks, pooled over the
-  row's runs (``None`` when no task was attempted);
+  row's runs (``None`` when no task was attempted); ``failed_grasp_task_fraction``: the
+  same over the tasks inside grasp manifolds (the constrained motions; placement transits
+  move the arm alone and rarely fail, so the pooled fraction understates how hard the
+  problem's constrained motions are; ``None`` for runs recorded before it was counted);
 * experience ``first_median_seconds`` / ``second_median_seconds``: over *every* run of the
   phase, an unsolved run counted at its wall time (at least the whole-solve cap), so that a
   first run that timed out and a second that solved count as the speed-up they are;
@@ -66,12 +69,14 @@ def run_key(record: dict[str, Any]) -> tuple[str, str, int, float, str]:
             float(record["time_limit"]), str(record.get("phase") or ""))
 
 
-def failed_task_fraction(records: Iterable[dict[str, Any]]) -> float | None:
-    """Failed motion tasks over attempted motion tasks, pooled over ``records``."""
+def failed_task_fraction(records: Iterable[dict[str, Any]], prefix: str = ""
+                         ) -> float | None:
+    """Failed motion tasks over attempted motion tasks, pooled over ``records``
+    (``prefix="grasp_"``: the tasks inside grasp manifolds)."""
     attempted = failed = 0
     for r in records:
-        attempted += int(r.get("tasks_attempted", 0))
-        failed += int(r.get("tasks_failed", 0))
+        attempted += int(r.get(f"{prefix}tasks_attempted", 0))
+        failed += int(r.get(f"{prefix}tasks_failed", 0))
     return failed / attempted if attempted else None
 
 
@@ -89,6 +94,7 @@ def summarize_row(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "mean_seconds": _mean([float(r["wall_seconds"]) for r in solved]),
         "median_loops": _median([float(r["loops"]) for r in records]),
         "failed_task_fraction": failed_task_fraction(records),
+        "failed_grasp_task_fraction": failed_task_fraction(records, "grasp_"),
         "median_path_length": _median([float(r["path_length"]) for r in solved]),
     }
 
@@ -239,8 +245,9 @@ def check_targets(summary: dict[str, Any], hard: Sequence[str] = ("sequential", 
         for base in ("mtg", "mdp"):
             b, m = _row(rows, problem, base), _row(rows, problem, base + "-repmap")
             if b:
-                f = b["failed_task_fraction"]
-                add(f"{problem}: {base} failed-task fraction >= 50 %", _pct(f),
+                f, fg = b["failed_task_fraction"], b.get("failed_grasp_task_fraction")
+                add(f"{problem}: {base} failed-task fraction >= 50 %",
+                    _pct(f) + ("" if fg is None else f" (grasp tasks: {_pct(fg)})"),
                     None if f is None else f >= 0.5)
             if b and m:
                 sb, sm = b["success_rate"], m["success_rate"]

@@ -36,8 +36,10 @@ from folifarm.shared.errors import FolifarmError
 
 def _rec(problem: str, planner: str, seed: int, success: bool, wall: float, loops: int,
          attempted: int, failed: int, path: float = 1.0, phase: str = "",
-         tl: float = 2.0) -> dict:
-    return {"problem": problem, "planner": planner, "seed": seed, "time_limit": tl,
+         tl: float = 2.0, grasp: tuple[int, int] | None = None) -> dict:
+    g = {} if grasp is None else {"grasp_tasks_attempted": grasp[0],
+                                  "grasp_tasks_failed": grasp[1]}
+    return {"problem": problem, "planner": planner, "seed": seed, "time_limit": tl, **g,
             "phase": phase, "success": success, "status": "solved" if success else "max_loops",
             "loops": loops, "tasks_attempted": attempted, "tasks_failed": failed,
             "wall_seconds": wall, "path_length": path, "workers": 2, "commit": "abc"}
@@ -59,10 +61,10 @@ def test_wilson_interval_reference_values() -> None:
 
 def test_summary_arithmetic_on_hand_made_runs(tmp_path: Path) -> None:
     runs = [
-        _rec("crossing", "mtg", 0, True, 10.0, 3, 4, 1, path=5.0),
-        _rec("crossing", "mtg", 1, False, 60.0, 30, 6, 3),
-        _rec("crossing", "mtg", 2, True, 20.0, 5, 10, 0, path=7.0),
-        _rec("crossing", "mtg", 3, True, 40.0, 8, 0, 0, path=9.0),
+        _rec("crossing", "mtg", 0, True, 10.0, 3, 4, 1, path=5.0, grasp=(2, 1)),
+        _rec("crossing", "mtg", 1, False, 60.0, 30, 6, 3, grasp=(4, 3)),
+        _rec("crossing", "mtg", 2, True, 20.0, 5, 10, 0, path=7.0, grasp=(4, 0)),
+        _rec("crossing", "mtg", 3, True, 40.0, 8, 0, 0, path=9.0, grasp=(0, 0)),
         _rec("crossing", "mtg-repmap-uniform", 0, True, 3.0, 2, 3, 1),
         _rec("crossing", "mtg-repmap", 0, True, 8.0, 4, 5, 2, phase="first"),
         _rec("crossing", "mtg-repmap", 0, True, 2.0, 1, 3, 0, phase="second"),
@@ -79,7 +81,8 @@ def test_summary_arithmetic_on_hand_made_runs(tmp_path: Path) -> None:
     assert [r["planner"] for r in s["rows"]] == ["mtg", "mtg-repmap", "mtg-repmap-uniform"]
     assert set(mtg) == {"problem", "planner", "time_limit", "runs", "success_rate",
                         "success_ci95", "median_seconds", "mean_seconds", "median_loops",
-                        "failed_task_fraction", "median_path_length"}
+                        "failed_task_fraction", "failed_grasp_task_fraction",
+                        "median_path_length"}
     assert mtg["runs"] == 4 and mtg["success_rate"] == 0.75
     assert mtg["success_ci95"] == pytest.approx(list(wilson_interval(3, 4)))
     assert mtg["success_ci95"][0] == pytest.approx(0.3006, abs=1e-4)
@@ -88,6 +91,10 @@ def test_summary_arithmetic_on_hand_made_runs(tmp_path: Path) -> None:
     assert mtg["median_loops"] == 6.5  # every run: 3, 5, 8, 30
     # pooled: (1 + 3 + 0 + 0) / (4 + 6 + 10 + 0), not the mean of per-run fractions
     assert mtg["failed_task_fraction"] == pytest.approx(0.2)
+    # the same over the grasp-manifold tasks: (1 + 3 + 0 + 0) / (2 + 4 + 4 + 0)
+    assert mtg["failed_grasp_task_fraction"] == pytest.approx(0.4)
+    # runs recorded before grasp tasks were counted: no grasp fraction, not 0 %
+    assert s["rows"][2]["failed_grasp_task_fraction"] is None
     assert mtg["median_path_length"] == 7.0
     # a first run of an experience pair is a plain run (it counts in its row); a second not
     assert s["rows"][1]["runs"] == 2 and s["rows"][1]["success_rate"] == 0.5
@@ -102,7 +109,7 @@ def test_summary_arithmetic_on_hand_made_runs(tmp_path: Path) -> None:
     assert failed_task_fraction([]) is None
     targets = {t["target"]: t for t in check_targets(s, hard=("crossing",))}
     t = targets["crossing: mtg failed-task fraction >= 50 %"]
-    assert t["met"] is False and t["measured"] == "20 %"
+    assert t["met"] is False and t["measured"] == "20 % (grasp tasks: 40 %)"
     t = targets["crossing: mtg-repmap >= 95 % success and >= 20 points above the baseline"]
     assert t["met"] is False  # 50 % vs 75 %
     t = targets["experience, crossing / mtg-repmap: second run >= 2x faster (median)"]
@@ -292,6 +299,8 @@ def test_smoke_profile_end_to_end(tmp_path: Path, capsys, built_problems) -> Non
     assert {r["planner"] for r in records} == set(PROFILES["smoke"].planners)
     assert all(r["problem"] == "simple" and r["commit"] for r in records)
     assert all(r["tasks_attempted"] >= 1 and r["workers"] >= 1 for r in records)
+    # every plan of simple slides the cup: grasp tasks counted apart, through the farm
+    assert all(r["tasks_attempted"] > r["grasp_tasks_attempted"] >= 1 for r in records)
     assert all(r["plan_check"] == "ok" for r in records if r["success"])
     assert all(r["speculative"] is False for r in records)  # paper-faithful unless asked
     assert len(summary["rows"]) == 6 and summary["rows"][0]["runs"] == 1
@@ -317,6 +326,7 @@ def test_smoke_with_speculative_dispatch(tmp_path: Path, built_problems) -> None
 def test_plan_check_accepts_a_real_plan_and_rejects_a_broken_one(built_problems) -> None:
     from folifarm.bench.plan_check import check_plan
     from folifarm.coordinator.loop import LoopOptions, solve_problem
+    from folifarm.coordinator.plan_result import PlanResult
     from folifarm.coordinator.planners import make_task_planner
     from folifarm.local_backend import LocalBackend
 
@@ -325,7 +335,13 @@ def test_plan_check_accepts_a_real_plan_and_rejects_a_broken_one(built_problems)
                            LoopOptions(max_loops=20, seed=1))
     assert result.success and result.tasks_attempted >= len(result.steps) // 2
     assert 0 <= result.tasks_failed < result.tasks_attempted
+    n_grasp = sum(1 for s in result.steps if s.kind.value == "grasp")
+    assert result.grasp_tasks_attempted >= n_grasp >= 1
+    assert result.grasp_tasks_failed <= result.tasks_failed
     plan = result.to_json_dict()
+    again = PlanResult.from_json_dict(plan)
+    assert (again.grasp_tasks_attempted, again.grasp_tasks_failed) == (
+        result.grasp_tasks_attempted, result.grasp_tasks_failed)
     assert check_plan(plan, problem) == ""
     grasp = next(k for k, s in enumerate(plan["tasks"]) if s["kind"] == "grasp")
     broken = json.loads(json.dumps(plan))

@@ -148,6 +148,8 @@ def test_update_time_is_task_planner_time(built_problems, solve: Solver) -> None
                    lines.append)
     assert result.status is PlanStatus.NO_SEQUENCE and result.loops == len(lines) == 2
     assert result.tasks_attempted == result.tasks_failed > 0
+    # the slides among them, counted apart (the placement transits failed too here)
+    assert 0 < result.grasp_tasks_attempted == result.grasp_tasks_failed < result.tasks_failed
     spent = _SlowUpdates.UPDATE_S * result.tasks_attempted
     assert result.task_planner_seconds >= spent
     assert result.motion_planner_seconds < spent
