@@ -79,6 +79,16 @@ class MTGRepMapOptions:
     i.e. of one more task (re-grasp) in the sequence, in units of one invalid sample
     (``v_plus``): a detour through another manifold must save more than that (informed
     initialisation seeds scores of a few units; one failed task adds hundreds).
+    ``length_cost``: score per radian of an intra-manifold edge's joint-space length (the
+    distance between its two components' means), in the same units; not on proven edges.
+    A departure from the paper (whose edge weight is ``s_m + s_n``): a long constrained
+    motion is less likely to be planned in time, and the counts alone do not say so before
+    it fails. On ``simple`` 226 of 269 (grasp, IK pair) slides solve in 2 s: all 162
+    shorter than 3 rad between their ends, 64 of 107 longer (median 6.3 rad for those that
+    time out, 1.6 rad for those that solve); with ``length_cost = 0`` the first plan's
+    slide was one that times out for 6 of 10 seeds (informed initialisation; 3 of 10
+    uniform: informed initialisation's ~10² seeds differ between candidate paths by a
+    count or so, as a coin would), with 0.1 for 1 of 10 (0 of 10 uniform).
     ``failure_cost``: score added (similarity-weighted) at every node of a failed task's
     section, in the same units: a departure from the paper, whose MTG score has no failure
     term — a failed task's invalid samples are mostly arm-vs-scene hits, which go to
@@ -91,6 +101,11 @@ class MTGRepMapOptions:
     hop_cost: float = 1e-3
     task_cost: float = 10.0
     failure_cost: float = 100.0
+    length_cost: float = 0.1
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.length_cost) and self.length_cost >= 0.0):
+            raise ValueError("length_cost must be a non-negative number")
 
 
 @dataclass(frozen=True)
@@ -111,7 +126,13 @@ class MDPRepMapOptions:
     never counts in ``s⁺``; see :func:`mdp_node_scores`); ``end_failure_weight``:
     halvings, per similarity-weighted failed task, of the probability of the intersections
     at a failed task's two end placements for grasps like its own (a departure from the
-    paper, see :class:`MDPRepMapPlanner`); ``prior``: the count → probability formula,
+    paper, see :class:`MDPRepMapPlanner`); ``length_decay``: an intra-manifold edge's
+    probability is also multiplied by ``exp(−length_decay · length)`` (length in rad, the
+    joint-space distance between its components' means; not on proven edges): each
+    radian of constrained motion is a risk (a departure, measured under
+    :class:`MTGRepMapOptions` ``length_cost``; 0.1: 0.905 per radian; first plans of
+    ``simple`` with a slide that times out: 6 of 10 seeds at 0, 1 of 10 at 0.1);
+    ``prior``: the count → probability formula,
     :class:`~folifarm.coordinator.repmap_scores.ProbabilityPrior` (default ``PAPER``; the
     alternatives, which stop informed initialisation's collision seeds from *raising* the
     probability of the edges they reach, measured no better)."""
@@ -123,8 +144,11 @@ class MDPRepMapOptions:
     failed_valid_weight: float = 0.0
     end_failure_weight: float = 3.0
     prior: ProbabilityPrior = ProbabilityPrior.PAPER
+    length_decay: float = 0.1
 
     def __post_init__(self) -> None:
+        if not (np.isfinite(self.length_decay) and self.length_decay >= 0.0):
+            raise ValueError("length_decay must be a non-negative number")
         if not isinstance(self.prior, ProbabilityPrior):
             raise ValueError(f"prior must be one of {[p.value for p in ProbabilityPrior]}")
         if not (np.isfinite(self.end_failure_weight) and self.end_failure_weight >= 0.0):
@@ -274,6 +298,8 @@ class MTGRepMapPlanner(_RepMapPlanner):
             # every edge, intersection edges too: a task whose section is one node
             # crosses no intra edge of its manifold (see _RepMapPlanner.update)
             w += self.options.failure_cost * g.pair_sums(fails)
+        if self.options.length_cost:
+            w += self.options.length_cost * g.edge_length
         proven = self.proven_edges()
         if proven is not None:
             w[proven] = 0.0
@@ -378,6 +404,8 @@ class MDPRepMapPlanner(_RepMapPlanner):
         p[self.graph.is_inter] = self.options.regrasp_probability
         p *= np.exp2(-self.options.failure_weight * self.graph.pair_sums(fails))
         p *= np.exp2(-self.options.end_failure_weight * self._end_failure_per_edge())
+        if self.options.length_decay:
+            p *= np.exp(-self.options.length_decay * self.graph.edge_length)
         proven = self.proven_edges()
         if proven is not None:
             p[proven] = 1.0
@@ -408,6 +436,8 @@ class MDPRepMapPlanner(_RepMapPlanner):
             cost += (o.failure_weight * np.log(2.0)) * g.pair_sums(fails)
         if self.end_failures.any():
             cost += (o.end_failure_weight * np.log(2.0)) * self._end_failure_per_edge()
+        if o.length_decay:
+            cost += o.length_decay * g.edge_length
         proven = self.proven_edges()
         if proven is not None:
             cost[proven] = -np.log(o.gamma)  # p = 1

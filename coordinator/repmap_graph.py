@@ -41,6 +41,14 @@ class RepMapGraph:
         self.pair_intersections: list[NDArray[np.int64]] = [
             np.flatnonzero(inverse.reshape(-1) == k) for k in range(len(inter))]
         self.n_intra = len(intra)
+        means = np.asarray(repmap.roadmap.components.means, dtype=np.float64)
+        base_length = (np.linalg.norm(means[base[:, 0]] - means[base[:, 1]], axis=1)
+                       if len(base) else np.zeros(0))
+        #: joint-space length (rad, Euclidean between the two components' means) of every
+        #: undirected edge; 0 for inter-manifold edges (an intersection's approach motion
+        #: is checked when the problem is built)
+        self.edge_length = np.concatenate([np.tile(base_length, len(offsets)),
+                                           np.zeros(len(inter))])
         #: the undirected edge of every intersection (intersections of one node pair share it)
         self.intersection_edge = self.n_intra + np.asarray(inverse, dtype=np.int64).reshape(-1)
         #: undirected edges: intra first, then inter, ``[E, 2]``

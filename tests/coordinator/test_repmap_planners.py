@@ -146,7 +146,9 @@ def test_failure_moves_mtg_to_a_dissimilar_grasp() -> None:
 
 def test_failure_lowers_mdp_probabilities_of_similar_manifolds_only() -> None:
     prob = problem()
-    planner = MDPRepMapPlanner(FoliatedRepMap(prob, tiny_roadmap()))
+    # length_decay 0: the counts' probabilities alone (untouched: exactly 0.5)
+    planner = MDPRepMapPlanner(FoliatedRepMap(prob, tiny_roadmap()),
+                               MDPRepMapOptions(length_decay=0.0))
     seq = planner.plan()
     g0 = 0
     p0 = planner.edge_probabilities().copy()
@@ -420,21 +422,26 @@ def test_mdp_failures_keep_lowering_the_probability() -> None:
     np.testing.assert_allclose(costs, -np.log(0.99 * planner.edge_probabilities()))
 
 
+@pytest.mark.parametrize("decay", [0.0, 0.1])
 @pytest.mark.parametrize("prior", list(ProbabilityPrior))
 def test_mdp_costs_are_minus_log_of_the_probabilities_for_either_prior(
-        prior: ProbabilityPrior) -> None:
+        prior: ProbabilityPrior, decay: float) -> None:
     """edge_costs() computes -log(γ p) in fewer passes; it must agree with
-    edge_probabilities() for both count formulas, untouched and counted edges alike."""
+    edge_probabilities() for every count formula, with and without the length decay,
+    untouched and counted edges alike."""
     prob = problem()
     planner = MDPRepMapPlanner(FoliatedRepMap(prob, tiny_roadmap()),
-                               MDPRepMapOptions(prior=prior))
+                               MDPRepMapOptions(prior=prior, length_decay=decay))
     task = planner.plan().tasks[1]
     q = np.repeat(MEANS[[2, 3]], 20, axis=0)
     tags = np.zeros(len(q), np.uint8)
     tags[::4] = SampleTag.OBJECT_COLLISION
     planner.observe(task, q, tags)
     p = planner.edge_probabilities()
-    assert (p == 0.5).any() and (p != 0.5).any()
+    untouched = 0.5 * np.exp(-decay * planner.graph.edge_length)
+    intra = slice(0, planner.graph.n_intra)
+    assert np.isclose(p[intra], untouched[intra]).any()
+    assert (~np.isclose(p[intra], untouched[intra])).any()
     np.testing.assert_allclose(planner.edge_costs(), -np.log(0.99 * p))
 
 
@@ -497,7 +504,8 @@ def test_mdp_failed_task_valid_samples_are_no_success_evidence(weight: float) ->
     loop tries the dissimilar grasp."""
     prob = problem()
     planner = MDPRepMapPlanner(FoliatedRepMap(prob, branched_roadmap()),
-                               MDPRepMapOptions(failed_valid_weight=weight), seed=0)
+                               MDPRepMapOptions(failed_valid_weight=weight, length_decay=0.0),
+                               seed=0)
     task = planner.plan().tasks[1]
     g = task.manifold.coparam
     assert g != 2
@@ -677,3 +685,33 @@ def test_a_regrasp_in_place_is_no_detour_unless_the_counts_say_so() -> None:
     seq = planner.plan()
     check_sequence(seq, prob)
     assert [t.manifold.foliation for t in seq.tasks] == [0, 1, 0, 1, 2]
+
+
+@pytest.mark.slow  # ~30 s: ten planners of `simple`, up to six 2 s time-outs
+def test_the_length_term_makes_the_first_slide_of_simple_one_that_solves(
+        built_problems) -> None:
+    """On ``simple`` a third of the slides longer than 3 rad (joint space, end to end) time
+    out in 2 s and every shorter one solves. Without the length term (the paper's weights)
+    the informed counts' near-ties picked a slide that times out as the first plan's for
+    seeds 0-4 (measured 2026-12-20: 0 of 5 solved); with it 4 of 5 solve."""
+    from dataclasses import replace
+
+    from folifarm.coordinator.loop import LoopOptions, _job
+    from folifarm.coordinator.planners import make_task_planner
+    from folifarm.local_backend import LocalBackend
+
+    prob = built_problems("simple")
+    backend = LocalBackend()
+
+    def first_slide_solves(seed: int, length_cost: float | None) -> bool:
+        planner = make_task_planner("mtg-repmap", prob, seed=seed)
+        if length_cost is not None:
+            planner.options = replace(planner.options, length_cost=length_cost)
+        k, task = next((k, t) for k, t in enumerate(planner.plan().tasks)
+                       if prob.foliations[t.manifold.foliation].kind is FoliationKind.GRASP)
+        job = _job(prob, task, 1, k, LoopOptions(rho=0.0, seed=seed), None)
+        return backend.plan_job(prob, job).solved
+
+    with_term = sum(first_slide_solves(s, None) for s in range(5))
+    without = sum(first_slide_solves(s, 0.0) for s in range(5))
+    assert with_term >= 4 and without <= 2, (with_term, without)
