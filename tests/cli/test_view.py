@@ -39,8 +39,10 @@ def plan_file(tmp_path_factory: pytest.TempPathFactory, built_problems) -> Path:
 def test_page_draws_lists_tasks_and_stays_offline(plan_file: Path, tmp_path: Path) -> None:
     page = tmp_path / "plan.html"
     png = tmp_path / "plan.png"
+    # --time 0.1: inside the first transit, the cup standing free (later, while it is
+    # held, the hand may hide it from the camera: at 0.4 of one plan 18 orange pixels)
     assert main(["view", str(plan_file), "--out", str(page), "--png", str(png),
-                 "--time", "0.4"]) == 0
+                 "--time", "0.1"]) == 0
     assert page.is_file() and page.stat().st_size < 8e6
 
     # DOM after the scripts ran: the render loop marked the page ready; every task listed.
