@@ -64,14 +64,22 @@ def test_up_restarts_a_dead_worker_and_leaves_no_orphans(built_problems) -> None
     up = _start("up", "--workers", "2", "--listen", ep, "--prefix", prefix)
     try:
         with FarmClient.connect(ep, flags=ZenohFlags(prefix=prefix)) as c:
-            pids = {w.pid for w in c.wait_for_workers(2, timeout=90).alive_workers}
+
+            def alive_pids() -> set[int]:
+                """Pids of the alive workers that have sent a heartbeat (a worker counts
+                alive from its liveliness token, its pid comes with its first beat)."""
+                return {w.pid for w in c.status().alive_workers if w.pid is not None}
+
+            c.wait_for_workers(2, timeout=90)
+            wait_until(lambda: len(alive_pids()) == 2, 90, "both workers' first heartbeats")
+            pids = alive_pids()
             victim = min(pids)
             os.kill(victim, signal.SIGKILL)
-            wait_until(lambda: len({w.pid for w in c.status().alive_workers} - pids) == 1,
-                       90, "a restarted worker")
+            wait_until(lambda: len(alive_pids() - pids) == 1, 90, "a restarted worker")
             assert _gone(victim)  # reaped by `up`, not left <defunct>
-            pids = {w.pid for w in c.status().alive_workers}
-            assert len(pids) == 2
+            wait_until(lambda: len(alive_pids()) == 2, 30, "two workers again")
+            pids = alive_pids()
+            assert victim not in pids
         out: list = []
         t = _solve_in_thread(ep, prefix, out)
         with FarmClient.connect(ep, flags=ZenohFlags(prefix=prefix)) as c:
