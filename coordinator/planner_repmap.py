@@ -60,6 +60,7 @@ from folifarm.coordinator.repmap_scores import (
     mdp_edge_probabilities,
     mdp_node_scores,
     mtg_node_scores,
+    prior_count,
     similarity_sum,
 )
 from folifarm.coordinator.tasks import (
@@ -419,17 +420,12 @@ class MDPRepMapPlanner(_RepMapPlanner):
         plus = g.pair_sums(s_plus)
         total = g.pair_sums(s_minus)
         total += plus
-        if o.prior is not ProbabilityPrior.PAPER:
-            # p = (1 + s⁺) / (2 + s⁺ + s⁻), for MONOTONE only where s⁺ = 0
-            prior = 2.0 if o.prior is ProbabilityPrior.BETA else np.where(plus == 0.0, 2.0, 1.0)
-            cost = np.log(total + prior)
-            cost -= np.log1p(plus)
-            cost -= np.log(o.gamma)
-        else:
-            untouched = total == 0.0
-            cost = np.log1p(total)
-            cost -= np.log1p(plus)
-            cost -= np.log(o.gamma)
+        untouched = total == 0.0
+        total += prior_count(plus, o.prior)  # p = (1 + s⁺) / (a + s⁺ + s⁻)
+        cost = np.log(total)
+        cost -= np.log1p(plus)
+        cost -= np.log(o.gamma)
+        if o.prior is ProbabilityPrior.PAPER:
             cost[untouched] = -np.log(0.5 * o.gamma)  # SPEC: 0.5 where all four sums are 0
         cost[g.n_intra:] = -np.log(o.regrasp_probability * o.gamma)
         if fails.any():  # on intersection edges too (see _RepMapPlanner.update)

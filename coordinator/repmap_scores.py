@@ -107,6 +107,20 @@ def mtg_edge_weights(scores: NDArray[np.float64], edges: NDArray[np.int64]
     return scores[edges[:, 0]] + scores[edges[:, 1]]
 
 
+def prior_count(plus: NDArray[np.float64], prior: ProbabilityPrior
+                ) -> float | NDArray[np.float64]:
+    """``a`` in ``p = (1 + s⁺) / (a + s⁺ + s⁻)`` (``plus``: ``s⁺`` of each edge): 1 for
+    ``PAPER`` (whose 0.5 where ``s⁺ + s⁻ = 0`` the caller sets), 2 for ``BETA``, 2 where
+    ``s⁺ = 0`` and 1 elsewhere for ``MONOTONE``; the one definition of the three formulas,
+    used in probability space (:func:`mdp_edge_probabilities`) and in cost space
+    (``MDPRepMapPlanner.edge_costs``)."""
+    if prior is ProbabilityPrior.BETA:
+        return 2.0
+    if prior is ProbabilityPrior.MONOTONE:
+        return np.where(plus == 0.0, 2.0, 1.0)
+    return 1.0
+
+
 def mdp_edge_probabilities(s_plus: NDArray[np.float64], s_minus: NDArray[np.float64],
                            edges: NDArray[np.int64],
                            prior: ProbabilityPrior = ProbabilityPrior.PAPER
@@ -115,9 +129,7 @@ def mdp_edge_probabilities(s_plus: NDArray[np.float64], s_minus: NDArray[np.floa
     (``prior``: the formula, see the module docstring)."""
     plus = s_plus[edges[:, 0]] + s_plus[edges[:, 1]]
     minus = s_minus[edges[:, 0]] + s_minus[edges[:, 1]]
-    if prior is ProbabilityPrior.BETA:
-        return (1.0 + plus) / (2.0 + plus + minus)
-    if prior is ProbabilityPrior.MONOTONE:
-        return (1.0 + plus) / (np.where(plus == 0.0, 2.0, 1.0) + plus + minus)
-    p = (1.0 + plus) / (1.0 + plus + minus)
-    return np.where(plus + minus == 0.0, 0.5, p)
+    p = (1.0 + plus) / (prior_count(plus, prior) + plus + minus)
+    if prior is ProbabilityPrior.PAPER:
+        p = np.where(plus + minus == 0.0, 0.5, p)
+    return p
