@@ -213,7 +213,8 @@ class LoopRounds:
     def motion(self) -> Iterator[None]:
         """The round's motion planning: ends its task-planner time; the block's time, less
         the observe time within it, is motion-planner time."""
-        self._tp, self._planner_s = self._planner_s, 0.0
+        self._tp += self._planner_s
+        self._planner_s = 0.0
         t_motion = time.perf_counter()
         yield
         self.motion_seconds += time.perf_counter() - t_motion - self._planner_s
@@ -221,44 +222,62 @@ class LoopRounds:
     def finish_round(self, loop: int, n_tasks: int, task_of: dict[str, Task],
                      outcomes: Iterable[JobOutcome], progress: ProgressCallback | None,
                      cancelled: frozenset[str] = frozenset()) -> None:
-        """Report the round's outcomes to the planner, in order, and count the round.
+        """Report the round's outcomes to the planner (:meth:`report`) and count the round
+        (:meth:`count_round`); ``n_tasks``: the length of the round's sequence."""
+        unsolved = self.report(task_of, outcomes, cancelled)
+        self.count_round(loop, n_tasks, len(task_of), len(unsolved), progress)
+
+    def report(self, task_of: dict[str, Task], outcomes: Iterable[JobOutcome],
+               cancelled: frozenset[str] | set[str] = frozenset()) -> list[Task]:
+        """Report ``outcomes`` to the planner, in order (under :attr:`lock`: jobs still
+        running may be observing); the tasks whose outcome failed.
 
         An outcome that says nothing about its task is skipped: not run, ``COULD_NOT_RUN``,
-        or ``CANCELLED`` for a job in ``cancelled`` (stopped because another sequence won);
-        a solved one's path is kept. ``n_tasks``: the length of the round's sequence."""
-        failed = 0
+        or ``CANCELLED`` for a job in ``cancelled`` (stopped because another sequence won or
+        its worker was wanted); a solved one's path is kept."""
+        unsolved: list[Task] = []
         t1 = time.perf_counter()
-        for outcome in outcomes:
-            res = outcome.result
-            if res is None or not res.status.is_planning_outcome:
-                continue  # not run, or could not run: nothing learnt about the task
-            if res.status is MotionStatus.CANCELLED and outcome.job.job_id in cancelled:
-                continue  # stopped because another sequence won: nothing learnt
-            task = task_of[outcome.job.job_id]
-            self.attempted += 1
-            grasp = self.problem.foliations[task.manifold.foliation].kind is FoliationKind.GRASP
-            self.grasp_attempted += grasp
-            if res.solved:
-                self.paths[task.key] = res.path
-            else:
-                failed += 1
-                self.grasp_failed += grasp
-            self.planner.update(task, TaskFeedback(res.solved, res.samples, res.tags,
-                                                   res.path if res.solved else None))
-        self._planner_s += time.perf_counter() - t1
-        self.failed_total += failed
+        with self.lock:
+            for outcome in outcomes:
+                res = outcome.result
+                if res is None or not res.status.is_planning_outcome:
+                    continue  # not run, or could not run: nothing learnt about the task
+                if res.status is MotionStatus.CANCELLED and outcome.job.job_id in cancelled:
+                    continue  # stopped on purpose: nothing learnt but its samples
+                task = task_of[outcome.job.job_id]
+                self.attempted += 1
+                grasp = (self.problem.foliations[task.manifold.foliation].kind
+                         is FoliationKind.GRASP)
+                self.grasp_attempted += grasp
+                if res.solved:
+                    self.paths[task.key] = res.path
+                else:
+                    unsolved.append(task)
+                    self.grasp_failed += grasp
+                self.planner.update(task, TaskFeedback(res.solved, res.samples, res.tags,
+                                                       res.path if res.solved else None))
+            self._planner_s += time.perf_counter() - t1
+        self.failed_total += len(unsolved)
+        return unsolved
+
+    def count_round(self, loop: int, n_tasks: int, n_new: int, n_failed: int,
+                    progress: ProgressCallback | None) -> None:
+        """Count round ``loop`` (its sequence ``n_tasks`` long, ``n_new`` jobs sent,
+        ``n_failed`` outcomes failed) and show its progress line; its task-planner time is
+        what :meth:`motion` blocks have ended since the last round was counted."""
         self.tp_per_loop.append(self._tp)
         self.loops = loop
         if progress is not None:
-            progress(LoopProgress(loop, n_tasks, len(task_of), failed, self._tp,
+            progress(LoopProgress(loop, n_tasks, n_new, n_failed, self._tp,
                                   self.motion_seconds))
+        self._tp = 0.0
 
     def complete(self, sequences: Sequence[TaskSequence]) -> bool:
         """Whether one of ``sequences`` has a path for every task; the first such is the
         plan (status ``SOLVED``)."""
         for seq in sequences:
             if all(t.key in self.paths for t in seq.tasks):
-                self.status = PlanStatus.SOLVED
+                self.status, self.message = PlanStatus.SOLVED, ""
                 self.steps = assemble(self.problem, seq, self.paths)
                 return True
         return False
@@ -268,10 +287,11 @@ class LoopRounds:
         if self.status is PlanStatus.MAX_LOOPS:
             self.message = f"no task sequence was fully planned in {self.options.max_loops} loops"
         tp_per_loop = list(self.tp_per_loop)
-        if self._planner_s and tp_per_loop:
-            tp_per_loop[-1] += self._planner_s
-        elif self._planner_s:
-            tp_per_loop.append(self._planner_s)
+        left = self._planner_s + self._tp  # after the last counted round
+        if left and tp_per_loop:
+            tp_per_loop[-1] += left
+        elif left:
+            tp_per_loop.append(left)
         robot = self.robot
         return PlanResult(
             status=self.status, problem=self.problem.name, planner=self.caps.name,

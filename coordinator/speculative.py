@@ -1,6 +1,7 @@
-"""Speculative dispatch (beyond the paper; issue 14): while the best task sequence's tasks
-run, idle workers plan the tasks of the next-best alternative sequences; the first
-sequence whose every task has a path wins and the others are cancelled.
+"""Speculative dispatch (beyond the paper; issue 14): the planning loop keeps every worker
+busy. While the best task sequence's tasks run, idle workers plan the tasks of the next-best
+alternative sequences, and a round ends as soon as its sequence cannot complete any more
+instead of when its last job returns.
 
 **Alternatives** (:func:`alternatives`) come from the task planner's own costs: for the
 RepMap planners (their public ``path_costs()`` and ``last_path`` over their
@@ -9,25 +10,37 @@ RepMap planners (their public ``path_costs()`` and ``last_path`` over their
 (inter-manifold edge, or ``mtg`` edge) of the best path is banned in turn and the
 shortest path recomputed (Yen's first deviations); the distinct sequences are ranked by
 their cost under the planner's unchanged costs, the ``k`` cheapest kept.
-Other planners (``mdp``) have none: the round is the paper's.
+Other planners (``mdp``) have none: only the pipelining below applies.
 
-**A round** (:func:`solve_speculative`): the best sequence and up to ``max_alternatives``
-alternatives while their new tasks fit the idle workers (``workers`` minus the best
-sequence's jobs); a task shared by several sequences is planned once (by the first).
-Each sequence's jobs are one :meth:`solve_jobs` call, all at once, in threads; feedback
-of every call feeds the same counts (one lock). When a call returns, the sequences whose
-tasks are all solved are complete; the lowest-ranked complete one wins and every other
-call is cancelled. A cancelled speculative job's ``CANCELLED`` outcome is not reported to
-the planner (nothing was learnt but its samples, already counted); every other outcome
-is, after the round, in (sequence, task) order. Job seeds are those of the paper loop
-(round, sequence rank, task index), so a run is reproducible for a given worker count up
-to the workers' timing (which sequence finishes first).
+**A round** (:func:`solve_speculative`), one task-planner proposal as in the paper's loop:
+
+1. The planner proposes the best sequence; each of its tasks that has no path and is not
+   already running becomes a job (all of them, as in the paper's loop: the farm queues
+   what its workers cannot take). When they would not fit the ``workers``, running jobs of
+   tasks that are in neither the new best sequence nor its alternatives are cancelled to
+   make room.
+2. Workers left idle take the alternatives' new tasks, in rank order, as they free up
+   during the round; an alternative drops out of the round when one of its tasks fails.
+3. The round ends when a sequence (the best, an alternative, or one proposed earlier) has
+   a path for every task, which is the plan; or when a task of the best sequence fails.
+   Jobs still running then carry over into the next round (their outcomes are reported
+   when they arrive; a later round does not send a running task again).
+
+Each job is its own :meth:`solve_jobs` call, in a thread; the feedback of every call feeds
+the same counts (:attr:`LoopRounds.lock`, also held while the planner plans and is
+updated). A job cancelled on purpose (to make room, or when the solve ends) is not reported
+to the planner: nothing was learnt but its samples, already counted. Every other outcome is
+reported in the round in which it arrives. When the solve ends, every running job is
+cancelled and waited for, so the counts hold every accepted attempt's feedback. Job seeds
+are those of the paper loop (round, sequence rank, task index), so a run is reproducible for
+a given worker count up to the workers' timing (which job returns first).
 
 ``enabled=False`` is the paper-faithful loop (:func:`~folifarm.coordinator.loop.solve_problem`).
 """
 
 from __future__ import annotations
 
+import queue
 import threading
 from dataclasses import dataclass
 from typing import Any
@@ -43,7 +56,7 @@ from folifarm.coordinator.loop import (
     solve_problem,
 )
 from folifarm.coordinator.motion_backend import JobOutcome, MotionBackend
-from folifarm.coordinator.plan_result import PlanResult
+from folifarm.coordinator.plan_result import PlanResult, PlanStatus
 from folifarm.coordinator.tasks import (
     NoTaskSequenceError,
     Task,
@@ -60,9 +73,10 @@ finds a path through it when there is no other, which is then dropped as a repea
 
 @dataclass(frozen=True)
 class SpeculativeOptions:
-    """``enabled``: dispatch alternatives (``False``: the paper's loop). ``workers``: farm
-    size the round plans for (0: the backend's alive workers each round; fix it for runs
-    reproducible across farms). ``max_alternatives``: alternatives per round at most."""
+    """``enabled``: the pipelined loop with alternatives (``False``: the paper's loop).
+    ``workers``: farm size the rounds plan for (0: the backend's alive workers each round;
+    fix it for runs reproducible across farms). ``max_alternatives``: alternatives per round
+    at most (0: pipelining only)."""
 
     enabled: bool = True
     workers: int = 0
@@ -137,69 +151,73 @@ def alternatives(planner: TaskPlanner, best: TaskSequence, k: int) -> list[TaskS
     return [seq for _, seq in ranked[:k]]
 
 
-class _Round:
-    """One speculative round: a :meth:`solve_jobs` call per sequence, in threads, until a
-    sequence is complete (then the other calls are cancelled) or every call returned."""
+class _Flights:
+    """The jobs in flight: each one :meth:`LoopRounds.solve_jobs` call in its own thread,
+    their outcomes arriving on one queue. ``running``: by task key, the jobs not cancelled
+    (one per task); ``cancelling``: by job id, the cancelled ones not yet returned."""
 
-    def __init__(self, rounds: LoopRounds, seqs: list[TaskSequence],
-                 calls: list[list[tuple[MotionJob, Task]]]) -> None:
-        self.rounds, self.seqs, self.calls = rounds, seqs, calls
-        self.task_of = {j.job_id: t for c in calls for j, t in c}
+    def __init__(self, rounds: LoopRounds) -> None:
+        self.rounds = rounds
+        self.task_of: dict[str, Task] = {}  # every job's task (read by the callbacks)
         self.on_feedback, self.on_counts = rounds.callbacks(self.task_of)
-        self.cancels = [threading.Event() for _ in seqs]
-        self.results: dict[int, list[JobOutcome]] = {}
-        self.done = threading.Condition()
-        #: exceptions of the calls (e.g. the backend closed at shutdown): :meth:`run`
-        #: raises the first after every call has ended, as the paper loop's call would
+        self.running: dict[tuple, tuple[MotionJob, threading.Event]] = {}
+        self.cancelling: dict[str, MotionJob] = {}
+        self.cancelled: set[str] = set()
+        self.arrived: queue.Queue[JobOutcome] = queue.Queue()
+        #: exceptions of the calls (e.g. the backend closed at shutdown): the loop stops
+        #: every job and raises the first, as the paper loop's call would
         self.errors: list[Exception] = []
 
-    def _call(self, si: int) -> None:
-        jobs = [j for j, _ in self.calls[si]]
+    def busy(self) -> int:
+        return len(self.running) + len(self.cancelling)
+
+    def launch(self, job: MotionJob, task: Task) -> None:
+        ev = threading.Event()
+        self.task_of[job.job_id] = task
+        self.running[task.key] = (job, ev)
+        threading.Thread(target=self._call, args=(job, ev), daemon=True,
+                         name=f"speculative-{job.job_id}").start()
+
+    def _call(self, job: MotionJob, ev: threading.Event) -> None:
         try:
-            out = self.rounds.solve_jobs(jobs, self.on_feedback, self.on_counts,
-                                         cancel=self.cancels[si])
-        except Exception as exc:  # noqa: BLE001 - re-raised by run(), as the paper loop would
+            out = self.rounds.solve_jobs([job], self.on_feedback, self.on_counts,
+                                         cancel=ev)[0]
+        except Exception as exc:  # noqa: BLE001 - re-raised by the loop
             self.errors.append(exc)
-            for ev in self.cancels:  # the other calls stop too
-                ev.set()
-            out = [JobOutcome(j, None) for j in jobs]
-        with self.done:
-            self.results[si] = out
-            self.done.notify_all()
+            out = JobOutcome(job, None)
+        self.arrived.put(out)
 
-    def run(self) -> None:
-        threads = [threading.Thread(target=self._call, args=(si,), daemon=True)
-                   for si in range(len(self.seqs))]
-        for th in threads:
-            th.start()
-        solved = set(self.rounds.paths)
-        winner: int | None = None
-        with self.done:
-            while len(self.results) < len(self.seqs) and winner is None:
-                self.done.wait(0.1)
-                for out in self.results.values():
-                    solved |= {self.task_of[o.job.job_id].key for o in out
-                               if o.result is not None and o.result.solved}
-                complete = [si for si, s in enumerate(self.seqs)
-                            if all(t.key in solved for t in s.tasks)]
-                if complete:
-                    winner = complete[0]
-        if winner is not None:
-            for si, ev in enumerate(self.cancels):
-                if si != winner:
-                    ev.set()
-        for th in threads:
-            th.join()
-        if self.errors:
-            raise self.errors[0]
+    def cancel(self, key: tuple) -> None:
+        job, ev = self.running.pop(key)
+        ev.set()
+        self.cancelling[job.job_id] = job
+        self.cancelled.add(job.job_id)
 
-    def outcomes(self) -> tuple[list[JobOutcome], frozenset[str]]:
-        """Every call's outcomes, in (sequence, task) order, and the ids of the jobs of the
-        cancelled calls."""
-        out = [o for si in range(len(self.seqs)) for o in self.results.get(si, [])]
-        cancelled = frozenset(j.job_id for si, c in enumerate(self.calls)
-                              if self.cancels[si].is_set() for j, _ in c)
-        return out, cancelled
+    def wait(self) -> list[JobOutcome]:
+        """The next outcome (blocking) and every other that has arrived."""
+        got = [self.arrived.get()]
+        while True:
+            try:
+                got.append(self.arrived.get_nowait())
+            except queue.Empty:
+                break
+        for o in got:
+            jid = o.job.job_id
+            key = self.task_of[jid].key
+            if jid in self.cancelling:
+                del self.cancelling[jid]
+            elif key in self.running and self.running[key][0].job_id == jid:
+                del self.running[key]
+        return got
+
+    def stop(self) -> list[JobOutcome]:
+        """Cancel every running job and wait for all; their outcomes."""
+        for key in list(self.running):
+            self.cancel(key)
+        out: list[JobOutcome] = []
+        while self.busy():
+            out += self.wait()
+        return out
 
 
 def _alive_workers(backend: MotionBackend) -> int:
@@ -207,21 +225,108 @@ def _alive_workers(backend: MotionBackend) -> int:
     return len(status().alive_workers) if status is not None else 1
 
 
-def _sequences(planner: TaskPlanner, best: TaskSequence, solved: set[tuple], workers: int,
-               spec: SpeculativeOptions) -> list[TaskSequence]:
-    """``best`` and the alternatives whose new tasks fit the idle workers (module
-    docstring); ``solved``: the keys of the tasks that have a path."""
-    idle = workers - len({t.key for t in best.tasks} - solved)
-    seqs = [best]
-    if idle > 0:
-        for alt in alternatives(planner, best, spec.max_alternatives):
-            taken = {t.key for s in seqs for t in s.tasks} | solved
-            extra = len({t.key for t in alt.tasks} - taken)
-            if extra == 0 or extra > idle:
+def _seq_keys(seq: TaskSequence) -> set[tuple]:
+    return {t.key for t in seq.tasks}
+
+
+class _Pipeline:
+    """The rounds of one speculative solve (module docstring)."""
+
+    def __init__(self, problem: Problem, planner: TaskPlanner, backend: MotionBackend,
+                 options: LoopOptions, spec: SpeculativeOptions,
+                 progress: ProgressCallback | None) -> None:
+        self.problem, self.planner, self.backend = problem, planner, backend
+        self.options, self.spec, self.progress = options, spec, progress
+        self.rounds = LoopRounds(problem, planner, backend, options)
+        self.flights = _Flights(self.rounds)
+        self.proposed: dict[tuple, TaskSequence] = {}  # every sequence proposed, in order
+        self._workers = 1  # the farm size of the current round
+
+    def _complete(self, first: list[TaskSequence]) -> bool:
+        return self.rounds.complete(first + [s for k, s in self.proposed.items()
+                                             if all(_seq_key(f) != k for f in first)])
+
+    def _raise_errors(self) -> None:
+        if self.flights.errors:
+            self.rounds.report(self.flights.task_of, self.flights.stop(),
+                               self.flights.cancelled)
+            raise self.flights.errors[0]
+
+    def _launch(self, seq: TaskSequence, rank: int, loop: int, skip: set[tuple]) -> int:
+        """Jobs for ``seq``'s tasks without a path, not running and not in ``skip``, while
+        there is room (rank 0, the best sequence: all of them); how many."""
+        fl, rounds, n = self.flights, self.rounds, 0
+        workers = self._workers
+        for k, t in enumerate(seq.tasks):
+            if rank and fl.busy() >= workers:
+                break
+            if t.key in rounds.paths or t.key in fl.running or t.key in skip:
                 continue
-            seqs.append(alt)
-            idle -= extra
-    return seqs
+            fl.launch(_job(self.problem, t, loop, 100 * rank + k, self.options,
+                           rounds.gaussians), t)
+            n += 1
+        return n
+
+    def _make_room(self, best: TaskSequence, keep: set[tuple]) -> None:
+        """Cancel running jobs outside ``keep`` while the best sequence's new jobs would not
+        fit the workers (those of no current sequence first)."""
+        fl, rounds = self.flights, self.rounds
+        new = {t.key for t in best.tasks} - set(rounds.paths) - set(fl.running)
+        excess = fl.busy() + len(new) - self._workers
+        if excess <= 0:
+            return
+        victims = [k for k in fl.running if k not in keep]
+        for key in victims[:excess]:
+            fl.cancel(key)
+
+    def round(self, loop: int, best: TaskSequence) -> bool:
+        """Round ``loop`` with ``best`` proposed; whether the solve is complete."""
+        rounds, fl = self.rounds, self.flights
+        with rounds.lock, rounds.planner_time():
+            alts = alternatives(self.planner, best, self.spec.max_alternatives)
+        for s in (best, *alts):
+            self.proposed.setdefault(_seq_key(s), s)
+        self._workers = self.spec.workers or _alive_workers(self.backend)
+        self._make_room(best, set().union(*(_seq_keys(s) for s in (best, *alts))))
+        n_new = self._launch(best, 0, loop, set())
+        failed_now: set[tuple] = set()  # tasks whose outcome failed in this round
+        n_failed = 0
+        done = False
+        with rounds.motion():
+            while True:
+                if self._complete([best, *alts]):
+                    done = True
+                    break
+                if _seq_keys(best) & failed_now or not fl.busy():
+                    break
+                for rank, alt in enumerate(alts, start=1):
+                    if fl.busy() >= self._workers:
+                        break
+                    if not _seq_keys(alt) & failed_now:
+                        n_new += self._launch(alt, rank, loop, failed_now)
+                unsolved = rounds.report(fl.task_of, fl.wait(), fl.cancelled)
+                self._raise_errors()
+                failed_now |= {t.key for t in unsolved}
+                n_failed += len(unsolved)
+        rounds.count_round(loop, len(best), n_new, n_failed, self.progress)
+        return done
+
+    def run(self) -> PlanResult:
+        rounds, fl = self.rounds, self.flights
+        try:
+            for loop in range(1, self.options.max_loops + 1):
+                with rounds.lock:
+                    best = rounds.plan()
+                if best is None or self.round(loop, best):
+                    break
+        finally:
+            left = fl.stop()
+            rounds.report(fl.task_of, left, fl.cancelled)
+        if fl.errors:
+            raise fl.errors[0]
+        if rounds.status is not PlanStatus.SOLVED:
+            self._complete([])  # a job that returned as the solve ended may complete one
+        return rounds.result()
 
 
 def solve_speculative(problem: Problem, planner: TaskPlanner, backend: MotionBackend,
@@ -233,34 +338,9 @@ def solve_speculative(problem: Problem, planner: TaskPlanner, backend: MotionBac
     :attr:`~folifarm.coordinator.motion_backend.MotionBackend.accepts_counts` is false).
     Rounds, outcomes and timings are kept as in the paper's loop
     (:class:`~folifarm.coordinator.loop.LoopRounds`; choosing the alternatives is
-    task-planner time)."""
+    task-planner time, waiting for outcomes motion-planner time)."""
     options = options or LoopOptions()
     spec = spec or SpeculativeOptions()
     if not spec.enabled or not backend.accepts_counts:
         return solve_problem(problem, planner, backend, options, progress)
-    rounds = LoopRounds(problem, planner, backend, options)
-    for loop in range(1, options.max_loops + 1):
-        best = rounds.plan()
-        if best is None:
-            break
-        with rounds.planner_time():
-            seqs = _sequences(planner, best, set(rounds.paths),
-                              spec.workers or _alive_workers(backend), spec)
-        # jobs: each unsolved task once, in the first sequence that has it
-        owner: dict[tuple, int] = {}
-        calls: list[list[tuple[MotionJob, Task]]] = [[] for _ in seqs]
-        for si, seq in enumerate(seqs):
-            for k, t in enumerate(seq.tasks):
-                if t.key in rounds.paths or t.key in owner:
-                    continue
-                owner[t.key] = si
-                calls[si].append((_job(problem, t, loop, 100 * si + k, options,
-                                       rounds.gaussians), t))
-        rnd = _Round(rounds, seqs, calls)
-        with rounds.motion():
-            rnd.run()
-        outcomes, cancelled = rnd.outcomes()
-        rounds.finish_round(loop, len(best), rnd.task_of, outcomes, progress, cancelled)
-        if rounds.complete(seqs):
-            break
-    return rounds.result()
+    return _Pipeline(problem, planner, backend, options, spec, progress).run()

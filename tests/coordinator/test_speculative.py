@@ -1,11 +1,14 @@
-"""Speculative dispatch's logic with an in-memory scripted backend (the farm side is the
-real ZenohBackend's ``cancel=``, covered with real workers by ``bench farm --speculative``):
-alternatives come from the planner's costs, the first complete sequence wins, the others'
-calls are cancelled and their CANCELLED outcomes are not reported, and the counts include
-the feedback of every call."""
+"""Speculative dispatch's logic with in-memory scripted backends (the farm side is the
+real ZenohBackend's ``cancel=``, covered with real workers by ``bench farm --speculative``
+and tests/farm/test_speculative_farm.py): alternatives come from the planner's costs, the
+first complete sequence wins, the others' jobs are cancelled and their CANCELLED outcomes
+are not reported, a round ends at its sequence's first failure while its other jobs carry
+over, running jobs of no current sequence make room for the best one, and the counts
+include the feedback of every job."""
 
 from __future__ import annotations
 
+import itertools
 import threading
 import time
 
@@ -113,3 +116,116 @@ def test_off_is_the_paper_loop(simple) -> None:
                           SpeculativeOptions(enabled=False))
     assert backend.calls == 2 and backend.cancelled_calls == 0  # one call a round
     assert not r.success  # the best sequence's first task always times out
+
+
+class Timed:
+    """Each job sleeps, then solves or times out, as ``behave(job) -> (seconds, solved)``
+    says; honours ``cancel`` (then ``CANCELLED``); logs every job's (id, start, end,
+    status, task) and streams 5 raw samples per job."""
+
+    accepts_counts = True
+
+    def __init__(self, workers: int, behave) -> None:
+        self.workers, self.behave = workers, behave
+        self.log: list[tuple[str, float, float, MotionStatus, tuple]] = []
+        self.samples_fed = 0
+        self.lock = threading.Lock()
+
+    def status(self):
+        class S:
+            alive_workers = tuple(range(self.workers))
+        return S()
+
+    def solve_jobs(self, problem, jobs, on_feedback, *, classifier=None, on_counts=None,
+                   cancel=None):
+        out = []
+        for j in jobs:
+            t0 = time.monotonic()
+            q = np.vstack([j.start, j.goal])
+            on_feedback(j, np.repeat(q[:1], 5, axis=0), np.full(5, SampleTag.VALID, np.uint8))
+            with self.lock:
+                self.samples_fed += 5
+            seconds, solved = self.behave(j)
+            while time.monotonic() < t0 + seconds and not (cancel and cancel.is_set()):
+                time.sleep(0.005)
+            if cancel is not None and cancel.is_set():
+                status = MotionStatus.CANCELLED
+            else:
+                status = MotionStatus.SOLVED if solved else MotionStatus.TIMEOUT
+            path = q if status is MotionStatus.SOLVED else np.zeros((0, 7))
+            with self.lock:
+                task = (j.manifold, j.start.tobytes(), j.goal.tobytes())
+                self.log.append((j.job_id, t0, time.monotonic(), status, task))
+            out.append(JobOutcome(j, MotionResult(status, path, 0.0, 1, seconds,
+                                                  np.zeros((0, 7)), np.zeros(0, np.uint8))))
+        return out
+
+    def close(self) -> None:
+        pass
+
+
+def _spy(planner) -> list[str]:
+    """(task key, solved) of every outcome the planner is told, in order."""
+    told: list = []
+    orig = planner.update
+
+    def spy(task, fb) -> None:
+        told.append((task.key, fb.solved))
+        orig(task, fb)
+
+    planner.update = spy  # type: ignore[method-assign]
+    return told
+
+
+def test_a_round_ends_at_its_first_failure_and_running_jobs_carry_over(simple) -> None:
+    """Round 1's first task fails at once while its other jobs take 0.4 s: round 2 is
+    proposed before they return; their outcomes are reported in a later round; no task
+    runs twice at the same time; every outcome but the cancelled ones reaches the planner
+    and every job's samples reach the counts."""
+    def behave(job):
+        return (0.02, False) if job.job_id.endswith("-1-0") else (0.4, True)
+
+    backend = Timed(workers=8, behave=behave)
+    planner = make_task_planner("mtg-repmap", simple, seed=0)
+    told = _spy(planner)
+    lines: list[tuple[int, float]] = []
+    before = sum(planner.repmap.total_counts().values())
+    r = solve_speculative(simple, planner, backend, LoopOptions(max_loops=4, seed=1),
+                          SpeculativeOptions(workers=8, max_alternatives=0),
+                          lambda p: lines.append((p.loop, time.monotonic())))
+    ends = {jid: (t1, st) for jid, _, t1, st, _ in backend.log}
+    slow_round1 = [t1 for jid, (t1, _) in ends.items()
+                   if jid.split("-")[-2] == "1" and not jid.endswith("-1-0")]
+    assert slow_round1 and lines[0][0] == 1 and lines[0][1] < min(slow_round1)
+    assert r.success and r.loops >= 2
+    # a task is never sent while a job of it runs
+    spans: dict = {}
+    for _, t0, t1, _, task in backend.log:
+        spans.setdefault(task, []).append((t0, t1))
+    for k, ss in spans.items():
+        ss.sort()
+        assert all(b[0] >= a[1] - 1e-3 for a, b in itertools.pairwise(ss)), k
+    cancelled = sum(st is MotionStatus.CANCELLED for _, _, _, st, _ in backend.log)
+    assert len(told) == len(backend.log) - cancelled == r.tasks_attempted
+    assert sum(planner.repmap.total_counts().values()) - before == backend.samples_fed
+
+
+def test_running_jobs_of_no_current_sequence_make_room_for_the_best(simple) -> None:
+    """2 workers: round 1's first task fails at once; its two other jobs (0.5 s) belong to
+    no sequence of round 2, whose new tasks need the workers: they are cancelled there
+    (well before their 0.5 s), and their outcomes are not reported."""
+    def behave(job):
+        return (0.02, False) if job.job_id.endswith("-1-0") else (0.5, True)
+
+    backend = Timed(workers=2, behave=behave)
+    planner = make_task_planner("mtg-repmap", simple, seed=0)
+    told = _spy(planner)
+    r = solve_speculative(simple, planner, backend, LoopOptions(max_loops=4, seed=1),
+                          SpeculativeOptions(workers=2, max_alternatives=2))
+    assert r.success
+    early = [(jid, t1 - t0) for jid, t0, t1, st, _ in backend.log
+             if st is MotionStatus.CANCELLED and jid.split("-")[-2] == "1"]
+    assert early and all(d < 0.45 for _, d in early), early
+    cancelled = sum(st is MotionStatus.CANCELLED for _, _, _, st, _ in backend.log)
+    assert len(told) == len(backend.log) - cancelled == r.tasks_attempted
+    assert all(solved for _, solved in told[1:])  # only round 1's first task failed
