@@ -134,6 +134,10 @@ class JobResultMessage(WireMessage):
     ``n_batches``: how many feedback batches the attempt streamed before this result.
     ``counts`` (optional, counted jobs): the attempt's tag counts per component over all
     its samples, ``[K, n_tags]``; the result's ``samples``/``tags`` may then be empty.
+    ``wants_next`` (optional): the worker is idle after this result and asks for its next
+    job in the same query: after the :class:`ResultAck` the coordinator answers it like a
+    :class:`JobRequest`, with a second reply, a :class:`JobOffer` (one round trip per job
+    instead of two; issue 14).
     """
 
     KIND: ClassVar[str] = "job_result"
@@ -144,6 +148,7 @@ class JobResultMessage(WireMessage):
     n_batches: int
     counts: NDArray[np.int64] | None = field(default=None, repr=False,
                                              metadata=SPARSE_COUNTS)
+    wants_next: bool = field(default=False, metadata=OPTIONAL)
 
     @property
     def n_samples(self) -> int:

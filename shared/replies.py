@@ -36,6 +36,17 @@ def reply_ok(query: Any, key: str, payload: bytes) -> None:
             query.drop()
 
 
+def reply_more(query: Any, key: str, payload: bytes) -> bool:
+    """Answer ``query`` on ``key`` and keep it open for a further reply (a result asking
+    for its next job: the acknowledgement first, the offer later); whether it went out."""
+    try:
+        query.reply(key, payload)
+        return True
+    except Exception as exc:  # the querier may have gone
+        log.debug("reply on %s failed: %s", key, exc)
+        return False
+
+
 MAX_ERROR_CHARS = 300
 """Longest message of an error reply (longer ones are cut: never echo a whole input)."""
 

@@ -15,7 +15,9 @@ by itself), declares a liveliness token ``<p>/alive/worker/<id>``, publishes a
    ``feedback_period`` s (or ``feedback_samples`` samples) on ``<p>/jobs/feedback`` with
    ``CongestionControl.BLOCK``;
 4. publish the last batch, then send the :class:`JobResultMessage` (``get
-   <p>/jobs/result``, answered by a :class:`ResultAck`).
+   <p>/jobs/result``, answered by a :class:`ResultAck`); it asks for the next job too
+   (``wants_next``), so the same query's second reply is the next :class:`JobOffer` and
+   step 1 is needed only when that offer brought no job.
 
 A :class:`CancelMessage` naming the current job sets the planner's cancel event (the
 planner checks it at every extension step); a cancel that arrives before its job starts
@@ -174,10 +176,12 @@ class Worker:
                                     name="heartbeat")
             beat.start()
             log.info("worker %s up (pid %d)", self.worker_id, os.getpid())
+            job: MotionJob | None = None
             while not stop.is_set():
-                job = self._next_job(stop)
-                if job is not None:
-                    self._run_job(job, stop)
+                if job is None:
+                    job = self._next_job(stop)
+                if job is not None:  # the next one comes with the result's answer
+                    job = self._run_job(job, stop)
             if checks is not None:
                 checks.close()
             cancel_sub.undeclare()
@@ -298,9 +302,11 @@ class Worker:
                                          self.options.planner_cache)
         return self._planners
 
-    def _run_job(self, job: MotionJob, stop: threading.Event) -> None:
+    def _run_job(self, job: MotionJob, stop: threading.Event) -> MotionJob | None:
+        """Plan ``job`` and send its result; the next job, when the result's answer
+        brought one."""
         if stop.is_set():
-            return
+            return None
         self._begin(job)
         sink = SampleLog(len(job.start))
         model = self._model(job.classifier)
@@ -326,15 +332,17 @@ class Worker:
                                       sink=sink)
             n_batches = streamer.finish(result)
             if stop.is_set():  # stopping: no result; the coordinator requeues the job
-                return
+                return None
             counts = streamer.total
             if counts is not None:  # every sample went as counts: the result holds none
                 dof = len(job.start)
                 result = replace(result, samples=np.empty((0, dof)),
                                  tags=np.empty(0, np.uint8))
-            self._send_result(JobResultMessage(job.job_id, job.attempt, self.worker_id,
-                                               result, n_batches, counts), stop)
+            nxt = self._send_result(JobResultMessage(
+                job.job_id, job.attempt, self.worker_id, result, n_batches, counts,
+                wants_next=not stop.is_set()), stop)
             self.jobs_done += 1
+            return nxt
         finally:
             with self._lock:
                 self._current = None
@@ -347,29 +355,46 @@ class Worker:
                             np.empty((0, dof)), np.empty(0, np.uint8),
                             f"job cannot run on worker {self.worker_id}: {why}")
 
-    def _send_result(self, msg: JobResultMessage, stop: threading.Event) -> None:
+    def _send_result(self, msg: JobResultMessage, stop: threading.Event
+                     ) -> MotionJob | None:
+        """Send ``msg`` until answered (3 tries); with ``msg.wants_next`` the answer's
+        second reply is a :class:`JobOffer`: its job (``None`` when it brought none; then
+        the loop asks with a :class:`JobRequest`)."""
+        import zenoh
+
         payload = msg.encode()
         for _ in range(3):
+            acked = False
             try:
                 # at the default priority, above the feedback's: under a feedback flood a
                 # result must not wait behind it (the batches it overtakes are counted
                 # as late by the coordinator: their samples come with the result)
+                # no consolidation: the ack and the offer share the key, and the default
+                # (latest per key) would keep only the offer
                 for reply in self._session.get(self.keys.job_result, payload=payload,
-                                               timeout=10.0):
+                                               timeout=self.options.poll_timeout,
+                                               consolidation=zenoh.ConsolidationMode.NONE):
                     if reply.ok is None:
                         self._log_error("result refused", reply)
-                        return
+                        return None
+                    if acked:  # the offer of the next job
+                        return JobOffer.decode(payload_of(reply.ok)).job
                     ack = ResultAck.decode(payload_of(reply.ok))
+                    acked = True
                     if not ack.accepted:
                         log.info("result of %s attempt %d not accepted (stale attempt)",
                                  msg.job_id, msg.attempt)
-                    return
+                    if not msg.wants_next:
+                        return None
             except Exception as exc:
                 log.debug("result not delivered: %s", exc)
+            if acked:  # answered, but no offer came: ask with a job request
+                return None
             if stop.wait(0.5):
-                return
+                return None
         log.warning("result of %s attempt %d could not be delivered", msg.job_id,
                     msg.attempt)
+        return None
 
     def publish_batch(self, batch: FeedbackBatch) -> None:
         self._publisher.put(batch.encode())

@@ -28,6 +28,11 @@ a beat that arrived is always counted before a worker can be swept as hung; acce
 feedback counts as a beat too (:meth:`JobBook.feedback`). Workers publish heartbeats
 ``express`` at ``INTERACTIVE_HIGH`` priority, feedback at ``DATA_LOW``.
 
+**One round trip per job.** A result may ask for the worker's next job (``wants_next``):
+its query is answered twice, the :class:`ResultAck` at once, then held by the book like a
+job request and answered by the :class:`JobOffer` (on ``jobs/result``). Workers ask on
+``jobs/next`` only when such an offer brought no job.
+
 Each callback decodes its message (a malformed query gets an error reply, a malformed
 publication is counted and dropped), calls the book under the one lock and carries out the
 returned effects: deliveries to a call's event queue under the lock (so a call sees its
@@ -85,7 +90,7 @@ from folifarm.shared.messages import (
 )
 from folifarm.shared.motion_job import MotionJob
 from folifarm.shared.problem import Problem
-from folifarm.shared.replies import payload_of, reply_error, reply_ok
+from folifarm.shared.replies import payload_of, reply_error, reply_more, reply_ok
 
 log = logging.getLogger("folifarm.dispatch")
 
@@ -103,6 +108,14 @@ class _CountsReady:
     """Queue marker: job ``index`` has coalesced counts waiting (see the module doc)."""
 
     index: int
+
+
+@dataclass(frozen=True)
+class _ViaResult:
+    """A job request carried by a result (``wants_next``): the offer answers the result's
+    query, on ``jobs/result``."""
+
+    query: Any
 
 
 class ZenohBackend:
@@ -124,6 +137,8 @@ class ZenohBackend:
         self.verifier = ResultVerifier(verify)
         self._problems: dict[str, tuple[Problem, int]] = {}  # pinned problems, by key
         self.malformed = 0
+        #: job requests received on ``jobs/next``, and carried by results (``wants_next``)
+        self.job_requests = self.requests_with_results = 0
         self._lock = threading.Lock()
         self._space = threading.Condition(self._lock)  # raw samples consumed
         self._calls: dict[int, queue.Queue[CallEvent | _CountsReady]] = {}
@@ -353,6 +368,8 @@ class ZenohBackend:
         except MessageError as exc:
             self._malformed("job request", exc, query)
             return
+        with self._lock:
+            self.job_requests += 1
         if self._closed.is_set():
             reply_ok(query, self.keys.job_next, JobOffer(None).encode())
             return
@@ -376,8 +393,18 @@ class ZenohBackend:
             taken = self._step(lambda now: self.book.reject(msg, reason, now))
         else:
             taken = self._step(lambda now: self.book.result(msg, now))
-        reply_ok(query, self.keys.job_result,
-                 ResultAck(msg.job_id, msg.attempt, taken).encode())
+        ack = ResultAck(msg.job_id, msg.attempt, taken).encode()
+        if not msg.wants_next:
+            reply_ok(query, self.keys.job_result, ack)
+            return
+        # the worker asks for its next job in the same query: the ack first, then the
+        # query is held like a job request and answered by the offer (docs/protocol.md)
+        with self._lock:
+            self.requests_with_results += 1
+        if not reply_more(query, self.keys.job_result, ack) or self._closed.is_set():
+            reply_ok(query, self.keys.job_result, JobOffer(None).encode())
+            return
+        self._step(lambda now: self.book.job_request(_ViaResult(query), msg.worker_id, now))
 
     def _on_feedback(self, sample: Any) -> None:
         try:
@@ -480,6 +507,9 @@ class ZenohBackend:
         """Outside the lock: answer job requests, publish cancels."""
         for e in effects:
             if isinstance(e, SendOffer):
-                reply_ok(e.token, self.keys.job_next, JobOffer(e.job).encode())
+                if isinstance(e.token, _ViaResult):
+                    reply_ok(e.token.query, self.keys.job_result, JobOffer(e.job).encode())
+                else:
+                    reply_ok(e.token, self.keys.job_next, JobOffer(e.job).encode())
             elif isinstance(e, SendCancel):
                 self._cancel_pub.put(CancelMessage(e.job_ids).encode())

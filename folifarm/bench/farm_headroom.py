@@ -6,8 +6,11 @@ this one.
 Phases, each on a fresh router and key prefix:
 
 1. **dispatch**: ``K`` workers answer every job at once; ``jobs`` jobs through one
-   ``solve_jobs`` call → jobs/s, and the workers' job-request round trips that returned a
-   job (offer latency p50/p99, ms).
+   ``solve_jobs`` call → jobs/s, and the workers' round trips that returned a job (offer
+   latency p50/p99, ms: from the job request, or from the result that asked for the next
+   job, to the offer). Run twice: each result asking for the next job (``wants_next``, one
+   query per job, what workers do), then with a job request per job (two queries per job,
+   the protocol before; ``dispatch_two_queries``).
 2. **ingest, counted** (issue 14's path): each worker streams counted batches (synthetic
    ``[K_roadmap, n_tags]`` counts of ``batch_samples`` samples) as fast as its ``BLOCK``
    publisher allows for ``seconds`` s; the coordinator adds them into a real
@@ -43,6 +46,9 @@ class HeadroomOptions:
     batch_samples: int = 5000
     raw: bool = True
     """Also run the raw-sample phase (the old path)."""
+    two_queries: bool = True
+    """Also run the dispatch phase with a job request per job (the protocol before results
+    asked for the next job, ``wants_next``), side by side."""
     heartbeat_timeout: float = 3.0
 
 
@@ -124,9 +130,11 @@ def _cpu_seconds(pid: int) -> float:
         return float("nan")
 
 
-def _dispatch_phase(problem: Any, options: HeadroomOptions) -> dict[str, Any]:
+def _dispatch_phase(problem: Any, options: HeadroomOptions, piggyback: bool = True
+                    ) -> dict[str, Any]:
     backend, endpoint, prefix = _backend(options)
-    sim = SimProcess(SimOptions(endpoint, prefix, SimMode.EMPTY), options.workers)
+    sim = SimProcess(SimOptions(endpoint, prefix, SimMode.EMPTY, piggyback=piggyback),
+                     options.workers)
     try:
         _wait_alive(backend, options.workers)
         noop = lambda *a: None  # noqa: E731
@@ -146,7 +154,7 @@ def _dispatch_phase(problem: Any, options: HeadroomOptions) -> dict[str, Any]:
         stats = sim.stop()
         backend.close()
     lat = np.asarray(stats.get("offer_seconds", [0.0])) * 1e3
-    return {"jobs": n, "seconds": dt, "jobs_per_second": n / dt,
+    return {"jobs": n, "seconds": dt, "jobs_per_second": n / dt, "piggyback": piggyback,
             "offer_p50_ms": float(np.percentile(lat, 50)),
             "offer_p99_ms": float(np.percentile(lat, 99)), "requeued": requeued,
             "malformed": backend.malformed, "dropped": backend.batches_dropped,
@@ -216,6 +224,7 @@ def run_headroom(options: HeadroomOptions) -> dict[str, Any]:
 
     problem = load_problem("simple")
     d = _dispatch_phase(problem, options)
+    d2 = _dispatch_phase(problem, options, piggyback=False) if options.two_queries else None
     c = _ingest_phase(problem, options, SimMode.COUNTS)
     r = _ingest_phase(problem, options, SimMode.RAW) if options.raw else None
     report: dict[str, Any] = {
@@ -239,6 +248,8 @@ def run_headroom(options: HeadroomOptions) -> dict[str, Any]:
     }
     if r is not None:
         report["ingest_raw"] = r
+    if d2 is not None:
+        report["dispatch_two_queries"] = d2
     return report
 
 
@@ -256,6 +267,13 @@ def format_headroom(report: dict[str, Any]) -> str:
         f"M samples/s, peak RSS {report['coordinator_peak_rss_mb']:.0f} MB, ledger exact "
         f"{c['ledger_exact']}",
     ]
+    if "dispatch_two_queries" in report:
+        d2 = report["dispatch_two_queries"]
+        lines.insert(2, f"  dispatch, a job request per job (before): "
+                        f"{d2['jobs_per_second']:.0f} jobs/s, offer p99 "
+                        f"{d2['offer_p99_ms']:.2f} ms; CPU per job: coordinator "
+                        f"{d2['coordinator_cpu_ms_per_job']:.3f} ms, simulated workers "
+                        f"{d2['sim_workers_cpu_ms_per_job']:.3f} ms")
     if "ingest_raw" in report:
         r = report["ingest_raw"]
         lines.append(f"  ingest (raw samples, old path): {r['samples_per_second'] / 1e6:.2f} "

@@ -26,7 +26,7 @@ import multiprocessing
 import os
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import StrEnum
 from typing import Any
 
@@ -91,6 +91,9 @@ class SimOptions:
     dof: int = 7
     seed: int = 0
     replay: Replay | None = None
+    piggyback: bool = True
+    """Ask for the next job with each result (``wants_next``, one query per job), as real
+    workers do; ``False``: a separate job request per job (the protocol before)."""
 
 
 class SimWorker:
@@ -128,21 +131,33 @@ class SimWorker:
             beat = threading.Thread(target=self._beat, args=(beats, stop), daemon=True)
             beat.start()
             request = JobRequest(self.worker_id).encode()
+            job: MotionJob | None = None
+            t0 = time.perf_counter()
             while not stop.is_set():
-                t0 = time.perf_counter()
-                job = None
-                for reply in session.get(self.keys.job_next, payload=request, timeout=10.0):
-                    if reply.ok is not None:
-                        job = JobOffer.decode(payload_of(reply.ok)).job
                 if job is None:
-                    continue
+                    t0 = time.perf_counter()
+                    for reply in session.get(self.keys.job_next, payload=request,
+                                             timeout=10.0):
+                        if reply.ok is not None:
+                            job = JobOffer.decode(payload_of(reply.ok)).job
+                    if job is None:
+                        continue
                 self.offer_seconds.append(time.perf_counter() - t0)
                 self._cancelled.clear()
                 self._current = job.job_id
-                msg = self._work(job, feedback, stop).encode()
+                msg = self._work(job, feedback, stop)
+                if self.options.piggyback and not stop.is_set():
+                    msg = replace(msg, wants_next=True)
+                payload = msg.encode()
+                t0 = time.perf_counter()
+                job = None
                 for _ in range(3):  # as a real worker: retried until answered
-                    if any(True for _ in session.get(self.keys.job_result, payload=msg,
-                                                     timeout=10.0)):
+                    replies = [r for r in session.get(
+                        self.keys.job_result, payload=payload, timeout=10.0,
+                        consolidation=zenoh.ConsolidationMode.NONE) if r.ok is not None]
+                    if replies:
+                        if len(replies) > 1:  # the ack, then the next job's offer
+                            job = JobOffer.decode(payload_of(replies[1].ok)).job
                         break
                 self._current = None
                 self.jobs_done += 1

@@ -32,8 +32,16 @@ def test_exactly_once(farm, simple) -> None:
         assert len(samples) == len(tags)
         fed[job.job_id] = fed.get(job.job_id, 0) + len(tags)
 
+    asked0 = (farm.backend.job_requests, farm.backend.requests_with_results)
     outcomes = farm.backend.solve_jobs(simple, jobs, on_feedback)
+    asked = (farm.backend.job_requests - asked0[0],
+             farm.backend.requests_with_results - asked0[1])
     assert [o.job.job_id for o in outcomes] == [j.job_id for j in jobs]
+    # one round trip per job: every result asked for the next job, and a worker's own job
+    # requests were needed only after an offer that brought none (its idle polls, held
+    # ~1 s each: a few, not one per job)
+    assert asked[1] == len(jobs), asked
+    assert asked[0] < len(jobs) // 2, asked
     assert all(o.result is not None and o.result.solved for o in outcomes)
     for o in outcomes:  # the streamed samples are exactly the result's samples
         assert fed[o.job.job_id] == o.result.n_samples
