@@ -40,8 +40,10 @@ a given worker count up to the workers' timing (which job returns first).
 
 from __future__ import annotations
 
+import logging
 import queue
 import threading
+from collections.abc import Collection
 from dataclasses import dataclass
 from typing import Any
 
@@ -65,6 +67,8 @@ from folifarm.coordinator.tasks import (
 )
 from folifarm.shared.motion_job import MotionJob
 from folifarm.shared.problem import Problem
+
+log = logging.getLogger("folifarm.speculative")
 
 BANNED = 1e12
 """Cost given to a banned edge when looking for an alternative (finite: Dijkstra still
@@ -101,54 +105,79 @@ def _seq_key(seq: TaskSequence) -> tuple:
     return tuple(t.key for t in seq.tasks)
 
 
-def alternatives(planner: TaskPlanner, best: TaskSequence, k: int) -> list[TaskSequence]:
+def _seq_keys(seq: TaskSequence) -> set[tuple]:
+    return {t.key for t in seq.tasks}
+
+
+def _ban_sets(kind: str, graph: Any, best: TaskSequence, path: list[int] | None,
+              avoid: Collection[int] | None) -> list[list[int]]:
+    """Edge sets to ban in turn (module docstring): each mode switch of the best path
+    (``avoid`` ``None``), or, to hedge the tasks ``avoid`` (indices into ``best``), all their
+    edges at once, then each one's."""
+    if kind == "repmap":
+        assert path is not None
+        switches = [int(e) for e in graph.path_edges(path) if e >= graph.n_intra]
+        # task i lies between the switches i - 1 (into it) and i (out of it)
+        of_task = [[switches[x] for x in (i - 1, i) if 0 <= x < len(switches)]
+                   for i in range(len(best.tasks))]
+    else:
+        switches = [int(t.handle) for t in best.tasks]
+        of_task = [[e] for e in switches]
+    if avoid is None:
+        return [[e] for e in switches]
+    each = [of_task[i] for i in sorted(set(avoid)) if of_task[i]]
+    union = sorted({e for es in each for e in es})
+    return ([union] if len(each) > 1 else []) + each
+
+
+def alternatives(planner: TaskPlanner, best: TaskSequence, k: int,
+                 avoid: Collection[int] | None = None) -> list[TaskSequence]:
     """Up to ``k`` next-best sequences after ``best`` (the planner's last :meth:`plan`),
-    by the planner's own costs (see the module docstring); ``[]`` for a planner without."""
+    by the planner's own costs (see the module docstring); ``[]`` for a planner without.
+
+    ``avoid``: hedge these tasks of ``best`` (indices; e.g. those still running): the
+    alternatives are the shortest paths with all their mode switches banned, then with each
+    one's, ranked first by how few of them they still contain, then by cost."""
     if k <= 0:
         return []
     got = _costs_and_graph(planner)
     if got is None:
         return []
     costs, graph, kind = got
-    found: dict[tuple, tuple[float, TaskSequence]] = {_seq_key(best): (-1.0, best)}
-    if kind == "repmap":
-        path = planner.last_path
-        if not path:
-            return []
-        edges = graph.path_edges(path)
-        bans = [int(e) for e in edges if e >= graph.n_intra]
-        start, goal = path[0], path[-1]
-        for e in bans:
-            c = costs.copy()
-            c[e] = BANNED
+    path = planner.last_path if kind == "repmap" else None
+    if kind == "repmap" and not path:
+        return []
+    hedged = {best.tasks[i].key for i in avoid} if avoid is not None else set()
+    found: dict[tuple, tuple[int, float, TaskSequence]] = {}
+    for ban in _ban_sets(kind, graph, best, path, avoid):
+        c = costs.copy()
+        c[ban] = BANNED
+        if kind == "repmap":
             try:
-                alt, _ = graph.shortest_path(c, start, goal)
+                alt, _ = graph.shortest_path(c, path[0], path[-1])
             except NoTaskSequenceError:
                 continue
             cost = float(costs[graph.path_edges(alt)].sum())
             if cost >= BANNED:
                 continue
             seq = graph.sequence(alt)
-            found.setdefault(_seq_key(seq), (cost, seq))
-    else:
-        from scipy.sparse.csgraph import dijkstra
+        else:
+            from scipy.sparse.csgraph import dijkstra
 
-        best_edges = [t.handle for t in best.tasks]
-        for e in best_edges:
-            c = costs.copy()
-            c[e] = BANNED
             dist, pred = dijkstra(graph.adjacency(c), directed=True, indices=graph.start_node,
                                   return_predecessors=True)
-            if not np.isfinite(dist[graph.goal_node]) or dist[graph.goal_node] >= BANNED:
+            cost = float(dist[graph.goal_node])
+            if not np.isfinite(cost) or cost >= BANNED:
                 continue
             nodes = [graph.goal_node]
             while nodes[-1] != graph.start_node:
                 nodes.append(int(pred[nodes[-1]]))
             seq = graph.sequence(graph.path_edges(np.array(nodes[::-1])))
-            found.setdefault(_seq_key(seq), (float(dist[graph.goal_node]), seq))
-    ranked = sorted((v for key, v in found.items() if key != _seq_key(best)),
-                    key=lambda v: v[0])
-    return [seq for _, seq in ranked[:k]]
+        shared = len(_seq_keys(seq) & hedged)
+        found.setdefault(_seq_key(seq), (shared, cost, seq))
+    found.pop(_seq_key(best), None)
+    ranked = sorted(found.values(), key=lambda v: (v[0], v[1]))
+    return [seq for _, _, seq in ranked[:k]]
 
 
 class _Flights:
@@ -225,10 +254,6 @@ def _alive_workers(backend: MotionBackend) -> int:
     return len(status().alive_workers) if status is not None else 1
 
 
-def _seq_keys(seq: TaskSequence) -> set[tuple]:
-    return {t.key for t in seq.tasks}
-
-
 class _Pipeline:
     """The rounds of one speculative solve (module docstring)."""
 
@@ -241,6 +266,8 @@ class _Pipeline:
         self.flights = _Flights(self.rounds)
         self.proposed: dict[tuple, TaskSequence] = {}  # every sequence proposed, in order
         self._workers = 1  # the farm size of the current round
+        self._spec_k = 100
+        self._hedge_jobs: set[str] = set()
 
     def _complete(self, first: list[TaskSequence]) -> bool:
         return self.rounds.complete(first + [s for k, s in self.proposed.items()
@@ -254,7 +281,8 @@ class _Pipeline:
 
     def _launch(self, seq: TaskSequence, rank: int, loop: int, skip: set[tuple]) -> int:
         """Jobs for ``seq``'s tasks without a path, not running and not in ``skip``, while
-        there is room (rank 0, the best sequence: all of them); how many."""
+        there is room (rank 0, the best sequence: all of them, job index = task index;
+        otherwise a hedge: numbered from 100 in the round); how many."""
         fl, rounds, n = self.flights, self.rounds, 0
         workers = self._workers
         for k, t in enumerate(seq.tasks):
@@ -262,30 +290,52 @@ class _Pipeline:
                 break
             if t.key in rounds.paths or t.key in fl.running or t.key in skip:
                 continue
-            fl.launch(_job(self.problem, t, loop, 100 * rank + k, self.options,
-                           rounds.gaussians), t)
+            if rank:  # speculative: numbered in the round from 100 on (seeds too)
+                idx, self._spec_k = self._spec_k, self._spec_k + 1
+            else:
+                idx = k
+            job = _job(self.problem, t, loop, idx, self.options, rounds.gaussians)
+            fl.launch(job, t)
+            if rank:
+                self._hedge_jobs.add(job.job_id)
+            log.debug("round %d: sent %s (%s, task %d)", loop, job.job_id,
+                      "hedge" if rank else "best", k)
             n += 1
         return n
 
     def _make_room(self, best: TaskSequence, keep: set[tuple]) -> None:
-        """Cancel running jobs outside ``keep`` while the best sequence's new jobs would not
-        fit the workers (those of no current sequence first)."""
+        """Cancel running hedges outside ``keep`` while the best sequence's new jobs would
+        not fit the workers. A job sent as a best sequence's task is never cancelled: its
+        outcome is what the planner asked to learn."""
         fl, rounds = self.flights, self.rounds
         new = {t.key for t in best.tasks} - set(rounds.paths) - set(fl.running)
         excess = fl.busy() + len(new) - self._workers
         if excess <= 0:
             return
-        victims = [k for k in fl.running if k not in keep]
+        victims = [k for k, (job, _) in fl.running.items()
+                   if k not in keep and job.job_id in self._hedge_jobs]
         for key in victims[:excess]:
+            log.debug("cancelled %s to make room", fl.running[key][0].job_id)
             fl.cancel(key)
+
+    def _hedges(self, best: TaskSequence) -> list[TaskSequence]:
+        """The alternatives hedging the best sequence's tasks still without a path (task-
+        planner time, under the lock: jobs may be observing)."""
+        rounds = self.rounds
+        open_ = [i for i, t in enumerate(best.tasks) if t.key not in rounds.paths]
+        with rounds.lock, rounds.planner_time():
+            alts = alternatives(self.planner, best, self.spec.max_alternatives, open_)
+        for s in alts:
+            self.proposed.setdefault(_seq_key(s), s)
+        return alts
 
     def round(self, loop: int, best: TaskSequence) -> bool:
         """Round ``loop`` with ``best`` proposed; whether the solve is complete."""
         rounds, fl = self.rounds, self.flights
-        with rounds.lock, rounds.planner_time():
-            alts = alternatives(self.planner, best, self.spec.max_alternatives)
-        for s in (best, *alts):
-            self.proposed.setdefault(_seq_key(s), s)
+        self.proposed.setdefault(_seq_key(best), best)
+        self._spec_k = 100  # job index of the round's next speculative job
+        alts = self._hedges(best)
+        hedged = {t.key for t in best.tasks} - set(rounds.paths)
         self._workers = self.spec.workers or _alive_workers(self.backend)
         self._make_room(best, set().union(*(_seq_keys(s) for s in (best, *alts))))
         n_new = self._launch(best, 0, loop, set())
@@ -297,14 +347,25 @@ class _Pipeline:
                 if self._complete([best, *alts]):
                     done = True
                     break
-                if _seq_keys(best) & failed_now or not fl.busy():
-                    break
-                for rank, alt in enumerate(alts, start=1):
-                    if fl.busy() >= self._workers:
-                        break
-                    if not _seq_keys(alt) & failed_now:
-                        n_new += self._launch(alt, rank, loop, failed_now)
-                unsolved = rounds.report(fl.task_of, fl.wait(), fl.cancelled)
+                if not fl.busy() or any(t.key not in rounds.paths and t.key not in fl.running
+                                        for t in best.tasks):
+                    break  # a task of the best sequence failed (or could not run)
+                if fl.busy() < self._workers:
+                    live = {t.key for t in best.tasks} - set(rounds.paths)  # all running
+                    if live != hedged:  # some solved: hedge the rest
+                        alts, hedged = self._hedges(best), live
+                    for alt in alts:
+                        if fl.busy() >= self._workers:
+                            break
+                        # a hedge shares no running task of the best one (it would fail
+                        # with it) and none that failed
+                        if not _seq_keys(alt) & (failed_now | live):
+                            n_new += self._launch(alt, 1, loop, failed_now)
+                arrived = fl.wait()
+                for o in arrived:
+                    log.debug("round %d: %s returned %s", loop, o.job.job_id,
+                              "not run" if o.result is None else o.result.status.value)
+                unsolved = rounds.report(fl.task_of, arrived, fl.cancelled)
                 self._raise_errors()
                 failed_now |= {t.key for t in unsolved}
                 n_failed += len(unsolved)

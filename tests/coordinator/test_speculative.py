@@ -210,22 +210,29 @@ def test_a_round_ends_at_its_first_failure_and_running_jobs_carry_over(simple) -
     assert sum(planner.repmap.total_counts().values()) - before == backend.samples_fed
 
 
-def test_running_jobs_of_no_current_sequence_make_room_for_the_best(simple) -> None:
-    """2 workers: round 1's first task fails at once; its two other jobs (0.5 s) belong to
-    no sequence of round 2, whose new tasks need the workers: they are cancelled there
-    (well before their 0.5 s), and their outcomes are not reported."""
+def test_a_best_sequences_jobs_carry_over_uncancelled_until_the_solve_ends(simple) -> None:
+    """2 workers: round 1's first task fails at once; its other jobs (0.5 s) carry over into
+    round 2, whose new jobs queue behind them: none is cancelled before the solve ends
+    (only hedges may be, to make room), and every outcome but the cancelled ones reaches
+    the planner."""
     def behave(job):
         return (0.02, False) if job.job_id.endswith("-1-0") else (0.5, True)
 
     backend = Timed(workers=2, behave=behave)
     planner = make_task_planner("mtg-repmap", simple, seed=0)
     told = _spy(planner)
+    lines: list[float] = []
     r = solve_speculative(simple, planner, backend, LoopOptions(max_loops=4, seed=1),
-                          SpeculativeOptions(workers=2, max_alternatives=2))
-    assert r.success
-    early = [(jid, t1 - t0) for jid, t0, t1, st, _ in backend.log
-             if st is MotionStatus.CANCELLED and jid.split("-")[-2] == "1"]
-    assert early and all(d < 0.45 for _, d in early), early
+                          SpeculativeOptions(workers=2, max_alternatives=2),
+                          lambda p: lines.append(time.monotonic()))
+    assert r.success and r.loops >= 2
+    round1 = [(st, t1) for jid, _, t1, st, _ in backend.log
+              if jid.split("-")[-2] == "1" and int(jid.split("-")[-1]) < 100]
+    # the first failed; the others ran to the end, into later rounds
+    assert len(round1) >= 3 and round1[0][0] is MotionStatus.TIMEOUT
+    assert all(st is MotionStatus.SOLVED for st, _ in round1[1:]), round1
+    for jid, _, t1, st, _ in backend.log:
+        if st is MotionStatus.CANCELLED and int(jid.split("-")[-1]) < 100:
+            assert t1 >= lines[-1] - 0.05, jid  # cancelled only once the solve had ended
     cancelled = sum(st is MotionStatus.CANCELLED for _, _, _, st, _ in backend.log)
     assert len(told) == len(backend.log) - cancelled == r.tasks_attempted
-    assert all(solved for _, solved in told[1:])  # only round 1's first task failed
