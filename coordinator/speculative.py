@@ -1,26 +1,32 @@
 """Speculative dispatch (beyond the paper; issue 14): the planning loop keeps every worker
-busy. While the best task sequence's tasks run, idle workers plan the tasks of the next-best
-alternative sequences, and a round ends as soon as its sequence cannot complete any more
+busy. While the best task sequence's tasks run, idle workers plan the tasks of alternative
+sequences that hedge it, and a round ends as soon as its sequence cannot complete any more
 instead of when its last job returns.
 
 **Alternatives** (:func:`alternatives`) come from the task planner's own costs: for the
 RepMap planners (their public ``path_costs()`` and ``last_path`` over their
 :class:`RepMapGraph`: ``mtg-repmap``'s edge weights, ``mdp-repmap``'s edge costs) and
-``mtg`` (its edge weights over the mode-transition graph), each mode switch
-(inter-manifold edge, or ``mtg`` edge) of the best path is banned in turn and the
-shortest path recomputed (Yen's first deviations); the distinct sequences are ranked by
-their cost under the planner's unchanged costs, the ``k`` cheapest kept.
-Other planners (``mdp``) have none: only the pipelining below applies.
+``mtg`` (its edge weights over the mode-transition graph). The loop asks for *hedges* of
+the best sequence: the sequences the planner would take if its tasks still without a path
+failed. The mode switches into and out of those tasks (inter-manifold edges, or the
+``mtg`` task edges) are banned all at once, then task by task, and the shortest path
+recomputed each time. The distinct sequences are ranked by how few of the hedged tasks
+they still contain, then by their cost under the planner's unchanged costs; the ``k`` first
+are kept. Without ``avoid``, each mode switch of the best path is banned in turn (Yen's
+first deviations). Other planners (``mdp``) have none: only the pipelining below applies.
 
 **A round** (:func:`solve_speculative`), one task-planner proposal as in the paper's loop:
 
 1. The planner proposes the best sequence; each of its tasks that has no path and is not
    already running becomes a job (all of them, as in the paper's loop: the farm queues
-   what its workers cannot take). When they would not fit the ``workers``, running jobs of
-   tasks that are in neither the new best sequence nor its alternatives are cancelled to
-   make room.
-2. Workers left idle take the alternatives' new tasks, in rank order, as they free up
-   during the round; an alternative drops out of the round when one of its tasks fails.
+   what its workers cannot take). When they would not fit the ``workers``, running hedges
+   of tasks in neither the new best sequence nor its hedges are cancelled to make room; a
+   job sent for a best sequence's task is never cancelled before the solve ends (its
+   outcome is what the planner asked to learn).
+2. Workers left idle take the hedges' new tasks, in rank order, as they free up during
+   the round. A hedge that shares a task with the best sequence that is still running, or
+   a task that failed in the round, is skipped (it would fail with it). When some of the
+   best sequence's tasks have solved, the hedges are recomputed for the rest.
 3. The round ends when a sequence (the best, an alternative, or one proposed earlier) has
    a path for every task, which is the plan; or when a task of the best sequence fails.
    Jobs still running then carry over into the next round (their outcomes are reported
@@ -32,8 +38,9 @@ updated). A job cancelled on purpose (to make room, or when the solve ends) is n
 to the planner: nothing was learnt but its samples, already counted. Every other outcome is
 reported in the round in which it arrives. When the solve ends, every running job is
 cancelled and waited for, so the counts hold every accepted attempt's feedback. Job seeds
-are those of the paper loop (round, sequence rank, task index), so a run is reproducible for
-a given worker count up to the workers' timing (which job returns first).
+come from (round, job index): the best sequence's task index, hedges numbered from 100 in
+the order sent; so a run is reproducible for a given worker count up to the workers'
+timing (which job returns first).
 
 ``enabled=False`` is the paper-faithful loop (:func:`~folifarm.coordinator.loop.solve_problem`).
 """

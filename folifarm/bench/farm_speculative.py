@@ -39,6 +39,8 @@ class SpeculativeBenchOptions:
     time_limit: float = 1.0
     max_loops: int = 25
     wall_limit: float = 60.0
+    replay: bool = True
+    """Also the replayed rows (1 and ``replay_workers`` simulated workers)."""
 
 
 class _Recording:
@@ -91,13 +93,19 @@ def _solve(problem: Any, backend: Any, options: SpeculativeBenchOptions, seed: i
 
 
 def _row(problem: str, workers: int, kind: str, runs: list[dict[str, Any]]) -> dict[str, Any]:
+    from folifarm.bench.paper_stats import rank_test_p
+
     off = [r["seconds_off"] for r in runs]
     on = [r["seconds_on"] for r in runs]
+    side = {m: [{"wall_seconds": r[f"seconds_{m}"], "success": r[f"solved_{m}"]}
+                for r in runs] for m in ("off", "on")}
     return {"problem": problem, "workers": workers, "kind": kind,
             "median_seconds_off": statistics.median(off),
             "median_seconds_on": statistics.median(on),
             "solved_off": sum(r["solved_off"] for r in runs),
-            "solved_on": sum(r["solved_on"] for r in runs), "runs": runs}
+            "solved_on": sum(r["solved_on"] for r in runs),
+            # two-sided Mann-Whitney U of the wall times, an unsolved run ranked slowest
+            "p_value": rank_test_p(side["off"], side["on"]), "runs": runs}
 
 
 def _real(problem: Any, name: str, options: SpeculativeBenchOptions,
@@ -157,11 +165,15 @@ def run_speculative_bench(options: SpeculativeBenchOptions = SpeculativeBenchOpt
         book: dict[str, tuple[bool, float, list, Any]] = {}
         rows.append(_real(problem, name, options, book))
         replay = Replay(book, default_seconds=options.time_limit)
-        for w in (1, options.replay_workers):
+        for w in (1, options.replay_workers) if options.replay else ():
             rows.append(_replayed(problem, name, options, w, replay))
     return {"speculative": rows, "planner": options.planner, "seeds": list(options.seeds),
             "time_limit": options.time_limit, "seconds": time.perf_counter() - t0,
             "run_id": secrets.token_hex(3)}
+
+
+def _p(p: float | None) -> str:
+    return "-" if p is None else f"{p:.2f}"
 
 
 def format_speculative(report: dict[str, Any]) -> str:
@@ -171,5 +183,6 @@ def format_speculative(report: dict[str, Any]) -> str:
         n = len(r["runs"])
         lines.append(f"  {r['problem']:<11} {r['kind']:<6} {r['workers']:>3} workers: "
                      f"{r['median_seconds_off']:7.2f} -> {r['median_seconds_on']:7.2f} "
-                     f"(solved {r['solved_off']}/{n} -> {r['solved_on']}/{n})")
+                     f"(solved {r['solved_off']}/{n} -> {r['solved_on']}/{n}; Mann-Whitney "
+                     f"p {_p(r.get('p_value'))})")
     return "\n".join(lines)

@@ -71,7 +71,8 @@ def _run_farm(args: argparse.Namespace) -> int:
 
         spec = run_speculative_bench(SpeculativeBenchOptions(
             problems=tuple(args.problems), seeds=tuple(args.seeds), workers=args.workers,
-            replay_workers=args.simulated_workers or 16, time_limit=args.time_limit))
+            replay_workers=args.simulated_workers or 16, time_limit=args.time_limit,
+            replay=not args.no_replay))
         print(format_speculative(spec))
         if args.json:
             write_report(spec, args.json)
@@ -124,6 +125,8 @@ def _add_farm(sub: argparse._SubParsersAction) -> None:
                    help="with --speculative: motion-planning seconds per task (default 1)")
     p.add_argument("--no-raw", action="store_true",
                    help="with --simulated-workers: skip the raw-sample (old path) phase")
+    p.add_argument("--no-replay", action="store_true",
+                   help="with --speculative: real workers only, no replayed rows")
     p.add_argument("--json", metavar="OUT", help="write the full report as JSON here")
     p.set_defaults(func=_run_farm)
 
