@@ -20,13 +20,15 @@ first deviations). Other planners (``mdp``) have none: only the pipelining below
 1. The planner proposes the best sequence; each of its tasks that has no path and is not
    already running becomes a job (all of them, as in the paper's loop: the farm queues
    what its workers cannot take). When they would not fit the ``workers``, running hedges
-   of tasks in neither the new best sequence nor its hedges are cancelled to make room; a
+   of tasks not in the new best sequence are cancelled to make room; a
    job sent for a best sequence's task is never cancelled before the solve ends (its
    outcome is what the planner asked to learn).
 2. Workers left idle take the hedges' new tasks, in rank order, as they free up during
-   the round. A hedge that shares a task with the best sequence that is still running, or
-   a task that failed in the round, is skipped (it would fail with it). When some of the
-   best sequence's tasks have solved, the hedges are recomputed for the rest.
+   the round. The hedges are computed when a worker first idles (``k`` shortest paths,
+   ~0.1 s each on ``crossing``, after the best sequence's jobs are out). A hedge that
+   shares a task with the best sequence that is still running, or a task that failed in
+   the round, is skipped (it would fail with it). When some of the best sequence's tasks
+   have solved, the hedges are recomputed for the rest.
 3. The round ends when a sequence (the best, an alternative, or one proposed earlier) has
    a path for every task, which is the plan; or when a task of the best sequence fails.
    Jobs still running then carry over into the next round (their outcomes are reported
@@ -117,10 +119,10 @@ def _seq_keys(seq: TaskSequence) -> set[tuple]:
 
 
 def _ban_sets(kind: str, graph: Any, best: TaskSequence, path: list[int] | None,
-              avoid: Collection[int] | None) -> list[list[int]]:
+              avoid: Collection[int] | None, limit: int) -> list[list[int]]:
     """Edge sets to ban in turn (module docstring): each mode switch of the best path
     (``avoid`` ``None``), or, to hedge the tasks ``avoid`` (indices into ``best``), all their
-    edges at once, then each one's."""
+    edges at once, then each one's, ``limit`` sets at most (one shortest path each)."""
     if kind == "repmap":
         assert path is not None
         switches = [int(e) for e in graph.path_edges(path) if e >= graph.n_intra]
@@ -134,7 +136,7 @@ def _ban_sets(kind: str, graph: Any, best: TaskSequence, path: list[int] | None,
         return [[e] for e in switches]
     each = [of_task[i] for i in sorted(set(avoid)) if of_task[i]]
     union = sorted({e for es in each for e in es})
-    return ([union] if len(each) > 1 else []) + each
+    return (([union] if len(each) > 1 else []) + each)[:limit]
 
 
 def alternatives(planner: TaskPlanner, best: TaskSequence, k: int,
@@ -156,7 +158,7 @@ def alternatives(planner: TaskPlanner, best: TaskSequence, k: int,
         return []
     hedged = {best.tasks[i].key for i in avoid} if avoid is not None else set()
     found: dict[tuple, tuple[int, float, TaskSequence]] = {}
-    for ban in _ban_sets(kind, graph, best, path, avoid):
+    for ban in _ban_sets(kind, graph, best, path, avoid, k):
         c = costs.copy()
         c[ban] = BANNED
         if kind == "repmap":
@@ -311,8 +313,8 @@ class _Pipeline:
         return n
 
     def _make_room(self, best: TaskSequence, keep: set[tuple]) -> None:
-        """Cancel running hedges outside ``keep`` while the best sequence's new jobs would
-        not fit the workers. A job sent as a best sequence's task is never cancelled: its
+        """Cancel running hedges outside ``keep`` (the best sequence's tasks) while its new
+        jobs would not fit the workers. A job sent as a best sequence's task is never cancelled: its
         outcome is what the planner asked to learn."""
         fl, rounds = self.flights, self.rounds
         new = {t.key for t in best.tasks} - set(rounds.paths) - set(fl.running)
@@ -341,11 +343,12 @@ class _Pipeline:
         rounds, fl = self.rounds, self.flights
         self.proposed.setdefault(_seq_key(best), best)
         self._spec_k = 100  # job index of the round's next speculative job
-        alts = self._hedges(best)
-        hedged = {t.key for t in best.tasks} - set(rounds.paths)
         self._workers = self.spec.workers or _alive_workers(self.backend)
-        self._make_room(best, set().union(*(_seq_keys(s) for s in (best, *alts))))
+        self._make_room(best, _seq_keys(best))
         n_new = self._launch(best, 0, loop, set())
+        # hedges only once a worker is idle (each costs shortest paths: ~0.1 s on crossing)
+        alts: list[TaskSequence] = []
+        hedged: set[tuple] | None = None
         failed_now: set[tuple] = set()  # tasks whose outcome failed in this round
         n_failed = 0
         done = False
@@ -359,7 +362,7 @@ class _Pipeline:
                     break  # a task of the best sequence failed (or could not run)
                 if fl.busy() < self._workers:
                     live = {t.key for t in best.tasks} - set(rounds.paths)  # all running
-                    if live != hedged:  # some solved: hedge the rest
+                    if live != hedged:  # first idle worker, or some solved: hedge the rest
                         alts, hedged = self._hedges(best), live
                     for alt in alts:
                         if fl.busy() >= self._workers:
