@@ -44,7 +44,8 @@ come from (round, job index): the best sequence's task index, hedges numbered fr
 the order sent; so a run is reproducible for a given worker count up to the workers'
 timing (which job returns first).
 
-``enabled=False`` is the paper-faithful loop (:func:`~folifarm.coordinator.loop.solve_problem`).
+``enabled=False`` is the paper-faithful loop (:func:`~folifarm.coordinator.loop.solve_problem`),
+and so is a farm of one worker.
 """
 
 from __future__ import annotations
@@ -405,13 +406,18 @@ def solve_speculative(problem: Problem, planner: TaskPlanner, backend: MotionBac
                       spec: SpeculativeOptions | None = None,
                       progress: ProgressCallback | None = None) -> PlanResult:
     """The planning loop with speculative dispatch (module docstring); the paper's loop
-    when ``spec.enabled`` is false or the backend cannot cancel a call (its
+    when ``spec.enabled`` is false, the farm has one worker, or the backend cannot cancel a
+    call (its
     :attr:`~folifarm.coordinator.motion_backend.MotionBackend.accepts_counts` is false).
     Rounds, outcomes and timings are kept as in the paper's loop
     (:class:`~folifarm.coordinator.loop.LoopRounds`; choosing the alternatives is
     task-planner time, waiting for outcomes motion-planner time)."""
     options = options or LoopOptions()
     spec = spec or SpeculativeOptions()
-    if not spec.enabled or not backend.accepts_counts:
+    if (not spec.enabled or not backend.accepts_counts
+            or (spec.workers or _alive_workers(backend)) <= 1):
+        # one worker: never an idle one to hedge with, and rounds ended early would only
+        # queue the next round's jobs behind the last one's (measured: 3.5 s a round in
+        # replay against the paper loop's 1.05 s)
         return solve_problem(problem, planner, backend, options, progress)
     return _Pipeline(problem, planner, backend, options, spec, progress).run()

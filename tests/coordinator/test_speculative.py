@@ -109,6 +109,15 @@ def test_first_complete_sequence_wins_and_the_rest_are_cancelled(simple) -> None
     assert sum(planner.repmap.total_counts().values()) - before == backend.samples_fed
 
 
+def test_one_worker_is_the_paper_loop(simple) -> None:
+    backend = Scripted(workers=1)
+    planner = make_task_planner("mtg-repmap", simple, seed=0)
+    r = solve_speculative(simple, planner, backend, LoopOptions(max_loops=2, seed=1),
+                          SpeculativeOptions(enabled=True))
+    assert backend.calls == 2 and backend.cancelled_calls == 0  # one call a round
+    assert not r.success and r.loops == 2
+
+
 def test_off_is_the_paper_loop(simple) -> None:
     backend = Scripted(workers=8)
     planner = make_task_planner("mtg-repmap", simple, seed=0)
