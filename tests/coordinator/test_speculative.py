@@ -23,17 +23,14 @@ from folifarm.shared.motion_result import MotionResult, MotionStatus
 from folifarm.shared.tags import SampleTag
 
 
-class Scripted:
-    """Plans nothing: a job of the best sequence (first call of each round) times out
-    slowly, every other job solves at once with a straight path; each job streams 10 raw
-    samples first. Honours ``cancel``."""
+class _Farm:
+    """An in-memory backend's farm size (``status().alive_workers``) and counted-feedback
+    flag, shared by the scripted backends below."""
 
     accepts_counts = True
 
     def __init__(self, workers: int) -> None:
         self.workers = workers
-        self.calls = 0
-        self.cancelled_calls = 0
         self.samples_fed = 0
         self.lock = threading.Lock()
 
@@ -41,6 +38,20 @@ class Scripted:
         class S:
             alive_workers = tuple(range(self.workers))
         return S()
+
+    def close(self) -> None:
+        pass
+
+
+class Scripted(_Farm):
+    """Plans nothing: a job of the best sequence (first call of each round) times out
+    slowly, every other job solves at once with a straight path; each job streams 10 raw
+    samples first. Honours ``cancel``."""
+
+    def __init__(self, workers: int) -> None:
+        super().__init__(workers)
+        self.calls = 0
+        self.cancelled_calls = 0
 
     def solve_jobs(self, problem, jobs, on_feedback, *, classifier=None, on_counts=None,
                    cancel=None):
@@ -68,9 +79,6 @@ class Scripted:
             out.append(JobOutcome(j, MotionResult(MotionStatus.SOLVED, q, 0.0, 1, 0.0,
                                                   np.zeros((0, 7)), np.zeros(0, np.uint8))))
         return out
-
-    def close(self) -> None:
-        pass
 
 
 @pytest.fixture(scope="module")
@@ -109,41 +117,26 @@ def test_first_complete_sequence_wins_and_the_rest_are_cancelled(simple) -> None
     assert sum(planner.repmap.total_counts().values()) - before == backend.samples_fed
 
 
-def test_one_worker_is_the_paper_loop(simple) -> None:
-    backend = Scripted(workers=1)
+@pytest.mark.parametrize(("workers", "enabled"), [(8, False), (1, True)],
+                         ids=["off", "one-worker"])
+def test_off_or_one_worker_is_the_paper_loop(simple, workers: int, enabled: bool) -> None:
+    backend = Scripted(workers=workers)
     planner = make_task_planner("mtg-repmap", simple, seed=0)
     r = solve_speculative(simple, planner, backend, LoopOptions(max_loops=2, seed=1),
-                          SpeculativeOptions(enabled=True))
+                          SpeculativeOptions(enabled=enabled))
     assert backend.calls == 2 and backend.cancelled_calls == 0  # one call a round
-    assert not r.success and r.loops == 2
+    assert not r.success and r.loops == 2  # the best sequence's first task times out
 
 
-def test_off_is_the_paper_loop(simple) -> None:
-    backend = Scripted(workers=8)
-    planner = make_task_planner("mtg-repmap", simple, seed=0)
-    r = solve_speculative(simple, planner, backend, LoopOptions(max_loops=2, seed=1),
-                          SpeculativeOptions(enabled=False))
-    assert backend.calls == 2 and backend.cancelled_calls == 0  # one call a round
-    assert not r.success  # the best sequence's first task always times out
-
-
-class Timed:
+class Timed(_Farm):
     """Each job sleeps, then solves or times out, as ``behave(job) -> (seconds, solved)``
     says; honours ``cancel`` (then ``CANCELLED``); logs every job's (id, start, end,
     status, task) and streams 5 raw samples per job."""
 
-    accepts_counts = True
-
     def __init__(self, workers: int, behave) -> None:
-        self.workers, self.behave = workers, behave
+        super().__init__(workers)
+        self.behave = behave
         self.log: list[tuple[str, float, float, MotionStatus, tuple]] = []
-        self.samples_fed = 0
-        self.lock = threading.Lock()
-
-    def status(self):
-        class S:
-            alive_workers = tuple(range(self.workers))
-        return S()
 
     def solve_jobs(self, problem, jobs, on_feedback, *, classifier=None, on_counts=None,
                    cancel=None):
@@ -169,8 +162,6 @@ class Timed:
                                                   np.zeros((0, 7)), np.zeros(0, np.uint8))))
         return out
 
-    def close(self) -> None:
-        pass
 
 
 def _spy(planner) -> list[str]:
