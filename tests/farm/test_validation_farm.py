@@ -51,13 +51,32 @@ def _json_out(capsys) -> dict:
     return json.loads(capsys.readouterr().out.strip().splitlines()[-1])
 
 
-def _into_table(q: np.ndarray) -> np.ndarray:
+def _into_table(q: np.ndarray) -> np.ndarray | None:
+    """``q`` with joints 2 and 4 bent until the hand is 6 cm into the table; ``None`` when
+    their limits stop it first (the loop must end: which waypoint a plan has depends on
+    its seed and on the planner's timing)."""
     robot = load_panda()
     out = q.copy()
     while robot.fk(out)[2, 3] > -0.06:
+        before = out.copy()
         out[1] = min(out[1] + 0.02, robot.upper[1])
         out[3] = min(out[3] + 0.02, robot.upper[3])
+        if np.array_equal(out, before):
+            return None
     return out
+
+
+def _push_into_table(path: np.ndarray) -> np.ndarray:
+    """``path`` with one waypoint (the middle one, or the nearest to it that can be) pushed
+    into the table."""
+    mid = len(path) // 2
+    for k in sorted(range(len(path)), key=lambda k: abs(k - mid)):
+        q = _into_table(path[k])
+        if q is not None:
+            out = path.copy()
+            out[k] = q
+            return out
+    raise AssertionError("no waypoint of the plan's first task reaches the table")
 
 
 @pytest.mark.slow
@@ -84,9 +103,7 @@ def test_corrupted_plans_fail_with_the_field_named(farm1, plan_file, tmp_path: P
     path, raw = plan_file
     # a waypoint pushed into the table: the physics check fails on contacts, exit 1
     bad = copy.deepcopy(raw)
-    p = np.asarray(bad["tasks"][0]["path"])
-    p[len(p) // 2] = _into_table(p[len(p) // 2])
-    bad["tasks"][0]["path"] = p.tolist()
+    bad["tasks"][0]["path"] = _push_into_table(np.asarray(bad["tasks"][0]["path"])).tolist()
     f = tmp_path / "into-table.json"
     f.write_text(json.dumps(bad))
     capsys.readouterr()
