@@ -280,45 +280,40 @@ class _Pipeline:
         self._hedge_jobs: set[str] = set()
 
     def _complete(self, first: list[TaskSequence]) -> bool:
-        return self.rounds.complete(first + [s for k, s in self.proposed.items()
-                                             if all(_seq_key(f) != k for f in first)])
+        """Whether ``first`` or any sequence proposed so far is complete (the first such,
+        in that order, is the plan)."""
+        return self.rounds.complete([*first, *self.proposed.values()])
 
-    def _raise_errors(self) -> None:
-        if self.flights.errors:
-            self.rounds.report(self.flights.task_of, self.flights.stop(),
-                               self.flights.cancelled)
-            raise self.flights.errors[0]
-
-    def _launch(self, seq: TaskSequence, rank: int, loop: int, skip: set[tuple]) -> int:
-        """Jobs for ``seq``'s tasks without a path, not running and not in ``skip``, while
-        there is room (rank 0, the best sequence: all of them, job index = task index;
-        otherwise a hedge: numbered from 100 in the round); how many."""
+    def _launch(self, seq: TaskSequence, hedge: bool, loop: int, skip: set[tuple]) -> int:
+        """Jobs for ``seq``'s tasks without a path, not running and not in ``skip``; how
+        many. The best sequence (``hedge`` false) gets all of them, job index = task index;
+        a hedge only while there is room, numbered from 100 in the round."""
         fl, rounds, n = self.flights, self.rounds, 0
-        workers = self._workers
         for k, t in enumerate(seq.tasks):
-            if rank and fl.busy() >= workers:
+            if hedge and fl.busy() >= self._workers:
                 break
             if t.key in rounds.paths or t.key in fl.running or t.key in skip:
                 continue
-            if rank:  # speculative: numbered in the round from 100 on (seeds too)
+            if hedge:  # numbered in the round from 100 on (seeds too)
                 idx, self._spec_k = self._spec_k, self._spec_k + 1
             else:
                 idx = k
             job = _job(self.problem, t, loop, idx, self.options, rounds.gaussians)
             fl.launch(job, t)
-            if rank:
+            if hedge:
                 self._hedge_jobs.add(job.job_id)
             log.debug("round %d: sent %s (%s, task %d)", loop, job.job_id,
-                      "hedge" if rank else "best", k)
+                      "hedge" if hedge else "best", k)
             n += 1
         return n
 
-    def _make_room(self, best: TaskSequence, keep: set[tuple]) -> None:
-        """Cancel running hedges outside ``keep`` (the best sequence's tasks) while its new
-        jobs would not fit the workers. A job sent as a best sequence's task is never cancelled: its
-        outcome is what the planner asked to learn."""
+    def _make_room(self, best: TaskSequence) -> None:
+        """Cancel running hedges of tasks not in ``best`` while its new jobs would not fit
+        the workers. A job sent as a best sequence's task is never cancelled: its outcome
+        is what the planner asked to learn."""
         fl, rounds = self.flights, self.rounds
-        new = {t.key for t in best.tasks} - set(rounds.paths) - set(fl.running)
+        keep = _seq_keys(best)
+        new = keep - set(rounds.paths) - set(fl.running)
         excess = fl.busy() + len(new) - self._workers
         if excess <= 0:
             return
@@ -345,8 +340,8 @@ class _Pipeline:
         self.proposed.setdefault(_seq_key(best), best)
         self._spec_k = 100  # job index of the round's next speculative job
         self._workers = self.spec.workers or _alive_workers(self.backend)
-        self._make_room(best, _seq_keys(best))
-        n_new = self._launch(best, 0, loop, set())
+        self._make_room(best)
+        n_new = self._launch(best, False, loop, set())
         # hedges only once a worker is idle (each costs shortest paths: ~0.1 s on crossing)
         alts: list[TaskSequence] = []
         hedged: set[tuple] | None = None
@@ -371,13 +366,14 @@ class _Pipeline:
                         # a hedge shares no running task of the best one (it would fail
                         # with it) and none that failed
                         if not _seq_keys(alt) & (failed_now | live):
-                            n_new += self._launch(alt, 1, loop, failed_now)
+                            n_new += self._launch(alt, True, loop, failed_now)
                 arrived = fl.wait()
                 for o in arrived:
                     log.debug("round %d: %s returned %s", loop, o.job.job_id,
                               "not run" if o.result is None else o.result.status.value)
                 unsolved = rounds.report(fl.task_of, arrived, fl.cancelled)
-                self._raise_errors()
+                if fl.errors:  # run() stops every job, reports them, and raises it
+                    raise fl.errors[0]
                 failed_now |= {t.key for t in unsolved}
                 n_failed += len(unsolved)
         rounds.count_round(loop, len(best), n_new, n_failed, self.progress)

@@ -25,17 +25,6 @@ def payload_of(obj: Any) -> bytes:
     return b"" if p is None else p.to_bytes()
 
 
-def reply_ok(query: Any, key: str, payload: bytes) -> None:
-    """Answer ``query`` on ``key`` and drop it."""
-    try:
-        query.reply(key, payload)
-    except Exception as exc:  # the querier may have gone
-        log.debug("reply on %s failed: %s", key, exc)
-    finally:
-        with contextlib.suppress(Exception):
-            query.drop()
-
-
 def reply_more(query: Any, key: str, payload: bytes) -> bool:
     """Answer ``query`` on ``key`` and keep it open for a further reply (a result asking
     for its next job: the acknowledgement first, the offer later); whether it went out."""
@@ -45,6 +34,15 @@ def reply_more(query: Any, key: str, payload: bytes) -> bool:
     except Exception as exc:  # the querier may have gone
         log.debug("reply on %s failed: %s", key, exc)
         return False
+
+
+def reply_ok(query: Any, key: str, payload: bytes) -> None:
+    """Answer ``query`` on ``key`` and drop it."""
+    try:
+        reply_more(query, key, payload)
+    finally:
+        with contextlib.suppress(Exception):
+            query.drop()
 
 
 MAX_ERROR_CHARS = 300
