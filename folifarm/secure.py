@@ -19,7 +19,9 @@ access-control list per role (``folifarm up --secure DIR`` makes it when ``DIR``
   client   query ``<p>/plan``, ``<p>/status``, ``<p>/validate/*``; replies to it on those
            keys (egress)
   worker   query ``<p>/jobs/next``, ``<p>/jobs/result``, ``<p>/problem/*`` (+ replies);
-           put ``<p>/jobs/feedback``, ``<p>/workers/heartbeat/*``; the liveliness token
+           put ``<p>/jobs/feedback``, ``<p>/workers/heartbeat/*`` and learn of the
+           coordinator's subscribers to them (``declare_subscriber``, egress: a declared
+           publisher drops puts no known subscriber matches); the liveliness token
            ``<p>/alive/worker/*``; subscribe to ``<p>/jobs/cancel`` (+ its puts, egress);
            declare the queryable ``<p>/validate/*`` and reply on it (+ its queries, egress)
   ======== ================================================================================
@@ -119,6 +121,11 @@ def access_control(keys: Keys) -> dict:
          "messages": ["reply"], "key_exprs": [keys.job_next, keys.job_result, f"{p}/problem/*"]},
         {"id": "worker-puts", "permission": "allow", "flows": ["ingress"],
          "messages": ["put"], "key_exprs": [keys.feedback, keys.heartbeat_any]},
+        # the coordinator's subscriptions to what workers put: a worker's declared
+        # publishers drop the puts no subscriber it knows of matches (without this rule
+        # heartbeats and feedback stopped seconds after start, issue 26)
+        {"id": "worker-put-subscribers", "permission": "allow", "flows": ["egress"],
+         "messages": ["declare_subscriber"], "key_exprs": [keys.feedback, keys.heartbeat_any]},
         {"id": "worker-token", "permission": "allow", "flows": ["ingress"],
          "messages": ["liveliness_token"], "key_exprs": [keys.worker_alive_any]},
         {"id": "worker-cancel-subscription", "permission": "allow", "flows": ["ingress"],
@@ -144,7 +151,8 @@ def access_control(keys: Keys) -> dict:
              "rules": ["client-queries", "client-replies", "client-validate",
                        "client-validate-replies"]},
             {"id": "worker-policy", "subjects": ["workers"],
-             "rules": ["worker-queries", "worker-replies", "worker-puts", "worker-token",
+             "rules": ["worker-queries", "worker-replies", "worker-puts", "worker-put-subscribers",
+                       "worker-token",
                        "worker-cancel-subscription", "worker-cancels",
                        "worker-validate-queryable", "worker-validate-queries"]},
         ],

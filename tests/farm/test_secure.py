@@ -56,15 +56,6 @@ def secure_farm(tmp_path_factory, built_problems):
     yield from _start_secure_farm(tmp_path_factory, built_problems)
 
 
-@pytest.fixture()
-def fresh_secure_farm(tmp_path_factory, built_problems):
-    """A secure farm of its own. The execution-check test got no answer to its plan request
-    for 300 s on the module's farm after the tests above it had run there, in the full
-    suite under load (it passes alone and after any one of them); not root-caused yet, see
-    the issue notes."""
-    yield from _start_secure_farm(tmp_path_factory, built_problems)
-
-
 def _open(d, role: str, **edits) -> zenoh.Session:
     config = zenoh.Config.from_file(str(d / f"{role}.json5"))
     for k, v in edits.items():
@@ -182,12 +173,12 @@ def test_folifarm_up_secure_end_to_end(tmp_path, built_problems) -> None:
         up.wait(timeout=30)
 
 
-def test_execution_checks_pass_the_access_control(fresh_secure_farm, tmp_path) -> None:
+def test_execution_checks_pass_the_access_control(secure_farm, tmp_path) -> None:
     """A client checks a plan on the secure farm's worker (``<p>/validate/<id>``); a
     client-role session cannot serve checks."""
     from folifarm.validation_client import FarmValidator, PlanCheck, ValidationError
 
-    farm, d, ep, prefix = fresh_secure_farm
+    farm, d, ep, prefix = secure_farm
     with FarmClient.connect(flags=ZenohFlags(config_file=str(d / "client.json5"),
                                              prefix=prefix)) as c:
         plan = c.solve("simple", planner="mtg", seed=1, timeout=300)
@@ -216,3 +207,23 @@ def test_execution_checks_pass_the_access_control(fresh_secure_farm, tmp_path) -
             q.undeclare()
         finally:
             rogue.close()
+
+
+def test_workers_stay_in_service_past_the_heartbeat_timeout(secure_farm) -> None:
+    """Issue 26: the ACL let a worker session publish heartbeats and feedback but never told
+    it that the coordinator subscribes to them, and Zenoh's declared publishers drop puts
+    no known subscriber matches; the workers were counted gone 3–6 s after start. Watched
+    for four heartbeat timeouts (each status read shows a fresh beat), then a solve."""
+    farm, d, ep, prefix = secure_farm
+    timeout = farm.backend.options.heartbeat_timeout
+    with FarmClient.connect(flags=ZenohFlags(config_file=str(d / "client.json5"),
+                                             prefix=prefix)) as c:
+        deadline = time.monotonic() + 4 * timeout
+        beats: list[float] = []
+        while time.monotonic() < deadline:
+            w, = c.status().workers
+            assert w.alive, f"worker counted gone: {w}"
+            beats.append(w.seconds_since_heartbeat)
+            time.sleep(0.25)
+        assert 0 <= max(beats) < timeout, beats
+        assert c.solve("simple", planner="mtg", seed=2, timeout=300).success
