@@ -14,7 +14,7 @@ import threading
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -47,13 +47,15 @@ class LoopOptions:
     """``max_loops``: task-planner rounds (SPEC: 100). ``time_limit``: motion-planning budget
     per task (s; paper: 2). ``rho``: probability of sampling the task's Gaussians (SPEC §4:
     0.8; 0 for tasks without distributions). ``wall_limit``: optional budget of the whole
-    solve (s). ``seed``: base of every job's seed."""
+    solve (s). ``seed``: base of every job's seed. ``clock``: the loop's time source (s;
+    ``time.perf_counter``; a test's own where its rule is about time)."""
 
     max_loops: int = 100
     time_limit: float = 2.0
     rho: float = 0.8
     seed: int = 0
     wall_limit: float | None = None
+    clock: Callable[[], float] = field(default=time.perf_counter, compare=False, repr=False)
 
 
 @dataclass(frozen=True)
@@ -121,10 +123,11 @@ class LoopRounds:
     planner's :meth:`plan`, the jobs' feedback into the planner, the round's outcomes
     (paths, :meth:`update`, counters), the progress lines and the :class:`PlanResult`.
 
-    **Timing** (s, ``time.perf_counter``). Task-planner time is every second spent in the
-    task planner: :meth:`plan` (and whatever a caller times with :meth:`planner_time`, e.g.
-    speculative alternatives), ``observe``/``observe_counts`` while jobs run, ``update``
-    after them. It is charged to the round whose :meth:`plan` it precedes: a round's entry of
+    **Timing** (s, ``options.clock``: ``time.perf_counter`` unless a test gives its own).
+    Task-planner time is every second spent in the task planner: :meth:`plan` (and whatever
+    a caller times with :meth:`planner_time`, e.g. speculative alternatives),
+    ``observe``/``observe_counts`` while jobs run, ``update`` after them. It is charged to
+    the round whose :meth:`plan` it precedes: a round's entry of
     ``task_planner_seconds_per_loop`` is the previous round's observe + update time plus its
     own plan; what follows the last round (its observe + update, a :meth:`plan` that found
     no sequence) is added to the last entry, or is the only entry when no round ran.
@@ -135,7 +138,8 @@ class LoopRounds:
     def __init__(self, problem: Problem, planner: TaskPlanner, backend: MotionBackend,
                  options: LoopOptions) -> None:
         self.robot = load_panda(problem.finger_opening)
-        self.t0 = time.perf_counter()
+        self.clock = options.clock
+        self.t0 = self.clock()
         self.problem, self.planner, self.backend, self.options = (problem, planner, backend,
                                                                   options)
         self.caps = capabilities(planner)
@@ -157,28 +161,28 @@ class LoopRounds:
         """The round's task sequence; ``None`` (and the status set) when the wall limit has
         run out or the planner finds none: the solve ends, the round is not counted."""
         wall = self.options.wall_limit
-        if wall is not None and time.perf_counter() - self.t0 > wall:
+        if wall is not None and self.clock() - self.t0 > wall:
             self.status = PlanStatus.TIME_LIMIT
             self.message = (f"the whole-solve time limit ({wall:g} s) ran out after "
                             f"{self.loops} loops")
             return None
-        t_plan = time.perf_counter()
+        t_plan = self.clock()
         try:
             sequence = self.planner.plan()
         except NoTaskSequenceError as exc:
             self.status, self.message = PlanStatus.NO_SEQUENCE, str(exc)
             return None
         finally:
-            self._planner_s += time.perf_counter() - t_plan
+            self._planner_s += self.clock() - t_plan
         return sequence
 
     @contextmanager
     def planner_time(self) -> Iterator[None]:
         """Count the block as task-planner time (take :attr:`lock` first where callbacks of
         several threads may count at once)."""
-        t1 = time.perf_counter()
+        t1 = self.clock()
         yield
-        self._planner_s += time.perf_counter() - t1
+        self._planner_s += self.clock() - t1
 
     def callbacks(self, task_of: dict[str, Task]) -> tuple[FeedbackCallback, CountsCallback]:
         """``on_feedback``/``on_counts`` feeding the jobs ``task_of`` (job id → task) into
@@ -188,11 +192,12 @@ class LoopRounds:
         def on_feedback(job: MotionJob, samples: Any, tags: Any) -> None:
             if caps.observes:
                 with self.lock, self.planner_time():
-                    caps.observe(task_of[job.job_id], np.asarray(samples), np.asarray(tags))
+                    caps.observe(task_of[job.job_id], np.asarray(samples), np.asarray(tags),
+                                 job=job.job_id)
 
         def on_counts(job: MotionJob, counts: Any) -> None:
             with self.lock, self.planner_time():
-                caps.observe_counts(task_of[job.job_id], counts)
+                caps.observe_counts(task_of[job.job_id], counts, job=job.job_id)
 
         return on_feedback, on_counts
 
@@ -215,9 +220,9 @@ class LoopRounds:
         the observe time within it, is motion-planner time."""
         self._tp += self._planner_s
         self._planner_s = 0.0
-        t_motion = time.perf_counter()
+        t_motion = self.clock()
         yield
-        self.motion_seconds += time.perf_counter() - t_motion - self._planner_s
+        self.motion_seconds += self.clock() - t_motion - self._planner_s
 
     def finish_round(self, loop: int, n_tasks: int, task_of: dict[str, Task],
                      outcomes: Iterable[JobOutcome], progress: ProgressCallback | None,
@@ -236,15 +241,18 @@ class LoopRounds:
         or ``CANCELLED`` for a job in ``cancelled`` (stopped because another sequence won or
         its worker was wanted); a solved one's path is kept."""
         unsolved: list[Task] = []
-        t1 = time.perf_counter()
+        t1 = self.clock()
         with self.lock:
             for outcome in outcomes:
                 res = outcome.result
-                if res is None or not res.status.is_planning_outcome:
-                    continue  # not run, or could not run: nothing learnt about the task
-                if res.status is MotionStatus.CANCELLED and outcome.job.job_id in cancelled:
-                    continue  # stopped on purpose: nothing learnt but its samples
                 task = task_of[outcome.job.job_id]
+                if (res is None or not res.status.is_planning_outcome
+                        or (res.status is MotionStatus.CANCELLED
+                            and outcome.job.job_id in cancelled)):
+                    # not run, could not run, or stopped on purpose: nothing learnt about
+                    # the task but its samples (the planner drops what it held for the job)
+                    self.caps.abandon(task, outcome.job.job_id)
+                    continue
                 self.attempted += 1
                 grasp = (self.problem.foliations[task.manifold.foliation].kind
                          is FoliationKind.GRASP)
@@ -255,8 +263,9 @@ class LoopRounds:
                     unsolved.append(task)
                     self.grasp_failed += grasp
                 self.planner.update(task, TaskFeedback(res.solved, res.samples, res.tags,
-                                                       res.path if res.solved else None))
-            self._planner_s += time.perf_counter() - t1
+                                                       res.path if res.solved else None,
+                                                       job=outcome.job.job_id))
+            self._planner_s += self.clock() - t1
         self.failed_total += len(unsolved)
         return unsolved
 
@@ -295,7 +304,7 @@ class LoopRounds:
         robot = self.robot
         return PlanResult(
             status=self.status, problem=self.problem.name, planner=self.caps.name,
-            loops=self.loops, wall_seconds=time.perf_counter() - self.t0,
+            loops=self.loops, wall_seconds=self.clock() - self.t0,
             task_planner_seconds=float(sum(tp_per_loop)),
             motion_planner_seconds=self.motion_seconds,
             task_planner_seconds_per_loop=tuple(tp_per_loop), steps=self.steps,

@@ -180,35 +180,47 @@ class _RepMapPlanner:
         self.c_fail_valid = tuple(np.zeros_like(c, dtype=float) for c in repmap.c_valid)
         #: valid samples per component of each task in flight (by task key), until its
         #: outcome (:meth:`update`) says whether they were evidence of success or failure
-        self._valid_of: dict[tuple, NDArray[np.int64]] = {}
+        self._valid_of: dict[tuple | str, NDArray[np.int64]] = {}
 
-    def observe(self, task: Task, samples: NDArray[np.float64], tags: NDArray[np.uint8]) -> None:
+    def observe(self, task: Task, samples: NDArray[np.float64], tags: NDArray[np.uint8],
+                job: str | None = None) -> None:
         """Count a batch of tagged samples planned in ``task``'s manifold (SPEC §5), and
-        remember the task's valid samples per component until its outcome is known."""
+        hold the valid samples per component until the outcome of the job that streamed
+        them (``job``: its id; ``None``: the task's key) is known."""
         if not len(tags):
             return
         comps = self.repmap.add_feedback(task.manifold, samples, tags)
         valid = comps[np.asarray(tags).reshape(-1) == SampleTag.VALID]
         if len(valid):
-            self._hold_valid(task, np.bincount(valid, minlength=self.repmap.n_components))
+            self._hold_valid(task, job,
+                             np.bincount(valid, minlength=self.repmap.n_components))
 
-    def observe_counts(self, task: Task, counts: NDArray[np.int64]) -> None:
+    def observe_counts(self, task: Task, counts: NDArray[np.int64],
+                       job: str | None = None) -> None:
         """The same as :meth:`observe`, for samples a worker already classified and counted
         (``counts[j, t]``, ``[K, n_tags]``, :mod:`folifarm.shared.components`)."""
         self.repmap.add_tag_counts(task.manifold, counts)
         valid = np.asarray(counts, dtype=np.int64)[:, SampleTag.VALID]
         if valid.any():
-            self._hold_valid(task, valid.copy())
+            self._hold_valid(task, job, valid.copy())
 
-    def _hold_valid(self, task: Task, valid: NDArray[np.int64]) -> None:
-        """Add ``valid`` (valid samples per component, ``[K]``) to what ``task`` streamed so
-        far, until :meth:`update` says whether it was evidence of success or failure."""
-        prev = self._valid_of.get(task.key)
-        self._valid_of[task.key] = valid if prev is None else prev + valid
+    def _hold_valid(self, task: Task, job: str | None, valid: NDArray[np.int64]) -> None:
+        """Add ``valid`` (valid samples per component, ``[K]``) to what ``job`` streamed so
+        far, until :meth:`update` says whether it was evidence of success or failure (or
+        :meth:`abandon` that it never will)."""
+        key = task.key if job is None else job
+        prev = self._valid_of.get(key)
+        self._valid_of[key] = valid if prev is None else prev + valid
 
-    def _new_round(self) -> None:
-        """Forget the valid samples of tasks whose outcome never came (not run)."""
-        self._valid_of.clear()
+    def abandon(self, task: Task, job: str | None = None) -> None:
+        """The job ``job`` of ``task`` ended with no outcome (not run, could not run,
+        cancelled on purpose): forget its held valid samples (they stay in ``s⁺``).
+
+        Held evidence lives until its own job's outcome: :meth:`plan` never clears it, so
+        a job still running across a re-plan (speculative dispatch) that then fails moves
+        its valid samples to :attr:`c_fail_valid` (issue 25), and a cancelled job still
+        streaming never merges with a relaunch of its task."""
+        self._valid_of.pop(task.key if job is None else job, None)
 
     def update(self, task: Task, feedback: TaskFeedback) -> None:
         """Counts come through :meth:`observe`; a solved task's section becomes proven
@@ -222,7 +234,7 @@ class _RepMapPlanner:
         intersections, if any. The valid samples a failed task streamed (wherever they
         lie, not only in its section) go to :attr:`c_fail_valid`."""
         m = task.manifold
-        valid = self._valid_of.pop(task.key, None)
+        valid = self._valid_of.pop(task.key if feedback.job is None else feedback.job, None)
         if not feedback.solved and valid is not None:
             self.c_fail_valid[m.foliation][m.coparam] += valid
         if not feedback.solved and len(task.components):
@@ -310,7 +322,6 @@ class MTGRepMapPlanner(_RepMapPlanner):
         return w
 
     def plan(self) -> TaskSequence:
-        self._new_round()
         start, goal = self.repmap.start_node, self.repmap.goal_node
         w = self.edge_weights()
         path, _ = self.graph.shortest_path(w, start, goal, self._path)
@@ -452,7 +463,6 @@ class MDPRepMapPlanner(_RepMapPlanner):
         symmetric; bounded by the last round's path, see
         :meth:`RepMapGraph.shortest_path`); ``V = goal_reward · exp(−distance)`` (0 for
         nodes beyond that bound)."""
-        self._new_round()
         start, goal = self.repmap.start_node, self.repmap.goal_node
         hint = None if self._path is None else self._path[::-1]
         costs = self.edge_costs()

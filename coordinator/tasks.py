@@ -94,6 +94,9 @@ class TaskFeedback:
     samples: NDArray[np.float64] = field(repr=False)
     tags: NDArray[np.uint8] = field(repr=False)
     path: NDArray[np.float64] | None = field(default=None, repr=False)
+    job: str | None = None
+    """The id of the job whose outcome this is (``None``: not known; the planner then
+    matches the evidence it holds by the task's key)."""
 
 
 def tie_breaks(n: int, seed: int | None, scale: float) -> NDArray[np.float64] | None:
@@ -151,6 +154,15 @@ class CountingPlanner(Protocol):
 
 
 @runtime_checkable
+class EvidenceHoldingPlanner(Protocol):
+    """Capability: holds each job's streamed evidence until that job's outcome; its
+    :meth:`observe`/:meth:`observe_counts` take the job's id (``job=``) and the loop says
+    which jobs ended with no outcome (:meth:`abandon`)."""
+
+    def abandon(self, task: Task, job: str | None = None) -> None: ...
+
+
+@runtime_checkable
 class RoadmapPlanner(Protocol):
     """Capability: plans over a FoliatedRepMap, whose components are the tasks'
     distributions."""
@@ -183,9 +195,17 @@ class Capabilities:
         return self.planner.name or "?"
 
     def observe(self, task: Task, samples: NDArray[np.float64],
-                tags: NDArray[np.uint8]) -> None:
-        if isinstance(self.planner, ObservingPlanner):
+                tags: NDArray[np.uint8], job: str | None = None) -> None:
+        """Streamed samples of ``job`` (its id) planned for ``task``."""
+        if isinstance(self.planner, EvidenceHoldingPlanner):
+            self.planner.observe(task, samples, tags, job=job)  # type: ignore[call-arg]
+        elif isinstance(self.planner, ObservingPlanner):
             self.planner.observe(task, samples, tags)
+
+    def abandon(self, task: Task, job: str | None = None) -> None:
+        """``job`` of ``task`` ended with no outcome: its held evidence is dropped."""
+        if isinstance(self.planner, EvidenceHoldingPlanner):
+            self.planner.abandon(task, job)
 
     @property
     def observes(self) -> bool:
@@ -200,11 +220,14 @@ class Capabilities:
             return self.planner.repmap.roadmap.components.model  # type: ignore[attr-defined]
         return None
 
-    def observe_counts(self, task: Task, counts: NDArray[np.int64]) -> None:
+    def observe_counts(self, task: Task, counts: NDArray[np.int64],
+                       job: str | None = None) -> None:
         """Streamed samples of ``task`` already counted per component and tag: the planner's
         own :meth:`CountingPlanner.observe_counts` where it has one (it must see the same
         evidence as through :meth:`observe`), else straight into its FoliatedRepMap."""
-        if isinstance(self.planner, CountingPlanner):
+        if isinstance(self.planner, EvidenceHoldingPlanner):
+            self.planner.observe_counts(task, counts, job=job)  # type: ignore[call-arg]
+        elif isinstance(self.planner, CountingPlanner):
             self.planner.observe_counts(task, counts)
         else:
             self.planner.repmap.add_tag_counts(task.manifold, counts)  # type: ignore[attr-defined]

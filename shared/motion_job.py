@@ -84,6 +84,14 @@ class MotionJob(WireMessage):
             raise MessageError("motion job: a Gaussian contains NaN or inf")
         if not 0.0 <= self.rho <= 1.0:
             raise MessageError(f"motion job: rho {self.rho} outside [0, 1]")
+        if self.rho > 0.0 and k == 0:
+            raise MessageError(f"motion job: rho {self.rho} > 0 needs at least one Gaussian "
+                               "(the distribution list is empty)")
+        if k and not np.all(np.diagonal(self.choleskys, axis1=1, axis2=2) > 0.0):
+            bad = int(np.flatnonzero(~np.all(np.diagonal(self.choleskys, axis1=1, axis2=2)
+                                             > 0.0, axis=1))[0])
+            raise MessageError(f"motion job: Cholesky factor {bad} has a diagonal entry <= 0 "
+                               "(a singular or malformed covariance)")
         if not (self.time_limit > 0.0 and np.isfinite(self.time_limit)):
             raise MessageError(f"motion job: time limit {self.time_limit} must be positive")
         if not 0 <= self.seed <= SEED_MAX:

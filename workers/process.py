@@ -22,7 +22,8 @@ by itself), declares a liveliness token ``<p>/alive/worker/<id>``, publishes a
 A :class:`CancelMessage` naming the current job sets the planner's cancel event (the
 planner checks it at every extension step); a cancel that arrives before its job starts
 (it raced the offer) is remembered and stops the job when it starts. A job the worker
-cannot run at all (its problem unavailable, the manifold unknown, the job malformed) is
+cannot run at all (its problem unavailable, the manifold unknown, the job malformed, or
+the motion planner raising on it: a poison job never ends the worker) is
 reported with status ``COULD_NOT_RUN``, which the coordinator requeues and the planning
 loop never reports to a task planner. Malformed messages are logged and dropped.
 """
@@ -328,8 +329,13 @@ class Worker:
                 result = self._could_not_run(job, exc)
             else:
                 streamer.start()
-                result = planner.plan(job.start, job.goal, gaussians, cancel=self._cancel,
-                                      sink=sink)
+                try:
+                    result = planner.plan(job.start, job.goal, gaussians,
+                                          cancel=self._cancel, sink=sink)
+                except Exception as exc:  # noqa: BLE001 - a poison job must not end the worker
+                    log.exception("job %s failed in the motion planner", job.job_id)
+                    result = self._could_not_run(job, FolifarmError(
+                        f"the motion planner raised {type(exc).__name__}: {exc}"))
             n_batches = streamer.finish(result)
             if stop.is_set():  # stopping: no result; the coordinator requeues the job
                 return None

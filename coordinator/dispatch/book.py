@@ -108,6 +108,8 @@ class JobBook:
         self.results_ignored = 0
         self.batches_dropped = 0
         self.requeued = 0
+        #: jobs delivered as ``COULD_NOT_RUN`` after ``max_attempts`` attempts
+        self.dead_letters = 0
         self.results_rejected = 0
         self.seq_gaps = 0
         self.batches_late = 0
@@ -164,7 +166,7 @@ class JobBook:
         self.registry.mark_alive(w, "job request")
         out: list[Effect] = []
         if w.owned is not None:  # it is idle, so the job it holds was lost
-            out += self._requeue_owned(w, "asked for a job while holding one")
+            out += self._requeue_owned(w, "asked for a job while holding one", now)
         self._waiting.append((token, worker_id, now))
         return out + self._match()
 
@@ -198,7 +200,7 @@ class JobBook:
             st.could_not_run += 1
             w = self.registry.find(msg.worker_id)
             assert w is not None
-            return True, out + self._requeue_owned(w, msg.result.message) + self._match()
+            return True, out + self._requeue_owned(w, msg.result.message, now) + self._match()
         st.phase = JobPhase.DONE
         self._release(st)
         self.jobs_accepted += 1
@@ -232,7 +234,7 @@ class JobBook:
                     w.worker_id, reason)
         st.refused_by.add(w.worker_id)
         if len(st.refused_by) <= self.options.rejected_retries and not st.cancelled:
-            return False, self._requeue_owned(w, f"result refused: {reason}") + self._match()
+            return False, self._requeue_owned(w, f"result refused: {reason}", now) + self._match()
         self._release(st)
         return False, self._fail_refused(st, reason, msg.result.iterations,
                                          msg.result.planning_seconds, now)
@@ -246,12 +248,18 @@ class JobBook:
     def _fail_refused(self, st: JobRecord, reason: str, iterations: int, seconds: float,
                       now: float) -> list[Effect]:
         """Deliver a job whose results were refused as ``COULD_NOT_RUN`` (never a path)."""
+        return self._fail(st, f"result refused by the coordinator: {reason}", iterations,
+                          seconds, now)
+
+    def _fail(self, st: JobRecord, message: str, iterations: int, seconds: float,
+              now: float) -> list[Effect]:
+        """Deliver ``st`` as ``COULD_NOT_RUN`` with ``message`` (never a path)."""
         st.phase = JobPhase.DONE
         st.owner = None
         dof = len(st.job.start)
         failed = MotionResult(MotionStatus.COULD_NOT_RUN, np.zeros((0, dof)), 0.0,
                               iterations, seconds, np.zeros((0, dof)), np.zeros(0, np.uint8),
-                              f"result refused by the coordinator: {reason}"[:200])
+                              message[:200])
         out: list[Effect] = [Deliver(st.call.call_id,
                                      Finished(st.index, st.as_attempt(), failed))]
         if self.options.cancel_on_failure:
@@ -296,7 +304,7 @@ class JobBook:
         w = self.registry.token(worker_id, present, now)
         if w is None:  # registry full
             return []
-        out = [] if present else self._requeue_owned(w, "liveliness token gone")
+        out = [] if present else self._requeue_owned(w, "liveliness token gone", now)
         return out + self._match()
 
     # -- time -----------------------------------------------------------------------------
@@ -308,7 +316,7 @@ class JobBook:
             token, _, _ = self._waiting.popleft()
             out.append(SendOffer(token, None))
         for w in self.registry.sweep_hung(now):
-            out += self._requeue_owned(w, "missed heartbeats")
+            out += self._requeue_owned(w, "missed heartbeats", now)
         self.registry.expire(now, self.options.forget_workers_after)
         for uid in [u for u in self._queue if self._jobs[u].refused_by]:
             st = self._jobs[uid]
@@ -414,7 +422,11 @@ class JobBook:
                 w.owned = None
         st.owner = None
 
-    def _requeue_owned(self, w: WorkerInfo, why: str) -> list[Effect]:
+    def _requeue_owned(self, w: WorkerInfo, why: str, now: float) -> list[Effect]:
+        """Queue ``w``'s job again (``why``: the reason, logged), or, when it has had
+        ``max_attempts`` attempts (every requeue reason counts), deliver it as a dead
+        letter: ``COULD_NOT_RUN`` (a job that kills or hangs every worker it reaches must
+        not go round the farm for ever, issue 25)."""
         uid, w.owned = w.owned, None
         st = self._jobs.get(uid) if uid else None
         if st is None or st.phase is not JobPhase.RUNNING or st.owner != w.worker_id:
@@ -423,6 +435,12 @@ class JobBook:
         if st.cancelled:  # nobody wants it any more
             st.phase = JobPhase.DONE
             return [Deliver(st.call.call_id, Withdrawn(st.index, st.job))]
+        if st.attempt + 1 - st.job.attempt >= self.options.max_attempts:
+            log.error("job %s dead-lettered after %d attempts (last: %s: %s)", st.uid,
+                      st.attempt + 1 - st.job.attempt, w.worker_id, why)
+            self.dead_letters += 1
+            return self._fail(st, f"dead letter after {self.options.max_attempts} attempts "
+                              f"(last: {why})", 0, 0.0, now)
         log.warning("job %s attempt %d requeued (%s: %s)", st.uid, st.attempt, w.worker_id,
                     why)
         st.attempt += 1

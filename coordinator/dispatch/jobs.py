@@ -29,7 +29,10 @@ class DispatchOptions:
     was not refused is alive, before it is delivered as ``COULD_NOT_RUN``.
     ``quarantine_after``: refused results after which a worker gets no more jobs.
     ``forget_workers_after``: a gone worker silent this long (s) leaves the status.
-    ``max_workers``: workers tracked at most (requests of more are refused)."""
+    ``max_workers``: workers tracked at most (requests of more are refused).
+    ``max_attempts``: attempts of one job in all, whatever requeued it (a lost worker,
+    missed heartbeats, ``COULD_NOT_RUN``, a refused result); after that it is delivered as
+    ``COULD_NOT_RUN`` (a dead letter)."""
 
     hold_seconds: float = 1.0
     heartbeat_timeout: float = 3.0
@@ -42,6 +45,7 @@ class DispatchOptions:
     quarantine_after: int = 3
     forget_workers_after: float = 60.0
     max_workers: int = 1024
+    max_attempts: int = 8
     max_pending_samples: int = 2_000_000
     """Raw feedback samples (not classified by their worker) waiting for the consumer at
     most; beyond, the ingest thread waits (and the feedback ring overflows: batches are
@@ -57,9 +61,10 @@ class DispatchOptions:
             if not v > 0:
                 raise ValueError(f"dispatch option {name} must be positive, got {v!r}")
         if min(self.max_pending_samples, self.max_workers, self.problems_kept,
-               self.feedback_ring) < 1:
+               self.feedback_ring, self.max_attempts) < 1:
             raise ValueError("dispatch options max_pending_samples, max_workers, "
-                             "problems_kept and feedback_ring must be at least 1")
+                             "problems_kept, feedback_ring and max_attempts must be at "
+                             "least 1")
 
 
 class JobRecord:

@@ -715,3 +715,39 @@ def test_the_length_term_makes_the_first_slide_of_simple_one_that_solves(
     with_term = sum(first_slide_solves(s, None) for s in range(5))
     without = sum(first_slide_solves(s, 0.0) for s in range(5))
     assert with_term >= 4 and without <= 2, (with_term, without)
+
+
+@pytest.mark.parametrize("cls", [MDPRepMapPlanner, MTGRepMapPlanner])
+def test_a_failed_job_keeps_its_valid_samples_across_a_replan(cls) -> None:
+    """Issue 25, item 1: speculative dispatch re-plans while jobs run. A job's valid samples
+    are held until its own outcome: ``plan()`` in between no longer drops them, so a failed
+    job's samples reach ``c_fail_valid`` (50 with or without a re-plan; it was 0 with)."""
+    prob = problem()
+    planner = cls(FoliatedRepMap(prob, branched_roadmap()), seed=0)
+    task = planner.plan().tasks[1]
+    q = np.repeat(planner.repmap.roadmap.components.means[[6]], 50, axis=0)
+    tags = np.zeros(len(q), np.uint8)
+    planner.observe(task, q, tags, job="j1")
+    planner.plan()  # the next round, planned while j1 still runs
+    planner.update(task, TaskFeedback(False, q, tags, job="j1"))
+    f = task.manifold.foliation
+    assert planner.c_fail_valid[f].sum() == 50
+
+
+def test_a_cancelled_job_and_a_relaunch_of_its_task_keep_their_evidence_apart() -> None:
+    """Held evidence is keyed by job id: a cancelled job still streaming (abandoned by the
+    loop) neither adds its samples to a relaunch that fails nor takes the relaunch's."""
+    from folifarm.coordinator.tasks import capabilities
+
+    prob = problem()
+    planner = MDPRepMapPlanner(FoliatedRepMap(prob, branched_roadmap()), seed=0)
+    caps = capabilities(planner)
+    task = planner.plan().tasks[1]
+    q = np.repeat(planner.repmap.roadmap.components.means[[6]], 30, axis=0)
+    tags = np.zeros(len(q), np.uint8)
+    caps.observe(task, q, tags, job="old")  # cancelled on purpose, still streaming
+    caps.observe(task, q[:20], tags[:20], job="new")
+    caps.abandon(task, "old")
+    planner.update(task, TaskFeedback(False, q[:20], tags[:20], job="new"))
+    assert planner.c_fail_valid[task.manifold.foliation].sum() == 20
+    assert planner._valid_of == {}

@@ -96,6 +96,21 @@ def test_field_validation() -> None:
                                                          "start": np.full(7, np.nan)}}))
 
 
+@pytest.mark.parametrize("edit,why", [
+    ({"rho": 0.8, "means": np.zeros((0, 7)), "choleskys": np.zeros((0, 7, 7))},
+     "needs at least one Gaussian"),  # rho > 0, empty distribution list
+    ({"rho": 0.8, "means": np.zeros((1, 7)), "choleskys": np.zeros((1, 7, 7))},
+     "diagonal entry <= 0"),  # a singular factor
+    ({"rho": 0.8, "means": np.zeros((2, 7)),
+      "choleskys": np.stack([np.eye(7), -np.eye(7)])}, "factor 1"),
+], ids=["no-gaussians", "singular", "negative-diagonal"])
+def test_a_poison_job_is_refused_before_it_reaches_a_planner(edit, why) -> None:
+    """Issue 25, item 2: jobs that made the worker's sampler raise (and killed worker after
+    worker) are malformed messages now."""
+    with pytest.raises(MessageError, match=why):
+        JobOffer.decode(codec.pack("job_offer", {"job": {**_job().to_wire(), **edit}}))
+
+
 def test_keys() -> None:
     k = Keys("lab/farm")
     assert k.job_next == "lab/farm/jobs/next"

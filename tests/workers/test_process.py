@@ -55,3 +55,34 @@ def test_a_job_that_cannot_run_reports_could_not_run_not_a_planning_failure() ->
     r = w._could_not_run(_job("j"), FolifarmError("problem pk is not available"))
     assert r.status is MotionStatus.COULD_NOT_RUN and not r.status.is_planning_outcome
     assert "not available" in r.message and r.samples.shape == (0, 7)
+
+
+class _RaisingPlanner:
+    def plan(self, *args, **kwargs):
+        raise ValueError("rho > 0 needs at least one Gaussian in the distribution list")
+
+
+class _Planners:
+    def planner_for(self, *args):
+        return _RaisingPlanner()
+
+
+def test_a_planner_that_raises_reports_could_not_run_and_the_worker_goes_on() -> None:
+    """Issue 25, item 2: an exception inside ``planner.plan`` (a poison job) used to end the
+    worker process, and the requeued job killed the next worker too. It is the job's
+    ``COULD_NOT_RUN`` result now, naming the exception's type (the session and the
+    problem fetch are replaced; the planning path is the worker's own)."""
+    import threading
+
+    w = Worker(WorkerOptions(worker_id="w", feedback_period=0.01))
+    sent = []
+    w._problem = lambda key: None
+    w._model = lambda key: None
+    w._job_planners = lambda: _Planners()
+    w.publish_batch = lambda batch: None
+    w._send_result = lambda msg, stop: sent.append(msg)
+    assert w._run_job(_job("poison"), threading.Event()) is None
+    (msg,) = sent
+    assert msg.result.status is MotionStatus.COULD_NOT_RUN
+    assert "ValueError" in msg.result.message and "Gaussian" in msg.result.message
+    assert w.jobs_done == 1 and w._current is None

@@ -240,6 +240,29 @@ def test_could_not_run_is_requeued_then_delivered() -> None:
     assert done.result.status is MotionStatus.COULD_NOT_RUN and f.book.jobs_accepted == 1
 
 
+def test_a_job_that_loses_worker_after_worker_is_dead_lettered_after_max_attempts() -> None:
+    """Issue 25, item 2: every requeue reason counts toward ``max_attempts`` (here a
+    worker's token vanishing each time it takes the job, as when a poison job kills its
+    worker); then the job is delivered as ``COULD_NOT_RUN`` and its call's other jobs are
+    withdrawn, instead of going round the farm for ever."""
+    f = Farm(DispatchOptions(max_attempts=3))
+    f.ask("w0")
+    _, eff = f.book.open_call("pk", [job("poison"), job("b")], f.now)
+    uid = offers(eff)[0].job.job_id
+    for i in range(3):
+        if i:
+            assert f.ask(f"w{i}").job_id == uid
+        assert f.delivered == []
+        f.run(f.book.token(f"w{i}", False, f.now))  # the worker died on it
+    done = [e for e in f.delivered if isinstance(e, Finished)]
+    assert [(d.job.job_id, d.job.attempt, d.result.status) for d in done] == [
+        ("poison", 2, MotionStatus.COULD_NOT_RUN)]
+    assert "dead letter after 3 attempts" in done[0].result.message
+    assert any(isinstance(e, Withdrawn) for e in f.delivered)  # job b
+    assert f.book.requeued == 2 and f.book.dead_letters == 1
+    assert f.book.phase_of(uid) is JobPhase.DONE
+
+
 def test_feedback_out_of_order_or_from_a_stranger_is_dropped() -> None:
     f = Farm()
     f.ask("w1")
