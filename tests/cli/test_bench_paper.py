@@ -289,6 +289,7 @@ def test_bad_input_is_refused(argv: list[str], message: str, tmp_path: Path, cap
 
 
 @pytest.mark.slow  # ~20-30 s on 2 cores: a 2-worker farm, six solves of `simple`
+@pytest.mark.usefixtures("compiled_kernels")  # starts worker processes
 def test_smoke_profile_end_to_end(tmp_path: Path, capsys, built_problems) -> None:
     built_problems("simple")
     out = tmp_path / "bench"
@@ -313,6 +314,7 @@ def test_smoke_profile_end_to_end(tmp_path: Path, capsys, built_problems) -> Non
 
 
 @pytest.mark.slow  # ~10-20 s: a 2-worker farm, two solves of `simple`
+@pytest.mark.usefixtures("compiled_kernels")  # starts worker processes
 def test_smoke_with_speculative_dispatch(tmp_path: Path, built_problems) -> None:
     built_problems("simple")
     out = tmp_path / "bench"
@@ -365,6 +367,7 @@ def test_plan_check_accepts_a_real_plan_and_rejects_a_broken_one(built_problems)
 
 
 @pytest.mark.slow  # ~7-15 s: a real farm, two solves of `simple` sharing experience
+@pytest.mark.usefixtures("compiled_kernels")  # starts worker processes
 def test_experience_pair_on_a_real_farm(tmp_path: Path, capsys, built_problems) -> None:
     built_problems("simple")
     out = tmp_path / "bench"

@@ -5,7 +5,7 @@ same in the speculative loop, which keeps its rounds through the same
 
 from __future__ import annotations
 
-import time
+import threading
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -129,29 +129,56 @@ def test_wall_limit_and_fixed_joints(built_problems, solver) -> None:
     assert plan["total_seconds"] == plan["wall_seconds"]  # no caller measured around it
 
 
+class _Clock:
+    """The loop's clock in these tests: it moves only when a test advances it (thread-safe:
+    speculative rounds report from several threads)."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+        self._lock = threading.Lock()
+
+    def __call__(self) -> float:
+        with self._lock:
+            return self.now
+
+    def advance(self, seconds: float) -> None:
+        with self._lock:
+            self.now += seconds
+
+
 class _SlowUpdates(_Rounds):
-    """:class:`_Rounds` whose every :meth:`update` takes ``UPDATE_S``."""
+    """:class:`_Rounds` whose every :meth:`update` takes ``UPDATE_S`` of the loop's clock."""
 
     UPDATE_S = 0.02
 
+    def __init__(self, problem: Problem, rounds: int, clock: _Clock) -> None:
+        super().__init__(problem, rounds)
+        self.clock = clock
+
     def update(self, task, feedback) -> None:
-        time.sleep(self.UPDATE_S)
+        self.clock.advance(self.UPDATE_S)
 
 
 @pytest.mark.parametrize("solve", [solve_problem, _speculative], ids=["paper", "speculative"])
 def test_update_time_is_task_planner_time(built_problems, solve: Solver) -> None:
     """Both loops charge the planner's updates to the task planner, not to motion planning,
-    and the updates after the last round (here before the final, failed plan) too."""
+    and the updates after the last round (here before the final, failed plan) too. The
+    loop's clock is the test's own, moved only by the updates: the accounting is exact,
+    whatever else the machine is doing."""
     problem = built_problems("simple")
+    clock = _Clock()
     lines: list[LoopProgress] = []
-    result = solve(problem, _SlowUpdates(problem, 2), _TimesOut(), LoopOptions(max_loops=10),
-                   lines.append)
+    result = solve(problem, _SlowUpdates(problem, 2, clock), _TimesOut(),
+                   LoopOptions(max_loops=10, clock=clock), lines.append)
     assert result.status is PlanStatus.NO_SEQUENCE and result.loops == len(lines) == 2
     assert result.tasks_attempted == result.tasks_failed > 0
     # the slides among them, counted apart (the placement transits failed too here)
     assert 0 < result.grasp_tasks_attempted == result.grasp_tasks_failed < result.tasks_failed
     spent = _SlowUpdates.UPDATE_S * result.tasks_attempted
-    assert result.task_planner_seconds >= spent
-    assert result.motion_planner_seconds < spent
+    assert result.task_planner_seconds == pytest.approx(spent)
+    assert result.motion_planner_seconds == pytest.approx(0.0, abs=1e-12)
+    assert result.wall_seconds == pytest.approx(spent)
     # the first round's updates are the second round's task-planner time
-    assert lines[1].task_planner_seconds >= _SlowUpdates.UPDATE_S * lines[0].n_failed
+    assert lines[1].task_planner_seconds == pytest.approx(
+        _SlowUpdates.UPDATE_S * lines[0].n_failed)
+    assert sum(result.task_planner_seconds_per_loop) == pytest.approx(spent)

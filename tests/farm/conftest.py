@@ -21,6 +21,12 @@ from folifarm.shared.zenoh_config import ZenohFlags, ZenohMode, open_session
 from folifarm.workers.process import WorkerOptions
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _farm_kernels(compiled_kernels) -> None:
+    """Every farm test starts worker processes: the numba kernels compiled first (see
+    ``compiled_kernels`` in ``tests/conftest.py``)."""
+
+
 def wait_until(cond: Callable[[], bool], timeout: float = 30.0, what: str = "condition") -> None:
     deadline = time.monotonic() + timeout
     while not cond():

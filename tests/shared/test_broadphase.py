@@ -6,7 +6,8 @@ import coal
 import numpy as np
 import pytest
 
-from folifarm.coordinator.construction import load_problem
+from folifarm.coordinator.construction import resolve_problem_file
+from folifarm.coordinator.construction.spec import load_spec
 from folifarm.shared.broadphase import SphereBroadphase, TwoTierChecker
 from folifarm.shared.collision import CollisionWorld, ObjectState
 from folifarm.shared.robot import load_panda
@@ -97,7 +98,7 @@ def _worlds():
     robot = load_panda()
     out = []
     for name in ("simple", "simple-obstacles", "crossing", "sequential"):
-        scene = load_problem(name).scene
+        scene = load_spec(resolve_problem_file(name)).scene  # the scene only: no construction
         table = tuple(o.name for o in scene.obstacles if o.name == "table")
         X_Tool = np.eye(4)
         X_Tool[2, 3] = -0.02

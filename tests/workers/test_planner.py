@@ -154,20 +154,27 @@ def test_timeout_returns_the_samples(slide_task):
 
 
 def test_event_cancels_within_50_ms(slide_task):
+    """An event set from another thread stops the search within 50 ms of the planning
+    thread's own time. Both ends are read on that thread's CPU clock, so the bound is on
+    the planner's work between two cancel checks, not on how much of a loaded machine the
+    scheduler gave it; the event is set once the planner has run 0.3 s (past its set-up)."""
     t = walled_task(slide_task)
     p = planner_for(t, seed=0, time_limit=60.0)
     event = threading.Event()
+    planner_clock = time.pthread_getcpuclockid(threading.get_ident())
+    start = time.clock_gettime(planner_clock)
     set_at: list[float] = []
 
     def cancel_later() -> None:
-        time.sleep(0.3)
-        set_at.append(time.perf_counter())
+        while time.clock_gettime(planner_clock) < start + 0.3:
+            time.sleep(0.005)
+        set_at.append(time.clock_gettime(planner_clock))
         event.set()
 
     thread = threading.Thread(target=cancel_later)
     thread.start()
     r = p.plan(t.q_start, t.q_goal, cancel=event)
-    returned = time.perf_counter()
+    returned = time.thread_time()  # this thread's CPU clock, the one read as planner_clock
     thread.join()
     assert r.status is MotionStatus.CANCELLED
     assert returned - set_at[0] < 0.05
