@@ -112,6 +112,8 @@ class FeedbackBatch(WireMessage):
     tags: NDArray[np.uint8] = field(repr=False, metadata=array(np.uint8, 1))
     counts: NDArray[np.int64] | None = field(default=None, repr=False,
                                              metadata=SPARSE_COUNTS)
+    lease: str = field(default="", metadata={**OPTIONAL, **bounded(64)})
+    """The lease token of the job's offer (:attr:`MotionJob.lease`)."""
 
     @property
     def n_samples(self) -> int:
@@ -149,6 +151,9 @@ class JobResultMessage(WireMessage):
     counts: NDArray[np.int64] | None = field(default=None, repr=False,
                                              metadata=SPARSE_COUNTS)
     wants_next: bool = field(default=False, metadata=OPTIONAL)
+    lease: str = field(default="", metadata={**OPTIONAL, **bounded(64)})
+    """The lease token of the job's offer (:attr:`MotionJob.lease`): a result without the
+    current offer's token is ignored (``results_ignored``)."""
 
     @property
     def n_samples(self) -> int:

@@ -58,6 +58,11 @@ class MotionJob(WireMessage):
     """Key of the roadmap's :class:`~folifarm.shared.components.ComponentModel` (served
     on ``<p>/problem/<key>``): the worker streams per-component tag counts instead of raw
     samples (absent or nil: raw samples)."""
+    lease: str = field(default="", metadata={**OPTIONAL, **bounded(64)})
+    """The offer's lease token (set by the coordinator's dispatcher on each offer): the
+    worker's feedback batches and result for this attempt carry it back, and the
+    coordinator counts nothing without it (issue 26: results forged under another
+    worker's id, or for jobs never offered, are ignored). Empty in jobs not offered."""
 
     @property
     def n_gaussians(self) -> int:

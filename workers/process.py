@@ -346,7 +346,7 @@ class Worker:
                                  tags=np.empty(0, np.uint8))
             nxt = self._send_result(JobResultMessage(
                 job.job_id, job.attempt, self.worker_id, result, n_batches, counts,
-                wants_next=not stop.is_set()), stop)
+                wants_next=not stop.is_set(), lease=job.lease), stop)
             self.jobs_done += 1
             return nxt
         finally:

@@ -70,12 +70,13 @@ class Streamer:
     def _send(self, samples: np.ndarray, tags: np.ndarray) -> None:
         if self.model is None:
             batch = FeedbackBatch(self.job.job_id, self.job.attempt, self.seq,
-                                  self.worker_id, samples, tags)
+                                  self.worker_id, samples, tags, lease=self.job.lease)
         else:
             counts = self.model.count(samples, tags)
             self.total += counts
             batch = FeedbackBatch(self.job.job_id, self.job.attempt, self.seq,
-                                  self.worker_id, samples[:0], tags[:0], counts)
+                                  self.worker_id, samples[:0], tags[:0], counts,
+                                  lease=self.job.lease)
         self.publish(batch)
         self.seq += 1
         self.sent += len(tags)

@@ -54,8 +54,9 @@ get its sender declared hung.
 from __future__ import annotations
 
 import logging
+import secrets
 from collections import OrderedDict, deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -93,8 +94,11 @@ LEDGER_SIZE = 100_000
 class JobBook:
     """See the module docstring. ``coordinator_id`` prefixes the job ids workers see."""
 
-    def __init__(self, options: DispatchOptions, coordinator_id: str = "coord") -> None:
+    def __init__(self, options: DispatchOptions, coordinator_id: str = "coord", *,
+                 new_lease: Callable[[], str] | None = None) -> None:
         self.options = options
+        #: a fresh lease token per offer (unguessable by default; tests may inject)
+        self._new_lease = new_lease or (lambda: secrets.token_hex(16))
         self.coordinator_id = coordinator_id
         self.registry = WorkerRegistry(options.heartbeat_timeout, options.max_workers)
         self._counter = 0
@@ -110,6 +114,8 @@ class JobBook:
         self.requeued = 0
         #: jobs delivered as ``COULD_NOT_RUN`` after ``max_attempts`` attempts
         self.dead_letters = 0
+        #: offers whose lease ran out before their result (requeued)
+        self.leases_expired = 0
         self.results_rejected = 0
         self.seq_gaps = 0
         self.batches_late = 0
@@ -133,7 +139,7 @@ class JobBook:
             self._jobs[st.uid] = st
             self._queue.append(st.uid)
         self._calls[call.call_id] = call
-        return call.call_id, self._match()
+        return call.call_id, self._match(now)
 
     def close_call(self, call_id: int) -> list[Effect]:
         """Forget a call's jobs; a job still running is cancelled on its worker."""
@@ -168,12 +174,12 @@ class JobBook:
         if w.owned is not None:  # it is idle, so the job it holds was lost
             out += self._requeue_owned(w, "asked for a job while holding one", now)
         self._waiting.append((token, worker_id, now))
-        return out + self._match()
+        return out + self._match(now)
 
     def _acceptable(self, msg: JobResultMessage) -> JobRecord | None:
         st = self._jobs.get(msg.job_id)
         if (st is None or st.phase is not JobPhase.RUNNING or st.attempt != msg.attempt
-                or st.owner != msg.worker_id
+                or st.owner != msg.worker_id or msg.lease != st.lease
                 or msg.result.samples.shape[1:] != st.job.start.shape
                 or (msg.counts is not None
                     and msg.counts.shape[0] != st.call.n_components)):
@@ -200,7 +206,7 @@ class JobBook:
             st.could_not_run += 1
             w = self.registry.find(msg.worker_id)
             assert w is not None
-            return True, out + self._requeue_owned(w, msg.result.message, now) + self._match()
+            return True, out + self._requeue_owned(w, msg.result.message, now) + self._match(now)
         st.phase = JobPhase.DONE
         self._release(st)
         self.jobs_accepted += 1
@@ -234,7 +240,8 @@ class JobBook:
                     w.worker_id, reason)
         st.refused_by.add(w.worker_id)
         if len(st.refused_by) <= self.options.rejected_retries and not st.cancelled:
-            return False, self._requeue_owned(w, f"result refused: {reason}", now) + self._match()
+            return False, (self._requeue_owned(w, f"result refused: {reason}", now)
+                           + self._match(now))
         self._release(st)
         return False, self._fail_refused(st, reason, msg.result.iterations,
                                          msg.result.planning_seconds, now)
@@ -270,7 +277,7 @@ class JobBook:
         """A feedback batch (see the module doc: raw and counted batches)."""
         st = self._jobs.get(batch.job_id)
         if (st is None or st.phase is not JobPhase.RUNNING or batch.attempt != st.attempt
-                or batch.worker_id != st.owner):
+                or batch.worker_id != st.owner or batch.lease != st.lease):
             if (batch.job_id, batch.attempt) in self._accepted_attempts:
                 self.batches_late += 1  # overtaken by its result, which delivered it
             else:
@@ -305,7 +312,7 @@ class JobBook:
         if w is None:  # registry full
             return []
         out = [] if present else self._requeue_owned(w, "liveliness token gone", now)
-        return out + self._match()
+        return out + self._match(now)
 
     # -- time -----------------------------------------------------------------------------
     def tick(self, now: float) -> list[Effect]:
@@ -328,11 +335,18 @@ class JobBook:
                 self._queue.remove(uid)  # every worker that could plan it refused or left
                 out += self._fail_refused(st, "no other worker to plan it", 0, 0.0, now)
         for st in list(self._jobs.values()):
+            if (st.phase is JobPhase.RUNNING and not st.cancelled and st.owner is not None
+                    and now > st.lease_deadline):
+                w = self.registry.find(st.owner)
+                if w is not None and w.owned == st.uid:  # a hoarded or stalled job
+                    self.leases_expired += 1
+                    out += self._requeue_owned(w, "lease expired", now)
+                    continue
             if st.cancelled and st.phase is JobPhase.RUNNING and now > st.cancel_deadline:
                 self._release(st)
                 st.phase = JobPhase.DONE
                 out.append(Deliver(st.call.call_id, Withdrawn(st.index, st.job)))
-        return out + self._match()
+        return out + self._match(now)
 
     def close(self) -> list[Effect]:
         """Answer every held job request with no job."""
@@ -452,9 +466,11 @@ class JobBook:
         self._queue.appendleft(st.uid)
         return []
 
-    def _match(self) -> list[Effect]:
+    def _match(self, now: float) -> list[Effect]:
         """Pair held job requests with queued jobs (in order; a job never goes to a
-        worker whose result for it was refused: that worker's request stays held)."""
+        worker whose result for it was refused: that worker's request stays held). Each
+        offer is a lease: a fresh token (:attr:`MotionJob.lease`) that the taker's feedback
+        and result must carry, valid until the job's time limit plus ``lease_grace``."""
         out: list[Effect] = []
         held: list[tuple[Any, str, float]] = []
         while self._queue and self._waiting:
@@ -473,6 +489,8 @@ class JobBook:
             owner = self.registry.find(wid)
             assert owner is not None  # can_take_job
             owner.owned = st.uid
+            st.lease = self._new_lease()
+            st.lease_deadline = now + st.job.time_limit + self.options.lease_grace
             out.append(SendOffer(token, st.wire()))
         self._waiting.extendleft(reversed(held))
         return out

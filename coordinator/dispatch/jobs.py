@@ -30,6 +30,8 @@ class DispatchOptions:
     ``quarantine_after``: refused results after which a worker gets no more jobs.
     ``forget_workers_after``: a gone worker silent this long (s) leaves the status.
     ``max_workers``: workers tracked at most (requests of more are refused).
+    ``lease_grace``: how long (s) past its time limit an offered job may go unanswered
+    before its lease runs out and it is requeued (whatever its holder's heartbeats say).
     ``max_attempts``: attempts of one job in all, whatever requeued it (a lost worker,
     missed heartbeats, ``COULD_NOT_RUN``, a refused result); after that it is delivered as
     ``COULD_NOT_RUN`` (a dead letter)."""
@@ -46,6 +48,7 @@ class DispatchOptions:
     forget_workers_after: float = 60.0
     max_workers: int = 1024
     max_attempts: int = 8
+    lease_grace: float = 30.0
     max_pending_samples: int = 2_000_000
     """Raw feedback samples (not classified by their worker) waiting for the consumer at
     most; beyond, the ingest thread waits (and the feedback ring overflows: batches are
@@ -56,7 +59,7 @@ class DispatchOptions:
 
     def __post_init__(self) -> None:
         for name in ("hold_seconds", "heartbeat_timeout", "cancel_grace", "refused_wait",
-                     "forget_workers_after"):
+                     "forget_workers_after", "lease_grace"):
             v = getattr(self, name)
             if not v > 0:
                 raise ValueError(f"dispatch option {name} must be positive, got {v!r}")
@@ -79,7 +82,8 @@ class JobRecord:
 
     __slots__ = ("uid", "job", "index", "call", "attempt", "phase", "owner", "next_seq",
                  "delivered", "cancelled", "cancel_deadline", "could_not_run",
-                 "refused_by", "stuck_since", "delivered_counts")
+                 "refused_by", "stuck_since", "delivered_counts", "lease",
+                 "lease_deadline")
 
     def __init__(self, uid: str, job: MotionJob, index: int, call: CallRecord) -> None:
         self.uid, self.job, self.index, self.call = uid, job, index, call
@@ -95,6 +99,10 @@ class JobRecord:
         self.stuck_since: float | None = None
         #: counted jobs: the current attempt's delivered counts ``[K, n_tags]``
         self.delivered_counts: np.ndarray | None = None
+        #: the current offer's lease token (its taker's messages must carry it) and when
+        #: it runs out (s, monotonic: the job's time limit plus ``lease_grace``)
+        self.lease = ""
+        self.lease_deadline = 0.0
 
     def wire(self) -> MotionJob:
         """The job as sent to a worker: a requeued attempt gets a seed derived from the
@@ -105,7 +113,8 @@ class JobRecord:
             seed = int(np.random.SeedSequence([self.job.seed, self.attempt])
                        .generate_state(1)[0])
         return replace(self.job, job_id=self.uid, attempt=self.attempt, seed=seed,
-                       problem_key=self.call.problem_key, classifier=self.call.classifier)
+                       problem_key=self.call.problem_key, classifier=self.call.classifier,
+                       lease=self.lease)
 
     def as_attempt(self) -> MotionJob:
         """The caller's job, carrying the current attempt."""

@@ -145,7 +145,7 @@ class SimWorker:
                 self.offer_seconds.append(time.perf_counter() - t0)
                 self._cancelled.clear()
                 self._current = job.job_id
-                msg = self._work(job, feedback, stop)
+                msg = replace(self._work(job, feedback, stop), lease=job.lease)
                 if self.options.piggyback and not stop.is_set():
                     msg = replace(msg, wants_next=True)
                 payload = msg.encode()
@@ -224,7 +224,7 @@ class SimWorker:
                 b = FeedbackBatch(job.job_id, job.attempt, seq, self.worker_id,
                                   raw_samples, raw_tags)
                 sent.append(raw_samples)
-            feedback.put(b.encode())
+            feedback.put(replace(b, lease=job.lease).encode())
             seq += 1
             self.batches_sent += 1
             self.samples_sent += o.batch_samples

@@ -21,7 +21,7 @@ from folifarm.shared.motion_result import MotionResult, MotionStatus, path_lengt
 from folifarm.shared.zenoh_config import ZenohFlags, ZenohMode, open_session
 from folifarm.workers.process import WorkerOptions, start_workers, stop_workers
 
-from .conftest import make_farm, quick_jobs
+from .conftest import long_job, make_farm, quick_jobs, wait_until
 
 
 def test_a_forged_path_is_refused_and_the_job_planned_elsewhere(simple) -> None:
@@ -45,7 +45,7 @@ def test_a_forged_path_is_refused_and_the_job_planned_elsewhere(simple) -> None:
         res = MotionResult(MotionStatus.SOLVED, path, path_length(path), 1, 0.01,
                            np.zeros((0, 7)), np.zeros(0, np.uint8))
         (reply,) = fake.get(keys.job_result, payload=JobResultMessage(
-            job.job_id, job.attempt, "liar", res, 0).encode(), timeout=5)
+            job.job_id, job.attempt, "liar", res, 0, lease=job.lease).encode(), timeout=5)
         assert not ResultAck.decode(reply.ok.payload.to_bytes()).accepted
         st = farm.coordinator.status()
         (liar,) = [w for w in st.workers if w.worker_id == "liar"]
@@ -71,4 +71,46 @@ def test_a_forged_path_is_refused_and_the_job_planned_elsewhere(simple) -> None:
     finally:
         stop_workers(procs)
         fake.close()
+        farm.close()
+
+
+def test_results_forged_under_a_real_worker_s_id_are_ignored_not_held_against_it(
+        simple) -> None:
+    """Issue 26, items 1 and 3: an attacker reads the busy worker's id and job from
+    ``status`` and sends forged solved paths and fake failures under them; without the
+    offer's lease token they are ignored (``results_ignored``), never verified, so the
+    real worker is neither refused nor quarantined, and its own result is the outcome."""
+    farm = make_farm(1)
+    keys = farm.coordinator.keys
+    attacker = open_session(ZenohFlags(connect=(farm.endpoint,), mode=ZenohMode.CLIENT))
+    try:
+        outcomes: list = []
+        t = threading.Thread(target=lambda: outcomes.extend(
+            farm.backend.solve_jobs(simple, [long_job(simple, 4.0)], lambda *a: None)))
+        t.start()
+        wait_until(lambda: any(w.current_job for w in farm.coordinator.status().workers),
+                   30, "the worker to take the job")
+        (w,) = farm.coordinator.status().workers
+        path = np.array([simple.start.q, [1.2345] * 7, simple.start.q])
+        forged = [MotionResult(MotionStatus.SOLVED, path, path_length(path), 1, 0.01,
+                               np.zeros((0, 7)), np.zeros(0, np.uint8)),
+                  MotionResult(MotionStatus.TIMEOUT, np.zeros((0, 7)), 0.0, 1, 0.01,
+                               np.zeros((3, 7)), np.zeros(3, np.uint8))]
+        for i in range(30):
+            msg = JobResultMessage(w.current_job, 0, w.worker_id, forged[i % 2], 0,
+                                   lease="0" * 32)
+            (reply,) = attacker.get(keys.job_result, payload=msg.encode(), timeout=5)
+            assert not ResultAck.decode(reply.ok.payload.to_bytes()).accepted
+        t.join(timeout=60)
+        (out,) = outcomes
+        assert out.result.status is MotionStatus.TIMEOUT and out.result.iterations > 1
+        st = farm.coordinator.status()
+        (w,) = st.workers
+        assert st.results_ignored >= 30 and st.results_refused == 0
+        assert w.alive and not w.quarantined and w.results_refused == 0
+        assert farm.backend.verifier.checked == 0
+        assert all(o.result.solved for o in farm.backend.solve_jobs(
+            simple, quick_jobs(simple, 2), lambda *a: None))
+    finally:
+        attacker.close()
         farm.close()

@@ -59,10 +59,12 @@ def events(effects) -> list:
 
 class Farm:
     """A book, a fake clock and helpers: ``ask(wid)`` returns the job offered (or None).
-    Every worker that asked heartbeats at each :meth:`tick`, except those in ``silent``."""
+    Every worker that asked heartbeats at each :meth:`tick`, except those in ``silent``.
+    ``leases``: the book's lease tokens (``False``: every offer's token is empty, so the
+    helpers' messages, which carry none, count; the lease tests use real tokens)."""
 
-    def __init__(self, options: DispatchOptions = OPTS) -> None:
-        self.book = JobBook(options, "c")
+    def __init__(self, options: DispatchOptions = OPTS, leases: bool = False) -> None:
+        self.book = JobBook(options, "c", new_lease=None if leases else (lambda: ""))
         self.now = 0.0
         self.delivered: list = []
         self.beating: set[str] = set()
@@ -392,3 +394,54 @@ def test_a_refused_job_with_no_other_worker_is_delivered_not_stuck() -> None:
     (done,) = [e for e in f.delivered if isinstance(e, Finished)]
     assert done.result.status is MotionStatus.COULD_NOT_RUN
     assert "no other worker" in done.result.message
+
+
+def test_results_and_feedback_count_only_with_their_offer_s_lease() -> None:
+    """Issue 26, items 1 and 3: an offer carries an unguessable lease token; a result or a
+    batch under the owner's id without it (framing, forged failures, fake feedback) is
+    ignored and never reaches verification, so it cannot get the owner quarantined."""
+    f = Farm(leases=True)
+    f.ask("w1")
+    _, eff = f.book.open_call("pk", [job("a")], f.now)
+    (o,) = offers(eff)
+    assert len(o.job.lease) == 32
+    forged = JobResultMessage(o.job.job_id, 0, "w1", result(MotionStatus.SOLVED, 0), 0)
+    assert f.book.job_of_result(forged) is None  # the adapter verifies nothing
+    assert not f.book.result(forged, f.now)[0]
+    fake_fail = JobResultMessage(o.job.job_id, 0, "w1", result(MotionStatus.TIMEOUT, 3), 0,
+                                 lease="0" * 32)
+    assert not f.book.result(fake_fail, f.now)[0]
+    bad = batch(o.job.job_id, 0, 0, "w1", np.ones((2, DOF)))
+    assert f.run(f.book.feedback(bad, f.now)) == [] and f.book.batches_dropped == 1
+    good = FeedbackBatch(o.job.job_id, 0, 0, "w1", np.ones((2, DOF)), np.zeros(2, np.uint8),
+                         lease=o.job.lease)
+    assert events(f.book.feedback(good, f.now))
+    st = f.book.status(f.now)
+    assert st.results_ignored == 2 and st.workers[0].results_refused == 0
+    assert f.book.phase_of(o.job.job_id) is JobPhase.RUNNING
+    taken, _ = f.book.result(JobResultMessage(o.job.job_id, 0, "w1",
+                                              result(MotionStatus.TIMEOUT, 2), 1,
+                                              lease=o.job.lease), f.now)
+    assert taken and f.book.jobs_accepted == 1
+
+
+def test_a_hoarded_offer_is_requeued_when_its_lease_runs_out() -> None:
+    """Issue 26, item 2: a worker that heartbeats but never answers its job loses it at
+    the job's time limit plus ``lease_grace``; the job goes to another worker, and the
+    hoarder's late result (its old lease) is ignored."""
+    f = Farm(DispatchOptions(lease_grace=5.0), leases=True)
+    f.ask("hoarder")
+    _, eff = f.book.open_call("pk", [job("a")], f.now)
+    (o,) = offers(eff)
+    f.beating.add("w2")
+    for _ in range(6):  # 6 s of heartbeats: still within 2 s + 5 s
+        f.tick(1.0)
+    assert f.book.phase_of(o.job.job_id) is JobPhase.RUNNING and f.book.leases_expired == 0
+    f.tick(1.5)  # 7.5 s
+    assert f.book.leases_expired == 1
+    again = f.ask("w2")
+    assert again.job_id == o.job.job_id and again.attempt == 1 and again.lease != o.job.lease
+    late = JobResultMessage(o.job.job_id, 0, "hoarder", result(MotionStatus.TIMEOUT, 1), 0,
+                            lease=o.job.lease)
+    assert not f.book.result(late, f.now)[0]
+    assert f.book.status(f.now).workers[0].alive  # heartbeats still count it alive
