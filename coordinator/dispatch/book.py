@@ -234,6 +234,7 @@ class JobBook:
         w.last_refusal = reason[:120]
         if w.results_rejected >= self.options.quarantine_after and not w.quarantined:
             w.quarantined = True
+            w.quarantined_at = now
             log.warning("worker %s quarantined after %d refused results", w.worker_id,
                         w.results_rejected)
         log.warning("result of %s attempt %d from %s refused: %s", st.uid, st.attempt,
@@ -325,6 +326,10 @@ class JobBook:
         for w in self.registry.sweep_hung(now):
             out += self._requeue_owned(w, "missed heartbeats", now)
         self.registry.expire(now, self.options.forget_workers_after)
+        for w in self.registry.workers():  # a quarantine expires (its refusals are reset)
+            if w.quarantined and now - w.quarantined_at > self.options.quarantine_seconds:
+                log.info("worker %s out of quarantine", w.worker_id)
+                w.quarantined, w.results_rejected = False, 0
         for uid in [u for u in self._queue if self._jobs[u].refused_by]:
             st = self._jobs[uid]
             if self._eligible(st):

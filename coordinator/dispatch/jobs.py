@@ -27,7 +27,8 @@ class DispatchOptions:
     whose result for it was not refused); after that it is delivered as ``COULD_NOT_RUN``.
     ``refused_wait``: how long (s) a requeued job waits when no worker whose result for it
     was not refused is alive, before it is delivered as ``COULD_NOT_RUN``.
-    ``quarantine_after``: refused results after which a worker gets no more jobs.
+    ``quarantine_after``: refused results (each carrying its offer's lease) after which a
+    worker gets no more jobs, for ``quarantine_seconds`` s.
     ``forget_workers_after``: a gone worker silent this long (s) leaves the status.
     ``max_workers``: workers tracked at most (requests of more are refused).
     ``lease_grace``: how long (s) past its time limit an offered job may go unanswered
@@ -49,6 +50,7 @@ class DispatchOptions:
     max_workers: int = 1024
     max_attempts: int = 8
     lease_grace: float = 30.0
+    quarantine_seconds: float = 600.0
     max_pending_samples: int = 2_000_000
     """Raw feedback samples (not classified by their worker) waiting for the consumer at
     most; beyond, the ingest thread waits (and the feedback ring overflows: batches are
@@ -59,7 +61,7 @@ class DispatchOptions:
 
     def __post_init__(self) -> None:
         for name in ("hold_seconds", "heartbeat_timeout", "cancel_grace", "refused_wait",
-                     "forget_workers_after", "lease_grace"):
+                     "forget_workers_after", "lease_grace", "quarantine_seconds"):
             v = getattr(self, name)
             if not v > 0:
                 raise ValueError(f"dispatch option {name} must be positive, got {v!r}")

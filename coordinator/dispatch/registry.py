@@ -45,6 +45,7 @@ class WorkerInfo:
     results_rejected: int = 0
     last_refusal: str = ""
     quarantined: bool = False
+    quarantined_at: float = 0.0
     last_activity: float | None = None  # last accepted feedback batch (as good as a beat)
     token_gone: bool = False  # its liveliness token vanished (and has not come back)
 

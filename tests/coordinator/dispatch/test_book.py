@@ -445,3 +445,20 @@ def test_a_hoarded_offer_is_requeued_when_its_lease_runs_out() -> None:
                             lease=o.job.lease)
     assert not f.book.result(late, f.now)[0]
     assert f.book.status(f.now).workers[0].alive  # heartbeats still count it alive
+
+
+def test_a_quarantine_expires() -> None:
+    """Issue 26: quarantine is not for ever (a worker fixed or wrongly flagged comes back
+    after ``quarantine_seconds``, its refusal count reset)."""
+    f = Farm(DispatchOptions(quarantine_after=1, rejected_retries=0,
+                             quarantine_seconds=60.0))
+    f.ask("w1")
+    _, eff = f.book.open_call("pk", [job("a"), job("b")], f.now)
+    (a,) = (o.job for o in offers(eff))
+    refuse(f, a, "w1")
+    assert f.book.status(f.now).workers[0].quarantined and f.ask("w1") is None
+    f.tick(59.0)
+    assert f.book.status(f.now).workers[0].quarantined
+    f.tick(2.0)
+    (w,) = f.book.status(f.now).workers
+    assert not w.quarantined and w.results_refused == 0
