@@ -69,8 +69,14 @@ class FarmClient:
             self.session.close()
 
     def _ask(self, key: str, payload: bytes | None, timeout: float) -> bytes:
+        """The first answer on ``key``. No consolidation: Zenoh's default holds every
+        reply until all queryables on the key have answered, so a second queryable that
+        never answers (a rogue ``<p>/plan`` on a plain farm) hung the client."""
+        import zenoh
+
         t0 = time.monotonic()
-        replies = self.session.get(key, payload=payload, timeout=timeout)
+        replies = self.session.get(key, payload=payload, timeout=timeout,
+                                   consolidation=zenoh.ConsolidationMode.NONE)
         for reply in replies:
             if reply.ok is not None:
                 return payload_of(reply.ok)
@@ -87,8 +93,25 @@ class FarmClient:
                               "no_answer")
 
     def status(self, timeout: float = 5.0) -> FarmStatus:
-        """The farm's :class:`FarmStatus`."""
-        return FarmStatus.decode(self._ask(self.keys.status, None, timeout))
+        """The farm's :class:`FarmStatus`. Every answer is collected (no consolidation):
+        more than one session answering ``<p>/status`` is an error (a rogue queryable on a
+        plain farm, issue 26), not a status shown."""
+        import zenoh
+
+        replies = list(self.session.get(self.keys.status, timeout=timeout,
+                                        consolidation=zenoh.ConsolidationMode.NONE))
+        repliers = {str(r.replier_id) for r in replies if r.replier_id is not None}
+        if len(repliers) > 1:
+            raise FarmError(f"{len(repliers)} sessions answered {self.keys.status}: another "
+                            "program serves the farm's status key (a rogue queryable?); "
+                            "not showing either answer", "rogue_answer")
+        for reply in replies:
+            if reply.ok is not None:
+                return FarmStatus.decode(payload_of(reply.ok))
+            err = error_of(reply)
+            raise FarmError(f"{self.keys.status}: {err.code.value}: {err.message}", err.code)
+        raise FarmUnreachableError(
+            f"no coordinator answered on {self.keys.status} within {timeout:g} s", "no_answer")
 
     def solve(self, problem: str | Problem, *, planner: str = "mtg-repmap",
               max_loops: int = 100, time_limit: float = 2.0, rho: float = 0.8, seed: int = 0,

@@ -136,8 +136,18 @@ class FarmValidator:
                                       problem_bytes=check.problem.to_bytes())
         else:
             raise ValidationError("a plan check needs its problem or a problem key", None)
+        import zenoh
+
         key = self.keys.validate(worker)
-        for reply in self.session.get(key, payload=request.encode(), timeout=self.timeout):
+        # every answer, not Zenoh's consolidated latest: a second session serving the same
+        # key (a rogue queryable answering after the worker) must not win (issue 26)
+        replies = list(self.session.get(key, payload=request.encode(), timeout=self.timeout,
+                                        consolidation=zenoh.ConsolidationMode.NONE))
+        repliers = {str(r.replier_id) for r in replies if r.replier_id is not None}
+        if len(repliers) > 1:
+            raise ValidationError(f"{len(repliers)} sessions answered {key} (only worker "
+                                  f"{worker} should): report refused", None)
+        for reply in replies:
             if reply.ok is not None:
                 out = ValidateReply.decode(payload_of(reply.ok))
                 if out.request_id != request.request_id:
