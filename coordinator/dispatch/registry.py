@@ -63,13 +63,25 @@ class WorkerRegistry:
         its ``last_seen`` set to ``now``."""
         w = self._workers.get(worker_id)
         if w is None:
-            if len(self._workers) >= self.max_workers:
+            if len(self._workers) >= self.max_workers and not self._evict_stale(now):
                 log.warning("worker registry full (%d): %s not registered",
                             self.max_workers, worker_id[:40])
                 return None
             w = self._workers[worker_id] = WorkerInfo(worker_id, first_seen=now)
         w.last_seen = now
         return w
+
+    def _evict_stale(self, now: float) -> bool:
+        """Make room in a full registry: forget the entry seen longest ago among those
+        holding no job and silent for ``heartbeat_timeout`` s (ids sent once by a flood of
+        fake workers go first; issue 26: 1,100 of them kept restarted real workers out for
+        ~60 s). ``False`` when every entry is active or holds a job."""
+        stale = [w for w in self._workers.values()
+                 if w.owned is None and now - w.last_seen > self.heartbeat_timeout]
+        if not stale:
+            return False
+        del self._workers[min(stale, key=lambda w: w.last_seen).worker_id]
+        return True
 
     def workers(self) -> list[WorkerInfo]:
         return list(self._workers.values())

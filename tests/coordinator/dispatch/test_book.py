@@ -462,3 +462,23 @@ def test_a_quarantine_expires() -> None:
     f.tick(2.0)
     (w,) = f.book.status(f.now).workers
     assert not w.quarantined and w.results_refused == 0
+
+
+def test_a_flood_of_fake_worker_ids_cannot_lock_out_a_real_worker() -> None:
+    """Issue 26, item 5: the registry is bounded, and when full the stalest entry holding
+    no job makes room (a flood of ids sent once is silent after ``heartbeat_timeout``);
+    a worker holding a job is never evicted."""
+    f = Farm(DispatchOptions(max_workers=50))
+    f.ask("busy")
+    f.book.open_call("pk", [job("a")], f.now)
+    for i in range(200):  # the flood: one heartbeat per fake id
+        f.run(f.book.heartbeat(hb(f"ghost{i}"), f.now))
+    assert len(f.book.status(f.now).workers) == 50
+    assert f.ask("real") is None and "real" not in {w.worker_id for w in
+                                                    f.book.status(f.now).workers}
+    f.now += 3.5  # the ghosts fall silent (the busy worker keeps beating)
+    f.run(f.book.heartbeat(hb("busy"), f.now))
+    f.run(f.book.heartbeat(hb("real"), f.now))
+    ids = {w.worker_id for w in f.book.status(f.now).workers}
+    assert {"real", "busy"} <= ids and len(ids) == 50
+    assert f.book.status(f.now).running_jobs == 1
