@@ -13,9 +13,9 @@ and serves
 * ``<p>/status`` — a :class:`FarmStatus` (workers, queue length, problems in flight).
 * the liveliness token ``<p>/alive/coordinator``.
 
-A request's ``speculative`` (nil: the coordinator's ``speculative`` default: off for
-this class unless given, on for ``folifarm coordinator``/``up`` unless
-``--no-speculative``) plans it with speculative dispatch
+A request's ``speculative`` (nil: the coordinator's default, ``defaults.speculative``:
+:class:`~folifarm.coordinator.solving.SolveOptions`' on unless given, off for
+``folifarm coordinator``/``up --no-speculative``) plans it with speculative dispatch
 (:mod:`~folifarm.coordinator.speculative`, beyond the paper); the reply's summary says
 which, in ``speculative``, and :attr:`Coordinator.speculative_plans` counts them.
 
@@ -27,17 +27,18 @@ sending the same request again gets the error ``interrupted`` once (not resumed)
 from __future__ import annotations
 
 import logging
+import os
 import secrets
 import threading
 import time
-from collections.abc import Callable
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 from typing import Any
 
 from folifarm.coordinator.dispatch import DispatchOptions, ZenohBackend
 from folifarm.coordinator.plan_ledger import PlanLedger, fingerprint
-from folifarm.coordinator.planners import uses_roadmap
+from folifarm.coordinator.planners import PLANNER_NAMES, uses_roadmap
+from folifarm.coordinator.solving import LoadOnce, SolveCache, SolveOptions  # noqa: F401 (LoadOnce: its old home)
 from folifarm.shared.errors import FolifarmError, MessageError, UnknownNameError
 from folifarm.shared.keys import Keys
 from folifarm.shared.messages import ErrorCode, PlanReply, PlanRequest, ProblemInFlight
@@ -47,40 +48,19 @@ from folifarm.shared.replies import payload_of, reply_error, reply_ok
 log = logging.getLogger("folifarm.coordinator")
 
 
-class LoadOnce:
-    """Values loaded once per key, by the first caller, outside any lock another caller
-    needs; concurrent callers of the same key wait for that one load. A failed load is
-    not kept: the next caller tries again."""
-
-    def __init__(self) -> None:
-        self._lock = threading.Lock()
-        self._futures: dict[str, Future[Any]] = {}
-
-    def get(self, key: str, load: Callable[[], Any]) -> Any:
-        with self._lock:
-            fut = self._futures.get(key)
-            mine = fut is None
-            if fut is None:
-                fut = self._futures[key] = Future()
-        if mine:
-            try:
-                fut.set_result(load())
-            except BaseException as exc:
-                with self._lock:
-                    del self._futures[key]
-                fut.set_exception(exc)
-        return fut.result()
-
-
 class Coordinator:
     """Dispatcher + ``plan``/``status`` queryables on ``session`` (closed by :meth:`close`
-    when ``owns_session``). ``speculative``: plan the requests that do not say with
-    speculative dispatch (default off: the paper's loop)."""
+    when ``owns_session``). ``defaults``: the :class:`SolveOptions` whose ``speculative``
+    applies to the requests that do not say (the one default, on; a request's own loop
+    options replace the rest). ``experience``: the experience directory of the RepMap
+    planners' counts (``None``: none kept): every plan request of a RepMap planner loads
+    it and adds its counts after."""
 
     def __init__(self, session: Any, keys: Keys | None = None,
                  options: DispatchOptions | None = None, *, owns_session: bool = False,
                  max_plans: int = 8, state_dir: str | None = None,
-                 speculative: bool = False) -> None:
+                 defaults: SolveOptions | None = None,
+                 experience: str | os.PathLike | None = None) -> None:
         self.session = session
         self.keys = keys or Keys()
         self.owns_session = owns_session
@@ -89,13 +69,12 @@ class Coordinator:
                        else PlanLedger(state_dir, self.backend.coordinator_id))
         self._lock = threading.Lock()  # the in-flight table only: never held long
         self._inflight: dict[str, tuple[str, str, float]] = {}
-        self._loads = LoadOnce()  # shipped problems and the roadmap
+        self.cache = SolveCache()  # shipped problems and the roadmap, each loaded once
         self._pool = ThreadPoolExecutor(max_workers=max_plans, thread_name_prefix="plan")
-        #: experience directory of the RepMap planners' counts (``None``: none kept);
-        #: every plan request of a RepMap planner loads it and adds its counts after
-        self.experience_dir: str | None = None
-        #: default of the requests whose ``speculative`` is nil
-        self.speculative = bool(speculative)
+        self.defaults = defaults or SolveOptions()
+        self.experience_dir: str | None = None if experience is None else str(experience)
+        #: default of the requests whose ``speculative`` is nil (from ``defaults``)
+        self.speculative = self.defaults.speculative
         #: plan requests planned with speculative dispatch so far
         self.speculative_plans = 0
         self._closed = threading.Event()
@@ -117,35 +96,26 @@ class Coordinator:
 
     def plan(self, request: PlanRequest) -> PlanReply:
         """Plan one request in this thread (what ``<p>/plan`` runs); raises
-        :class:`FolifarmError` for bad input."""
-        from folifarm.coordinator.experience import experience_around
-        from folifarm.coordinator.loop import LoopOptions, solve_problem
-        from folifarm.coordinator.planners import make_task_planner
-
+        :class:`FolifarmError` for bad input (a bad loop option: an ``OptionError``)."""
         t0 = time.perf_counter()  # total_seconds: from here (problem decode/load included)
+        speculative = (self.speculative if request.speculative is None
+                       else request.speculative)
+        options = replace(self.defaults, max_loops=request.max_loops,
+                          time_limit=request.time_limit, rho=request.rho, seed=request.seed,
+                          wall_limit=request.wall_limit, speculative=speculative)
         problem = self._problem(request)
+        if request.planner not in PLANNER_NAMES:  # refused before it counts as planned
+            raise UnknownNameError("planner", request.planner, list(PLANNER_NAMES))
         rid = secrets.token_hex(4)
         with self._lock:
             self._inflight[rid] = (problem.name, request.planner, time.monotonic())
+            if speculative:
+                self.speculative_plans += 1
         try:
-            planner = make_task_planner(request.planner, problem, self._roadmap_for(request),
-                                        informed_init=True, seed=request.seed)
             experience = self.experience_dir if uses_roadmap(request.planner) else None
-            options = LoopOptions(max_loops=request.max_loops, time_limit=request.time_limit,
-                                  rho=request.rho, seed=request.seed,
-                                  wall_limit=request.wall_limit)
-            speculative = (self.speculative if request.speculative is None
-                           else request.speculative)
-            with experience_around(planner, experience, problem):
-                if speculative:
-                    from folifarm.coordinator.speculative import solve_speculative
-
-                    with self._lock:
-                        self.speculative_plans += 1
-                    result = solve_speculative(problem, planner, self.backend, options)
-                else:
-                    result = solve_problem(problem, planner, self.backend, options)
-                result = replace(result, total_seconds=time.perf_counter() - t0)
+            result = self.cache.solve(problem, request.planner, self.backend, options,
+                                      experience=experience)
+            result = replace(result, total_seconds=time.perf_counter() - t0)
         finally:
             with self._lock:
                 self._inflight.pop(rid, None)
@@ -175,21 +145,13 @@ class Coordinator:
         if request.problem_bytes is not None:  # a client's own problem, built client-side
             return Problem.from_bytes(request.problem_bytes, allow_files=False)
         # a name is only ever one of the shipped problems: never a path on this machine
-        from folifarm.coordinator.construction import load_problem, shipped_problems
+        from folifarm.coordinator.construction import shipped_problems
 
         name = request.problem_name or ""
         known = list(shipped_problems())
         if name not in known:
             raise UnknownNameError("problem", name, known)
-        return self._loads.get(f"problem:{name}", lambda: load_problem(name))
-
-    def _roadmap_for(self, request: PlanRequest) -> Any:
-
-        if not uses_roadmap(request.planner):
-            return None
-        from folifarm.coordinator.roadmap import load_default_roadmap
-
-        return self._loads.get("roadmap", load_default_roadmap)
+        return self.cache.problem(name)
 
     def _on_status(self, query: Any) -> None:
         if payload_of(query):

@@ -1,7 +1,9 @@
 """The ``folifarm`` command line: a thin composition of the command modules.
 
 Each module in :mod:`folifarm.commands` exposes ``register(subparsers)``; no algorithm lives
-here. Errors a user can cause (:class:`FolifarmError`, bad arguments) become one line on
+here. :func:`main` imports only the module of the command it runs (``folifarm --help`` lists
+the commands from :data:`COMMANDS` and imports none), so start-up costs what that command
+needs. Errors a user can cause (:class:`FolifarmError`, bad arguments) become one line on
 stderr and exit code 2; with ``--json`` also a JSON object on stdout (see :func:`_json_error`).
 """
 
@@ -16,11 +18,31 @@ from collections.abc import Sequence
 from folifarm import __version__
 from folifarm.shared.errors import FolifarmError
 
-COMMAND_MODULES = ("problems", "solve", "bench", "roadmap", "coordinator", "worker", "up", "client",
-                   "validate", "view")
+COMMANDS = {
+    "problems": "list the shipped problems or show what one builds",
+    "solve": "plan a problem end to end (task planner + motion planner)",
+    "bench": "benchmarks (motion planner, farm, the paper's experiment)",
+    "roadmap": "build or describe the repetition roadmap",
+    "coordinator": "run the farm coordinator (Zenoh router) without local workers",
+    "worker": "run motion-planning worker processes for a farm",
+    "up": "start a farm: coordinator (Zenoh router) plus local workers",
+    "client": "submit problems to a running farm or read its status",
+    "validate": "execute a plan under physics (SAPIEN, CPU) and check it",
+    "view": "an offline browser viewer (three.js) of a plan, and still images",
+    "secure": "manage a secure farm's credentials",
+}
+"""Each command's one-line help, as its module registers it (a test checks they agree)."""
+COMMAND_MODULES = tuple(COMMANDS)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _command_of(argv: Sequence[str]) -> str | None:
+    """The command ``argv`` runs (its first word that names one), if any."""
+    return next((a for a in argv if a in COMMANDS), None)
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The whole parser; ``only``: import and register that command's module alone (the
+    others are listed by name and help)."""
     parser = _Parser(
         prog="folifarm",
         description=("Distributed task-and-motion planning for foliated manipulation problems "
@@ -30,6 +52,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for name in COMMAND_MODULES:
+        if only is not None and name != only:
+            sub.add_parser(name, help=COMMANDS[name], add_help=False)
+            continue
         try:
             module = importlib.import_module(f"folifarm.commands.{name}")
         except ModuleNotFoundError as exc:
@@ -67,7 +92,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     errors are also one JSON object on stdout."""
     argv = list(sys.argv[1:] if argv is None else argv)
     as_json = "--json" in argv
-    parser = build_parser()
+    parser = build_parser(only=_command_of(argv) or "")
     try:
         args = parser.parse_args(argv)
         as_json = getattr(args, "json", None) is True  # the flag, not `bench --json OUT`

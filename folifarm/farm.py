@@ -2,14 +2,16 @@
 
 * :class:`Farm` — the coordinator on a router session plus ``N`` spawned workers connected
   to it (what ``folifarm up`` runs, and the embedded farm of ``folifarm solve``).
-* :func:`solve_embedded` — ``folifarm solve PROBLEM`` without ``--local``: a loopback-only
-  farm with one worker per core for the one problem, shut down afterwards.
+* :func:`embedded_farm` — the farm of ``folifarm solve PROBLEM`` without ``--local``
+  (:func:`folifarm.solve` with ``backend="farm"``): loopback only, one worker per core,
+  for the one solve.
 * :func:`run_coordinator`, :func:`run_workers`, :func:`run_up` — the blocking launchers of
   ``folifarm coordinator``, ``folifarm worker`` and ``folifarm up`` (until Ctrl-C/SIGTERM).
 """
 
 from __future__ import annotations
 
+import itertools
 import os
 import signal
 import socket
@@ -21,13 +23,10 @@ from dataclasses import replace
 from typing import Any
 
 from folifarm.coordinator.dispatch import DispatchOptions
-from folifarm.coordinator.loop import LoopOptions, ProgressCallback, solve_problem
-from folifarm.coordinator.plan_result import PlanResult
 from folifarm.coordinator.service import Coordinator
-from folifarm.coordinator.tasks import TaskPlanner
+from folifarm.coordinator.solving import SolveOptions
 from folifarm.shared.errors import FolifarmError
 from folifarm.shared.keys import Keys
-from folifarm.shared.problem import Problem
 from folifarm.shared.zenoh_config import (
     DEFAULT_ENDPOINT,
     ZenohFlags,
@@ -54,25 +53,37 @@ def connect_endpoint(listen: str) -> str:
 
 class Farm:
     """A coordinator listening on ``flags.listen`` (router mode by default) and ``workers``
-    local worker processes connected to its first endpoint."""
+    local worker processes connected to its first endpoint. ``defaults`` (frozen; default
+    :class:`SolveOptions`) and ``experience`` are the coordinator's
+    (:class:`~folifarm.coordinator.service.Coordinator`): the default of requests that do
+    not choose speculative dispatch, and the experience directory of RepMap counts."""
 
     def __init__(self, flags: ZenohFlags, workers: int,
                  dispatch: DispatchOptions | None = None,
                  worker: WorkerOptions | None = None, state_dir: str | None = None,
-                 worker_config: str | None = None) -> None:
+                 worker_config: str | None = None, *, defaults: SolveOptions | None = None,
+                 experience: str | os.PathLike | None = None) -> None:
         flags = flags.with_defaults(mode=ZenohMode.ROUTER,
                                     listen=() if flags.connect else (DEFAULT_ENDPOINT,))
         self.flags = flags
         self.endpoint = flags.listen[0] if flags.listen else flags.connect[0]
-        session = open_session(flags)
-        self.coordinator = Coordinator(session, Keys(flags.prefix), dispatch, owns_session=True,
-                                       state_dir=state_dir)
+        self.workers = workers
         wopts = worker or WorkerOptions()
         wopts = replace(wopts, flags=replace(
             wopts.flags, prefix=flags.prefix, connect=(connect_endpoint(self.endpoint),),
             config_file=worker_config or wopts.flags.config_file))
         self.worker_options = wopts
+        # the workers first: they import and warm their kernels while the coordinator
+        # starts (and, in one solve, while the problem and planner are loaded)
         self.processes = start_workers(wopts, workers) if workers > 0 else []
+        try:
+            session = open_session(flags)
+            self.coordinator = Coordinator(session, Keys(flags.prefix), dispatch,
+                                           owns_session=True, state_dir=state_dir,
+                                           defaults=defaults, experience=experience)
+        except BaseException:
+            stop_workers(self.processes)
+            raise
 
     @property
     def backend(self) -> Any:
@@ -102,24 +113,18 @@ class Farm:
         self.close()
 
 
-def solve_embedded(problem: Problem, planner: TaskPlanner, options: LoopOptions,
-                   workers: int | None = None,
-                   progress: ProgressCallback | None = None,
-                   speculative: bool = False) -> PlanResult:
-    """Plan ``problem`` on a loopback-only farm of ``workers`` workers (default: one per
-    core) and shut it down. ``speculative``: idle workers also plan the next-best
-    sequences (:mod:`folifarm.coordinator.speculative`; off: the paper's loop)."""
+def embedded_farm(workers: int | None = None, *, defaults: SolveOptions | None = None
+                  ) -> Farm:
+    """A loopback-only farm of ``workers`` workers (default: one per core) on a free port
+    and a prefix of its own; close it (or use it as a context manager) when done. Nothing
+    waits for the workers: jobs queue until they join."""
     n = workers or os.cpu_count() or 1
     flags = ZenohFlags(listen=(f"tcp/127.0.0.1:{free_port()}",), mode=ZenohMode.ROUTER,
-                       prefix=f"folifarm-embedded-{os.getpid()}")
-    with Farm(flags, n) as farm:
-        if speculative:
-            from folifarm.coordinator.speculative import SpeculativeOptions, solve_speculative
+                       prefix=f"folifarm-embedded-{os.getpid()}-{next(_EMBEDDED)}")
+    return Farm(flags, n, defaults=defaults)
 
-            farm.wait_for_workers(n)
-            return solve_speculative(problem, planner, farm.backend, options,
-                                     SpeculativeOptions(workers=n), progress)
-        return solve_problem(problem, planner, farm.backend, options, progress)
+
+_EMBEDDED = itertools.count()
 
 
 def _wait_for_signal(every: Callable[[], None] | None = None) -> None:
@@ -161,7 +166,7 @@ def secure_flags(flags: ZenohFlags, directory: str) -> tuple[ZenohFlags, str]:
 
 def run_up(flags: ZenohFlags, workers: int, dispatch: DispatchOptions | None = None,
            secure_dir: str | None = None, experience: str | None = None, *,
-           speculative: bool = False) -> int:
+           speculative: bool = SolveOptions.speculative) -> int:
     """``folifarm up``: coordinator (router) + ``workers`` local workers until Ctrl-C;
     ``secure_dir``: TLS, authentication and access control (:func:`secure_flags`);
     ``experience``: the coordinator's experience directory (RepMap counts kept);
@@ -169,9 +174,8 @@ def run_up(flags: ZenohFlags, workers: int, dispatch: DispatchOptions | None = N
     worker_config = None
     if secure_dir is not None:
         flags, worker_config = secure_flags(flags, secure_dir)
-    with Farm(flags, workers, dispatch, worker_config=worker_config) as farm:
-        farm.coordinator.experience_dir = experience
-        farm.coordinator.speculative = speculative
+    with Farm(flags, workers, dispatch, worker_config=worker_config,
+              defaults=SolveOptions(speculative=speculative), experience=experience) as farm:
         print(f"folifarm farm up: endpoint {farm.endpoint} (prefix {flags.prefix}), "
               f"{workers} local workers{', secure' if secure_dir else ''}; Ctrl-C stops",
               flush=True)
@@ -186,14 +190,13 @@ def run_up(flags: ZenohFlags, workers: int, dispatch: DispatchOptions | None = N
 
 def run_coordinator(flags: ZenohFlags, dispatch: DispatchOptions | None = None,
                     state_dir: str | None = None, experience: str | None = None, *,
-                    speculative: bool = False) -> int:
+                    speculative: bool = SolveOptions.speculative) -> int:
     """``folifarm coordinator``: the coordinator alone (workers join from anywhere);
     ``state_dir``: keep the plans in flight there (see :mod:`coordinator.plan_ledger`);
     ``experience``: the experience directory (RepMap counts kept); ``speculative``: the
     default of requests that do not say (speculative dispatch; off: the paper's loop)."""
-    with Farm(flags, 0, dispatch, state_dir=state_dir) as farm:
-        farm.coordinator.experience_dir = experience
-        farm.coordinator.speculative = speculative
+    with Farm(flags, 0, dispatch, state_dir=state_dir,
+              defaults=SolveOptions(speculative=speculative), experience=experience) as farm:
         print(f"folifarm coordinator up: endpoint {farm.endpoint} (prefix {flags.prefix}); "
               "Ctrl-C stops", flush=True)
         _wait_for_signal()

@@ -49,3 +49,14 @@ class UnknownNameError(FolifarmError):
         self.name = name
         self.known = known
         super().__init__(f"unknown {kind} {clip(repr(name))}; known: {', '.join(known)}")
+
+
+class OptionError(FolifarmError):
+    """An option of a solve (or another options object) has a bad value; ``field`` names
+    it as the options' field (``seed``), which the CLI prints as its own flag (``--seed``).
+    """
+
+    def __init__(self, field: str, message: str) -> None:
+        self.field = field
+        self.message = message
+        super().__init__(f"{field} {message}")

@@ -298,7 +298,14 @@ def problem_cache_path(spec: ProblemSpec, seed: int) -> Path:
 def load_problem(name_or_path: str, seed: int = 0, *, use_cache: bool = True,
                  workers: int | None = None, progress: bool = False) -> Problem:
     """Shipped problem name or problem-file path → built :class:`Problem` (cached on disk)."""
-    spec = load_spec(resolve_problem_file(name_or_path))
+    return problem_from_spec(load_spec(resolve_problem_file(name_or_path)), seed,
+                             use_cache=use_cache, workers=workers, progress=progress)
+
+
+def problem_from_spec(spec: ProblemSpec, seed: int = 0, *, use_cache: bool = True,
+                      workers: int | None = None, progress: bool = False) -> Problem:
+    """A validated problem description (:func:`~.spec.spec_from_dict`, or a file's) → built
+    :class:`Problem`, cached on disk by its content and ``seed``."""
     path = problem_cache_path(spec, seed)
     if use_cache and path.is_file():
         try:

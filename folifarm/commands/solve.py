@@ -1,4 +1,8 @@
-"""``folifarm solve PROBLEM``: plan a foliated problem end to end."""
+"""``folifarm solve PROBLEM``: plan a foliated problem end to end.
+
+Argument parsing and printing only: the solve is :class:`folifarm.api.Solver`'s, and every
+default not a flag's own is :class:`~folifarm.coordinator.solving.SolveOptions`'.
+"""
 
 from __future__ import annotations
 
@@ -8,67 +12,68 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from folifarm.coordinator.construction import load_problem
-from folifarm.coordinator.loop import LoopOptions, LoopProgress, solve_problem
-from folifarm.coordinator.planners import DEFAULT_PLANNER, PLANNER_NAMES, make_task_planner
-from folifarm.shared.errors import FolifarmError
-from folifarm.timing import process_seconds
+from folifarm.shared.errors import FolifarmError, OptionError
+
+PLANNER_NAMES = ("mtg", "mdp", "mtg-repmap", "mdp-repmap", "mtg-repmap-uniform",
+                 "mdp-repmap-uniform")
+"""The task planners' names (:data:`folifarm.coordinator.planners.PLANNER_NAMES`, checked
+equal by a test; a copy so that ``--help`` imports no planner)."""
+DEFAULT_PLANNER = "mtg-repmap"
+
+#: the flag of each :class:`SolveOptions` field, for error messages
+FLAGS = {"seed": "--seed", "time_limit": "--time-limit", "wall_limit": "--solve-time-limit",
+         "max_loops": "--max-loops", "workers": "--workers", "rho": "--rho",
+         "speculative": "--speculative", "informed_init": "--no-informed-init"}
 
 
-def _progress(p: LoopProgress) -> None:
+def _progress(p) -> None:  # a LoopProgress
     print(f"loop {p.loop:3d}: {p.n_tasks} tasks, {p.n_new} planned, {p.n_failed} failed, "
           f"task planner {p.task_planner_seconds * 1e3:.1f} ms, "
           f"motion {p.motion_seconds:.2f} s total", file=sys.stderr, flush=True)
 
 
+def options_from_args(args: argparse.Namespace):  # -> SolveOptions
+    """The :class:`SolveOptions` of the flags; a bad value is a :class:`FolifarmError`
+    naming the flag."""
+    from folifarm.coordinator.solving import SolveOptions
+
+    kw = {"seed": args.seed, "time_limit": args.time_limit, "wall_limit": args.solve_time_limit,
+          "max_loops": args.max_loops, "informed_init": not args.no_informed_init}
+    if args.speculative is not None:
+        kw["speculative"] = args.speculative
+    try:
+        options = SolveOptions(**kw)
+    except OptionError as exc:
+        raise FolifarmError(f"{FLAGS.get(exc.field, exc.field)} {exc.message}") from None
+    if args.local:  # in this process: no idle workers, so the paper's loop
+        options = replace(options, speculative=False)
+    return options
+
+
+def _experience_note(what: str, path: Path) -> None:
+    print(f"experience: loaded the counts of earlier runs from {path}" if what == "loaded"
+          else f"experience: counts saved to {path}", file=sys.stderr)
+
+
 def _solve(args: argparse.Namespace) -> int:
-    if args.max_loops < 1:
-        raise FolifarmError("--max-loops must be at least 1")
-    if not args.time_limit > 0:
-        raise FolifarmError("--time-limit must be positive")
-    if args.solve_time_limit is not None and not args.solve_time_limit > 0:
-        raise FolifarmError("--solve-time-limit must be positive")
+    if args.local and args.speculative:
+        raise FolifarmError("--speculative needs the worker farm (drop --local)")
     if args.workers is not None and args.workers < 1:
         raise FolifarmError("--workers must be at least 1")
-    problem = load_problem(args.problem, seed=args.problem_seed, progress=not args.json)
-    roadmap = None
-    if args.roadmap is not None:
-        from folifarm.coordinator.roadmap import Roadmap
+    if args.problem_seed < 0:
+        raise FolifarmError("--problem-seed must be a non-negative integer")
+    options = options_from_args(args)
+    from folifarm.api import Solver
+    from folifarm.timing import process_seconds
 
-        roadmap = Roadmap.load(args.roadmap)
-    planner = make_task_planner(args.planner, problem, roadmap,
-                                informed_init=not args.no_informed_init, seed=args.seed)
-    options = LoopOptions(max_loops=args.max_loops, time_limit=args.time_limit, seed=args.seed,
-                          wall_limit=args.solve_time_limit)
-    from folifarm.coordinator.experience import experience_around
-
-    speculative = getattr(args, "speculative", None)
-    if args.local and speculative:
-        raise FolifarmError("--speculative needs the worker farm (drop --local)")
-    speculative = not args.local if speculative is None else speculative
-    with experience_around(planner, args.experience, problem) as exp:
-        if exp.loaded:
-            print(f"experience: loaded the counts of earlier runs from {args.experience}",
-                  file=sys.stderr)
-        if args.local:
-            from folifarm.local_backend import LocalBackend
-
-            backend = LocalBackend()
-            try:
-                result = solve_problem(problem, planner, backend, options, _progress)
-            finally:
-                backend.close()
-        else:
-            try:
-                from folifarm.farm import solve_embedded
-            except ImportError:
-                raise FolifarmError("the embedded worker farm is not available in this build; "
-                                    "use --local") from None
-            result = solve_embedded(problem, planner, options, getattr(args, "workers", None),
-                                    _progress, speculative=speculative)
-        result = replace(result, total_seconds=process_seconds())
-    if exp.saved is not None:
-        print(f"experience: counts saved to {exp.saved}", file=sys.stderr)
+    # the farm first: its workers import and warm up while the problem and planner load
+    with Solver(backend="local" if args.local else "farm", options=options,
+                workers=args.workers, roadmap=args.roadmap) as solver:
+        problem = solver.problem(args.problem, seed=args.problem_seed, progress=not args.json)
+        result = solver.solve(problem, args.planner, experience=args.experience,
+                              progress=_progress, on_experience=_experience_note)
+    # after the farm has stopped: the process's wall time up to the summary
+    result = replace(result, total_seconds=process_seconds())
     if args.out is not None:
         # problem_seed: the construction seed, so that `folifarm validate`/`view` rebuild the
         # same grasps, placements and intersections
