@@ -19,18 +19,21 @@ access-control list per role (``folifarm up --secure DIR`` makes it when ``DIR``
   client   query ``<p>/plan``, ``<p>/status``, ``<p>/validate/*``; replies to it on those
            keys (egress)
   worker   query ``<p>/jobs/next``, ``<p>/jobs/result``, ``<p>/problem/*`` (+ replies);
-           put ``<p>/jobs/feedback``, ``<p>/workers/heartbeat/*`` and learn of the
-           coordinator's subscribers to them (``declare_subscriber``, egress: a declared
-           publisher drops puts no known subscriber matches); the liveliness token
-           ``<p>/alive/worker/*``; subscribe to ``<p>/jobs/cancel`` (+ its puts, egress);
-           declare the queryable ``<p>/validate/*`` and reply on it (+ its queries, egress)
+  NAME     put ``<p>/jobs/feedback``; learn of the coordinator's subscribers to feedback
+           and heartbeats (``declare_subscriber``, egress: a declared publisher drops puts
+           no known subscriber matches); subscribe to ``<p>/jobs/cancel`` (+ its puts,
+           egress); and, for its own worker ids ``NAME-…`` only: put
+           ``<p>/workers/heartbeat/NAME-…``, the liveliness token
+           ``<p>/alive/worker/NAME-…``, declare the queryable ``<p>/validate/NAME-…`` and
+           reply on it (+ its queries, egress)
   ======== ================================================================================
 
-  Nothing else: no session may declare a queryable but a worker's execution checks
-  (``<p>/plan`` and the rest are the coordinator's, in the router process), publish a
-  cancel, or query as another role. Workers share one password, so a worker session may
-  serve any ``<p>/validate/<id>`` (an execution check's report is as trusted as the
-  workers; motion results are verified by the coordinator).
+  ``worker`` is the shared identity of ``worker.json5`` (ids ``worker-…``); ``folifarm
+  secure add-worker DIR NAME`` (:func:`add_worker`) adds identity ``NAME`` with a password
+  of its own, so one machine's credential cannot heartbeat, hold a token or serve
+  execution checks for another's ids. Nothing else: no session may declare a queryable but
+  a worker's execution checks (``<p>/plan`` and the rest are the coordinator's, in the
+  router process), publish a cancel, or query as another role.
 * ``worker.json5`` / ``client.json5`` — client-mode configs connecting over TLS (the CA
   verifies the router's certificate) with their role's user and password.
 
@@ -119,15 +122,11 @@ def access_control(keys: Keys) -> dict:
          "messages": ["query"], "key_exprs": [keys.job_next, keys.job_result, f"{p}/problem/*"]},
         {"id": "worker-replies", "permission": "allow", "flows": ["egress"],
          "messages": ["reply"], "key_exprs": [keys.job_next, keys.job_result, f"{p}/problem/*"]},
-        {"id": "worker-puts", "permission": "allow", "flows": ["ingress"],
-         "messages": ["put"], "key_exprs": [keys.feedback, keys.heartbeat_any]},
         # the coordinator's subscriptions to what workers put: a worker's declared
         # publishers drop the puts no subscriber it knows of matches (without this rule
         # heartbeats and feedback stopped seconds after start, issue 26)
         {"id": "worker-put-subscribers", "permission": "allow", "flows": ["egress"],
          "messages": ["declare_subscriber"], "key_exprs": [keys.feedback, keys.heartbeat_any]},
-        {"id": "worker-token", "permission": "allow", "flows": ["ingress"],
-         "messages": ["liveliness_token"], "key_exprs": [keys.worker_alive_any]},
         {"id": "worker-cancel-subscription", "permission": "allow", "flows": ["ingress"],
          "messages": ["declare_subscriber"], "key_exprs": [keys.cancel]},
         {"id": "worker-cancels", "permission": "allow", "flows": ["egress"],
@@ -137,26 +136,98 @@ def access_control(keys: Keys) -> dict:
          "messages": ["query"], "key_exprs": [keys.validate_any]},
         {"id": "client-validate-replies", "permission": "allow", "flows": ["egress"],
          "messages": ["reply"], "key_exprs": [keys.validate_any]},
-        {"id": "worker-validate-queryable", "permission": "allow", "flows": ["ingress"],
-         "messages": ["declare_queryable", "reply"], "key_exprs": [keys.validate_any]},
-        {"id": "worker-validate-queries", "permission": "allow", "flows": ["egress"],
-         "messages": ["query"], "key_exprs": [keys.validate_any]},
     ]
-    return {
+    acl = {
         "enabled": True, "default_permission": "deny", "rules": rules,
-        "subjects": [{"id": "clients", "usernames": ["client"]},
-                     {"id": "workers", "usernames": ["worker"]}],
+        "subjects": [{"id": "clients", "usernames": ["client"]}],
         "policies": [
             {"id": "client-policy", "subjects": ["clients"],
              "rules": ["client-queries", "client-replies", "client-validate",
                        "client-validate-replies"]},
-            {"id": "worker-policy", "subjects": ["workers"],
-             "rules": ["worker-queries", "worker-replies", "worker-puts", "worker-put-subscribers",
-                       "worker-token",
-                       "worker-cancel-subscription", "worker-cancels",
-                       "worker-validate-queryable", "worker-validate-queries"]},
         ],
     }
+    # the shared worker credential is an identity too: it speaks for ids worker-… only
+    return add_worker_identity(acl, keys, "worker")
+
+
+def worker_identity_rules(keys: Keys, name: str) -> list[dict]:
+    """The rules of worker identity ``name`` alone: its processes' ids are ``name-…``
+    (:func:`folifarm.shared.zenoh_config.worker_id_prefix`), and only they may heartbeat,
+    hold a liveliness token or serve execution checks under those ids."""
+    own = f"{name}-$*"
+
+    def under(any_key: str) -> str:  # "<…>/*" -> "<…>/NAME-$*"
+        return any_key[:-1] + own
+
+    return [
+        {"id": f"w-{name}-puts", "permission": "allow", "flows": ["ingress"],
+         "messages": ["put"], "key_exprs": [keys.feedback, under(keys.heartbeat_any)]},
+        {"id": f"w-{name}-token", "permission": "allow", "flows": ["ingress"],
+         "messages": ["liveliness_token"], "key_exprs": [under(keys.worker_alive_any)]},
+        {"id": f"w-{name}-validate-queryable", "permission": "allow", "flows": ["ingress"],
+         "messages": ["declare_queryable", "reply"], "key_exprs": [under(keys.validate_any)]},
+        {"id": f"w-{name}-validate-queries", "permission": "allow", "flows": ["egress"],
+         "messages": ["query"], "key_exprs": [under(keys.validate_any)]},
+    ]
+
+
+#: the worker rules every identity shares (jobs, problems, cancels): they name no worker id
+SHARED_WORKER_RULES = ("worker-queries", "worker-replies", "worker-put-subscribers",
+                       "worker-cancel-subscription", "worker-cancels")
+
+
+def add_worker_identity(acl: dict, keys: Keys, name: str) -> dict:
+    """``acl`` (an ``access_control`` section) with identity ``name`` added: a subject of
+    its own user name and a policy of :func:`worker_identity_rules` plus the shared ones."""
+    rules = [r for r in acl["rules"] if not r["id"].startswith(f"w-{name}-")]
+    mine = worker_identity_rules(keys, name)
+    return {**acl, "rules": rules + mine,
+            "subjects": [x for x in acl["subjects"] if x["id"] != f"worker-{name}"]
+            + [{"id": f"worker-{name}", "usernames": [name]}],
+            "policies": [x for x in acl["policies"] if x["id"] != f"worker-{name}-policy"]
+            + [{"id": f"worker-{name}-policy", "subjects": [f"worker-{name}"],
+                "rules": [*SHARED_WORKER_RULES, *(r["id"] for r in mine)]}]}
+
+
+def add_worker(directory: str | os.PathLike[str], name: str) -> Path:
+    """Credentials for one worker (machine) ``name`` in the secure set-up ``DIR``: a user
+    and password of its own in ``users.txt``, its rules in ``router.json5`` (restart the
+    coordinator to load them), and ``worker-NAME.json5`` (0600) for ``folifarm worker
+    --config``. A worker with it can speak only for the ids ``NAME-…`` (issue 26: with the
+    shared ``worker`` credential anyone holding it could heartbeat, hold tokens and serve
+    execution checks for any worker id). Returns the new config's path."""
+    d = Path(directory)
+    if not is_secure_dir(d):
+        raise FolifarmError(f"{d} holds no secure set-up (make one with folifarm up --secure "
+                            "DIR or python -m folifarm.secure DIR)")
+    if not valid_identity(name):
+        raise FolifarmError(f"worker name {name!r}: use letters, digits and _ (not "
+                            f"{' or '.join(ROLES)})")
+    users = dict(line.split(":", 1) for line in (d / "users.txt").read_text().splitlines()
+                 if ":" in line)
+    if name in users:
+        raise FolifarmError(f"worker {name!r} already has credentials in {d}/users.txt")
+    router = json.loads((d / "router.json5").read_text())
+    plan_key = next(r["key_exprs"][0] for r in router["access_control"]["rules"]
+                    if r["id"] == "client-queries")
+    keys = Keys(plan_key.rsplit("/", 1)[0])  # the farm's prefix: "<p>/plan"
+    router["access_control"] = add_worker_identity(router["access_control"], keys, name)
+    password = secrets.token_urlsafe(18)
+    worker = json.loads((d / "worker.json5").read_text())
+    worker["transport"]["auth"]["usrpwd"] = {"user": name, "password": password}
+    _write(d / "users.txt", "".join(f"{u}:{p}\n" for u, p in {**users, name: password}.items()),
+           private=True)
+    _write(d / "router.json5", json.dumps(router, indent=2), private=True)
+    out = d / f"worker-{name}.json5"
+    _write(out, json.dumps(worker, indent=2), private=True)
+    return out
+
+
+def valid_identity(name: str) -> bool:
+    """A worker identity name: letters, digits and ``_`` (no ``-``: it ends the name in
+    the worker ids ``NAME-…``), not a role's name."""
+    return (0 < len(name) <= 32 and all(c.isalnum() or c == "_" for c in name)
+            and name.isascii() and name not in ROLES)
 
 
 def router_config(directory: Path, listen: str, keys: Keys) -> dict:

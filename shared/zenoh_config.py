@@ -102,6 +102,26 @@ def shm_configured(flags: ZenohFlags) -> bool:
     return "shared_memory" in text
 
 
+
+
+def worker_id_prefix(flags: ZenohFlags) -> str | None:
+    """The worker identity of a secure set-up's ``--config`` file (``worker.json5``: the
+    shared ``worker``; ``worker-NAME.json5`` from ``folifarm secure add-worker NAME``):
+    its user name, which starts every worker id of the processes using it (the router's
+    access control lets that user speak only for ids ``NAME-…``). ``None``: no such
+    identity (no config, no user, or the ``client`` role's)."""
+    if not flags.config_file:
+        return None
+    try:
+        import zenoh
+
+        user = json.loads(zenoh.Config.from_file(flags.config_file)
+                          .get_json("transport/auth/usrpwd/user"))
+    except Exception:  # noqa: BLE001 - unreadable here: open_session reports it
+        return None
+    return user if isinstance(user, str) and user and user != "client" else None
+
+
 def open_session(flags: ZenohFlags, *, wait_for_router: bool = False):  # -> zenoh.Session
     """Open a Zenoh session for ``flags``; a failure becomes a :class:`FolifarmError`."""
     import zenoh

@@ -67,6 +67,7 @@ from folifarm.shared.zenoh_config import (
     ZenohMode,
     open_session,
     shm_configured,
+    worker_id_prefix,
 )
 from folifarm.workers.job_planner import job_gaussians
 from folifarm.workers.sample_log import SampleLog
@@ -83,10 +84,12 @@ CANCELS_KEPT = 1024
 offer)."""
 
 
-def default_worker_id() -> str:
-    """``<host>-<pid>-<4 hex>``, a valid key chunk."""
+def default_worker_id(identity: str | None = None) -> str:
+    """``<host>-<pid>-<4 hex>``, a valid key chunk; ``<identity>-<host>-<pid>-<4 hex>``
+    for a worker identity of a secure set-up (:func:`worker_id_prefix`)."""
     host = "".join(c if c.isalnum() or c in "-_." else "-" for c in socket.gethostname())
-    return f"{host or 'host'}-{os.getpid()}-{secrets.token_hex(2)}"
+    own = f"{host or 'host'}-{os.getpid()}-{secrets.token_hex(2)}"
+    return own if identity is None else f"{identity}-{own}"
 
 
 @dataclass(frozen=True)
@@ -121,7 +124,8 @@ class Worker:
 
     def __init__(self, options: WorkerOptions) -> None:
         self.options = options
-        self.worker_id = options.worker_id or default_worker_id()
+        self.worker_id = options.worker_id or default_worker_id(
+            worker_id_prefix(options.flags))
         self.keys = Keys(options.flags.prefix)
         self.host = socket.gethostname()
         self.jobs_done = 0
