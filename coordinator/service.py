@@ -7,8 +7,10 @@ and serves
   problem; the task planner's name; loop options) answered, when planning is done, with a
   :class:`PlanReply` (``PlanResult.summary()`` and ``PlanResult.to_json_dict()``), or with
   an :class:`ErrorReply`. Requests are planned by a bounded pool of ``max_plans`` threads
-  (more wait their turn), so several problems are in flight at once; their jobs share the
-  one worker pool. A shipped problem (and the roadmap) is loaded once, by the first
+  (up to ``max_queued_plans`` more, of ``max_queued_bytes`` in all, wait their turn; beyond,
+  a request is answered ``busy`` at once, and ``status`` shows the waiting ones), so
+  several problems are in flight at once; their jobs share the one worker pool. A shipped
+  problem (and the roadmap) is loaded once, by the first
   request that needs it, while the others wait for it; ``status`` never waits for a load.
 * ``<p>/status`` — a :class:`FarmStatus` (workers, queue length, problems in flight).
 * the liveliness token ``<p>/alive/coordinator``.
@@ -58,7 +60,8 @@ class Coordinator:
 
     def __init__(self, session: Any, keys: Keys | None = None,
                  options: DispatchOptions | None = None, *, owns_session: bool = False,
-                 max_plans: int = 8, state_dir: str | None = None,
+                 max_plans: int = 8, max_queued_plans: int = 32,
+                 max_queued_bytes: int = 64 << 20, state_dir: str | None = None,
                  defaults: SolveOptions | None = None,
                  experience: str | os.PathLike | None = None) -> None:
         self.session = session
@@ -71,6 +74,15 @@ class Coordinator:
         self._inflight: dict[str, tuple[str, str, float]] = {}
         self.cache = SolveCache()  # shipped problems and the roadmap, each loaded once
         self._pool = ThreadPoolExecutor(max_workers=max_plans, thread_name_prefix="plan")
+        #: plan requests waiting for a plan thread, and their payload bytes (bounded by
+        #: ``max_queued_plans``/``max_queued_bytes``: beyond, ``busy``; issue 26: an
+        #: unbounded queue let twelve 15 MiB requests grow the coordinator by 1.3 GB)
+        self.max_queued_plans, self.max_queued_bytes = max_queued_plans, max_queued_bytes
+        self._queued = 0
+        self._queued_bytes = 0
+        self._waiting: dict[object, tuple[Any, int]] = {}  # ticket -> (query, bytes)
+        #: plan requests answered ``busy`` so far
+        self.plans_refused_busy = 0
         self.defaults = defaults or SolveOptions()
         self.experience_dir: str | None = None if experience is None else str(experience)
         #: default of the requests whose ``speculative`` is nil (from ``defaults``)
@@ -92,7 +104,10 @@ class Coordinator:
                          for rid, (name, planner, t0) in self._inflight.items())
 
     def status(self):  # -> FarmStatus
-        return self.backend.status(self.problems_in_flight())
+        with self._lock:
+            queued, queued_bytes = self._queued, self._queued_bytes
+        return replace(self.backend.status(self.problems_in_flight()), plans_queued=queued,
+                       plans_queued_bytes=queued_bytes)
 
     def plan(self, request: PlanRequest) -> PlanReply:
         """Plan one request in this thread (what ``<p>/plan`` runs); raises
@@ -136,6 +151,13 @@ class Coordinator:
         except Exception as exc:
             log.debug("token undeclare failed: %s", exc)
         self._pool.shutdown(wait=False, cancel_futures=True)
+        with self._lock:
+            waiting = list(self._waiting)
+        for ticket in waiting:  # requests still queued: told now, not left to time out
+            with self._lock:
+                entry = self._waiting.get(ticket)
+            if entry is not None and self._dequeue(ticket):
+                reply_error(entry[0], ErrorCode.SHUTTING_DOWN, "the coordinator is stopping")
         self.backend.close()
         if self.owns_session:
             self.session.close()
@@ -178,12 +200,44 @@ class Coordinator:
                     f"coordinator {gone.coordinator_id} stopped; it was not resumed: send "
                     "it again to plan it anew"))
                 return
+        size = len(raw)
+        with self._lock:
+            full = (self._queued >= self.max_queued_plans
+                    or (self._queued and self._queued_bytes + size > self.max_queued_bytes))
+            if not full:
+                self._queued += 1
+                self._queued_bytes += size
+            else:
+                self.plans_refused_busy += 1
+                queued, running = self._queued, len(self._inflight)
+        if full:
+            reply_error(query, ErrorCode.BUSY, (
+                f"the coordinator's plan queue is full ({queued} waiting, {running} "
+                "planning): retry in a few seconds"))
+            return
+        del raw
+        ticket = object()
+        with self._lock:
+            self._waiting[ticket] = (query, size)
         try:
-            self._pool.submit(self._serve_plan, query, request, fp)
+            self._pool.submit(self._serve_plan, query, request, fp, ticket)
         except RuntimeError:  # the pool shut down meanwhile
-            reply_error(query, ErrorCode.SHUTTING_DOWN, "the coordinator is stopping")
+            if self._dequeue(ticket):
+                reply_error(query, ErrorCode.SHUTTING_DOWN, "the coordinator is stopping")
 
-    def _serve_plan(self, query: Any, request: PlanRequest, fp: str = "") -> None:
+    def _dequeue(self, ticket: object) -> bool:
+        """Take a waiting request off the queue's books (``False``: it was already)."""
+        with self._lock:
+            entry = self._waiting.pop(ticket, None)
+            if entry is not None:
+                self._queued -= 1
+                self._queued_bytes -= entry[1]
+        return entry is not None
+
+    def _serve_plan(self, query: Any, request: PlanRequest, fp: str = "",
+                    ticket: object = None) -> None:
+        if not self._dequeue(ticket):
+            return  # answered by close() meanwhile
         if self.ledger is not None:
             self.ledger.begin(fp, request.problem_name or "(sent in full)", request.planner)
         try:

@@ -50,7 +50,8 @@ class ErrorCode(StrEnum):
     """The same request was in flight when a previous coordinator process stopped
     (``--state``): it was not resumed; send it again to plan it anew."""
     BUSY = "busy"
-    """A worker's execution-check queue is full (``<p>/validate/<id>``): ask another."""
+    """A worker's execution-check queue is full (``<p>/validate/<id>``): ask another; or
+    the coordinator's plan queue is full (``<p>/plan``): retry later."""
     SIM_FAILED = "sim_failed"
     """An execution check could not run its simulation (not a verdict on the plan)."""
 
@@ -267,6 +268,11 @@ class FarmStatus(WireMessage):
     """Undecodable messages received by the dispatcher."""
     samples_ingested: int = field(default=0, metadata=OPTIONAL)
     """Samples delivered to the task planners' counts so far."""
+    plans_queued: int = field(default=0, metadata=OPTIONAL)
+    """Plan requests accepted and waiting for a plan thread (bounded: beyond the limit a
+    request is answered ``busy``)."""
+    plans_queued_bytes: int = field(default=0, metadata=OPTIONAL)
+    """Payload bytes of the waiting plan requests (bounded too)."""
 
     @property
     def alive_workers(self) -> tuple[WorkerStatus, ...]:
