@@ -166,6 +166,16 @@ def _header(planner: Any, problem: Problem) -> dict[str, Any]:
 
 
 # -- file ---------------------------------------------------------------------------------
+def _unreadable(exc: BaseException) -> str:
+    """Why a file failed to open, in folifarm's words: what the file is not. NumPy's own
+    text is not relayed (for a file that is no archive it advises loading it with pickles
+    allowed, which an experience file never needs and a stranger's file must not get)."""
+    if isinstance(exc, OSError) and not isinstance(exc, zipfile.BadZipFile):
+        return exc.strerror or type(exc).__name__
+    return ("it is not a NumPy .npz archive of counts (truncated, or another kind of file)"
+            if not isinstance(exc, KeyError) else "an array is missing from the archive")
+
+
 def _read(path: Path, expected: dict[str, Any]) -> tuple[dict[str, Any], dict[str, NDArray]]:
     """Header and arrays of ``path``, checked against ``expected``; the file is never
     modified."""
@@ -175,9 +185,7 @@ def _read(path: Path, expected: dict[str, Any]) -> tuple[dict[str, Any], dict[st
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: np.asarray(z[k]) for k in z.files}
     except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
-        raise ExperienceError(f"{where} cannot be read ({type(exc).__name__}: "
-                              f"{str(exc).splitlines()[0] if str(exc) else 'corrupt'}){keep}"
-                              ) from None
+        raise ExperienceError(f"{where} cannot be read: {_unreadable(exc)}{keep}") from None
     try:
         header = json.loads(str(arrays.pop("header")))
         if not isinstance(header, dict):
@@ -336,4 +344,5 @@ def experience_summary(directory: str | os.PathLike, problem: Problem) -> dict[s
         with np.load(path, allow_pickle=False) as z:
             return dict(json.loads(str(z["header"])))
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
-        raise ExperienceError(f"experience file {path} cannot be read ({exc})") from None
+        raise ExperienceError(f"experience file {path} cannot be read: {_unreadable(exc)}"
+                              ) from None

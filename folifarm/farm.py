@@ -85,8 +85,23 @@ class Farm:
             stop_workers(self.processes)
             raise
 
+    @classmethod
+    def local(cls, workers: int | None = None, *, defaults: SolveOptions | None = None,
+              experience: str | os.PathLike | None = None) -> Farm:
+        """A loopback-only farm of ``workers`` workers (default: one per core) on a free
+        port, under a prefix of its own (:func:`embedded_farm`)."""
+        return embedded_farm(workers, defaults=defaults, experience=experience)
+
+    def client(self) -> Any:
+        """A :class:`~folifarm.client.FarmClient` connected to this farm (close it)."""
+        from folifarm.client import FarmClient
+
+        return FarmClient.connect(connect_endpoint(self.endpoint),
+                                  flags=ZenohFlags(prefix=self.flags.prefix))
+
     @property
     def backend(self) -> Any:
+        """The coordinator's motion backend (what a :class:`~folifarm.api.Solver` plans on)."""
         return self.coordinator.backend
 
     def wait_for_workers(self, n: int, timeout: float = 60.0) -> None:
@@ -113,15 +128,15 @@ class Farm:
         self.close()
 
 
-def embedded_farm(workers: int | None = None, *, defaults: SolveOptions | None = None
-                  ) -> Farm:
+def embedded_farm(workers: int | None = None, *, defaults: SolveOptions | None = None,
+                  experience: str | os.PathLike | None = None) -> Farm:
     """A loopback-only farm of ``workers`` workers (default: one per core) on a free port
     and a prefix of its own; close it (or use it as a context manager) when done. Nothing
     waits for the workers: jobs queue until they join."""
     n = workers or os.cpu_count() or 1
     flags = ZenohFlags(listen=(f"tcp/127.0.0.1:{free_port()}",), mode=ZenohMode.ROUTER,
                        prefix=f"folifarm-embedded-{os.getpid()}-{next(_EMBEDDED)}")
-    return Farm(flags, n, defaults=defaults)
+    return Farm(flags, n, defaults=defaults, experience=experience)
 
 
 _EMBEDDED = itertools.count()

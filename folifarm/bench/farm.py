@@ -13,7 +13,6 @@
 from __future__ import annotations
 
 import json
-import secrets
 import statistics
 import time
 from dataclasses import dataclass
@@ -38,12 +37,9 @@ class FarmBenchOptions:
 
 
 def _farm(workers: int):
-    from folifarm.farm import Farm, free_port
-    from folifarm.shared.zenoh_config import ZenohFlags, ZenohMode
+    from folifarm.farm import embedded_farm
 
-    flags = ZenohFlags(listen=(f"tcp/127.0.0.1:{free_port()}",), mode=ZenohMode.ROUTER,
-                       prefix=f"bench-{secrets.token_hex(3)}")
-    farm = Farm(flags, workers)
+    farm = embedded_farm(workers)
     farm.wait_for_workers(workers, timeout=60)
     return farm
 
@@ -58,21 +54,25 @@ def _batch_jobs(problem: Problem, n: int, time_limit: float) -> list[MotionJob]:
             for k in range(n)]
 
 
-def _solve(problem: Problem, backend: Any, options: FarmBenchOptions, seed: int) -> Any:
-    from folifarm.coordinator.loop import LoopOptions, solve_problem
-    from folifarm.coordinator.planners import make_task_planner
+def _solve(cache: Any, problem: Problem, backend: Any, options: FarmBenchOptions,
+           seed: int) -> Any:
+    """One solve of the paper's loop (the overhead is measured on the same sequential
+    work) through the one recipe (``cache``: a
+    :class:`~folifarm.coordinator.solving.SolveCache`, the roadmap loaded once)."""
+    from folifarm.coordinator.solving import SolveOptions
 
-    planner = make_task_planner(options.planner, problem, seed=seed)
-    return solve_problem(problem, planner, backend,
-                         LoopOptions(time_limit=options.time_limit, seed=seed))
+    return cache.solve(problem, options.planner, backend,
+                       SolveOptions(time_limit=options.time_limit, seed=seed,
+                                    speculative=False))
 
 
 def run_farm_bench(options: FarmBenchOptions = FarmBenchOptions()) -> dict[str, Any]:
     """Run the three measurements; returns the report (JSON-ready)."""
-    from folifarm.coordinator.construction import load_problem
+    from folifarm.coordinator.solving import SolveCache
     from folifarm.local_backend import LocalBackend
 
-    problem = load_problem(options.problem)
+    cache = SolveCache()
+    problem = cache.problem(options.problem)
     report: dict[str, Any] = {"problem": options.problem, "planner": options.planner,
                               "seeds": list(options.seeds)}
     noop = lambda *a: None  # noqa: E731
@@ -95,13 +95,13 @@ def run_farm_bench(options: FarmBenchOptions = FarmBenchOptions()) -> dict[str, 
             "worker_planning_median_ms": 1e3 * statistics.median(plan_s)}
 
         local = LocalBackend()
-        _solve(problem, local, options, options.seeds[0])  # warm both
-        _solve(problem, farm.backend, options, options.seeds[0])
+        _solve(cache, problem, local, options, options.seeds[0])  # warm both
+        _solve(cache, problem, farm.backend, options, options.seeds[0])
         rows = []
         results: dict[str, list[Any]] = {"local": [], "farm": []}
         for seed in options.seeds:
-            rl = _solve(problem, local, options, seed)
-            rf = _solve(problem, farm.backend, options, seed)
+            rl = _solve(cache, problem, local, options, seed)
+            rf = _solve(cache, problem, farm.backend, options, seed)
             results["local"].append(rl)
             results["farm"].append(rf)
             rows.append({"seed": seed, "local_wall_s": rl.wall_seconds,

@@ -78,18 +78,15 @@ class _Recording:
         pass
 
 
-def _solve(problem: Any, backend: Any, options: SpeculativeBenchOptions, seed: int,
-           on: bool, workers: int) -> Any:
-    from folifarm.coordinator.loop import LoopOptions
-    from folifarm.coordinator.planners import make_task_planner
-    from folifarm.coordinator.speculative import SpeculativeOptions, solve_speculative
+def _solve(cache: Any, problem: Any, backend: Any, options: SpeculativeBenchOptions,
+           seed: int, on: bool, workers: int) -> Any:
+    """One solve through the one recipe, speculation on or off, planned for ``workers``."""
+    from folifarm.coordinator.solving import SolveOptions
 
-    planner = make_task_planner(options.planner, problem, seed=seed)
-    return solve_speculative(problem, planner, backend,
-                             LoopOptions(max_loops=options.max_loops,
-                                         time_limit=options.time_limit, seed=seed,
-                                         wall_limit=options.wall_limit),
-                             SpeculativeOptions(enabled=on, workers=workers))
+    return cache.solve(problem, options.planner, backend,
+                       SolveOptions(max_loops=options.max_loops, time_limit=options.time_limit,
+                                    seed=seed, wall_limit=options.wall_limit, speculative=on,
+                                    speculative_workers=workers))
 
 
 def _row(problem: str, workers: int, kind: str, runs: list[dict[str, Any]]) -> dict[str, Any]:
@@ -108,7 +105,7 @@ def _row(problem: str, workers: int, kind: str, runs: list[dict[str, Any]]) -> d
             "p_value": rank_test_p(side["off"], side["on"]), "runs": runs}
 
 
-def _real(problem: Any, name: str, options: SpeculativeBenchOptions,
+def _real(cache: Any, problem: Any, name: str, options: SpeculativeBenchOptions,
           book: dict[str, tuple[bool, float, list, Any]]) -> dict[str, Any]:
     from folifarm.bench.farm import _farm
 
@@ -119,7 +116,7 @@ def _real(problem: Any, name: str, options: SpeculativeBenchOptions,
         for seed in options.seeds:
             row: dict[str, Any] = {"seed": seed}
             for on in (False, True):
-                r = _solve(problem, rec, options, seed, on, options.workers)
+                r = _solve(cache, problem, rec, options, seed, on, options.workers)
                 row[f"seconds_{'on' if on else 'off'}"] = r.wall_seconds
                 row[f"solved_{'on' if on else 'off'}"] = r.success
                 row[f"loops_{'on' if on else 'off'}"] = r.loops
@@ -129,7 +126,7 @@ def _real(problem: Any, name: str, options: SpeculativeBenchOptions,
     return _row(name, options.workers, "real", runs)
 
 
-def _replayed(problem: Any, name: str, options: SpeculativeBenchOptions, workers: int,
+def _replayed(cache: Any, problem: Any, name: str, options: SpeculativeBenchOptions, workers: int,
               replay: Replay) -> dict[str, Any]:
     from folifarm.bench.farm_headroom import HeadroomOptions, _backend, _wait_alive
 
@@ -142,7 +139,7 @@ def _replayed(problem: Any, name: str, options: SpeculativeBenchOptions, workers
         for seed in options.seeds:
             row: dict[str, Any] = {"seed": seed}
             for on in (False, True):
-                r = _solve(problem, backend, options, seed, on, workers)
+                r = _solve(cache, problem, backend, options, seed, on, workers)
                 row[f"seconds_{'on' if on else 'off'}"] = r.wall_seconds
                 row[f"solved_{'on' if on else 'off'}"] = r.success
                 row[f"loops_{'on' if on else 'off'}"] = r.loops
@@ -156,17 +153,18 @@ def _replayed(problem: Any, name: str, options: SpeculativeBenchOptions, workers
 def run_speculative_bench(options: SpeculativeBenchOptions = SpeculativeBenchOptions()
                           ) -> dict[str, Any]:
     """Every row (real workers, then replaying workers); JSON-ready."""
-    from folifarm.coordinator.construction import load_problem
+    from folifarm.coordinator.solving import SolveCache
 
+    cache = SolveCache()
     rows = []
     t0 = time.perf_counter()
     for name in options.problems:
-        problem = load_problem(name)
+        problem = cache.problem(name)
         book: dict[str, tuple[bool, float, list, Any]] = {}
-        rows.append(_real(problem, name, options, book))
+        rows.append(_real(cache, problem, name, options, book))
         replay = Replay(book, default_seconds=options.time_limit)
         for w in (1, options.replay_workers) if options.replay else ():
-            rows.append(_replayed(problem, name, options, w, replay))
+            rows.append(_replayed(cache, problem, name, options, w, replay))
     return {"speculative": rows, "planner": options.planner, "seeds": list(options.seeds),
             "time_limit": options.time_limit, "seconds": time.perf_counter() - t0,
             "run_id": secrets.token_hex(3)}

@@ -208,54 +208,26 @@ def machine_description() -> str:
 # -- executors ----------------------------------------------------------------------------
 class EmbeddedExecutor:
     """A loopback farm in this process: the coordinator's dispatcher plus ``workers`` worker
-    processes; each run is planned in its own thread on the shared backend (what the
-    coordinator's ``plan`` does for a request), so runs are problems in flight at once."""
+    processes; each run is planned in its own thread on the shared backend by one
+    :class:`~folifarm.api.Solver` (what the coordinator's ``plan`` does for a request, and
+    its one problem/roadmap cache), so runs are problems in flight at once. Speculative
+    runs plan for ``workers`` workers, pinned, so that a run reproduces."""
 
     def __init__(self, workers: int, experience_root: Path) -> None:
-        import secrets
+        from folifarm.api import Solver
+        from folifarm.farm import embedded_farm
 
-        from folifarm.farm import Farm, free_port
-        from folifarm.shared.zenoh_config import ZenohFlags, ZenohMode
-
-        flags = ZenohFlags(listen=(f"tcp/127.0.0.1:{free_port()}",), mode=ZenohMode.ROUTER,
-                           prefix=f"bench-paper-{secrets.token_hex(3)}")
         self.workers = workers
-        self.farm = Farm(flags, workers)
+        self.farm = embedded_farm(workers)
         self.farm.wait_for_workers(workers, timeout=120)
+        self.solver = Solver(backend=self.farm)
         self.experience_root = experience_root
-        self._lock = threading.Lock()
-        self._problems: dict[str, Any] = {}
-        self._roadmap: Any = None
-
-    def _problem(self, name: str) -> Any:
-        from folifarm.coordinator.construction import load_problem
-
-        with self._lock:
-            if name not in self._problems:
-                self._problems[name] = load_problem(name)
-            return self._problems[name]
-
-    def _roadmap_obj(self) -> Any:
-        from folifarm.coordinator.roadmap import load_default_roadmap
-
-        with self._lock:
-            if self._roadmap is None:
-                self._roadmap = load_default_roadmap()
-            return self._roadmap
 
     def experience_dir(self, spec: RunSpec) -> Path:
         return self.experience_root / f"{spec.problem}--{spec.planner}--s{spec.seed}"
 
     def run(self, spec: RunSpec, options: PaperOptions) -> dict[str, Any]:
-        from folifarm.coordinator.loop import LoopOptions, solve_problem
-        from folifarm.coordinator.planners import make_task_planner, uses_roadmap
-        from folifarm.coordinator.speculative import solve_speculative
-
-        problem = self._problem(spec.problem)
-        roadmap = self._roadmap_obj() if uses_roadmap(spec.planner) else None
-        from folifarm.coordinator.experience import experience_around
-
-        planner = make_task_planner(spec.planner, problem, roadmap, seed=spec.seed)
+        problem = self.solver.problem(spec.problem)
         exp_dir = None
         if spec.phase is not Phase.PLAIN:
             exp_dir = self.experience_dir(spec)
@@ -263,13 +235,10 @@ class EmbeddedExecutor:
                 shutil.rmtree(exp_dir)  # a first run redone after a crash starts empty
             exp_dir.mkdir(parents=True, exist_ok=True)
         # a second run must load the first's counts and does not save its own
-        with experience_around(planner, exp_dir, problem, save=spec.phase is Phase.FIRST,
-                               require=spec.phase is Phase.SECOND):
-            loop = LoopOptions(max_loops=options.max_loops, time_limit=spec.time_limit,
-                               seed=spec.seed, wall_limit=options.wall_limit)
-            result = (solve_speculative(problem, planner, self.farm.backend, loop)
-                      if options.speculative else
-                      solve_problem(problem, planner, self.farm.backend, loop))
+        result = self.solver.cache.solve(
+            problem, spec.planner, self.farm.backend, solve_options(spec, options, self.workers),
+            experience=exp_dir, save_experience=spec.phase is Phase.FIRST,
+            require_experience=spec.phase is Phase.SECOND)
         return _checked(result.summary(), result.to_json_dict() if result.success else None,
                         problem)
 
@@ -285,24 +254,38 @@ class RemoteExecutor:
         from folifarm.shared.zenoh_config import ZenohFlags
 
         flags = ZenohFlags(prefix=prefix) if prefix else ZenohFlags()
+        from folifarm.coordinator.solving import SolveCache
+
         self.client = FarmClient.connect(endpoint, flags=flags)
+        self.cache = SolveCache()
         self.workers = len(self.client.wait_for_workers(1, timeout=30).alive_workers)
 
     def run(self, spec: RunSpec, options: PaperOptions) -> dict[str, Any]:
         if spec.phase is not Phase.PLAIN:
             raise FolifarmError("experience pairs need the embedded farm (drop --connect)")
         timeout = 3600.0 if options.wall_limit is None else 4 * options.wall_limit + 120
+        o = solve_options(spec, options, self.workers)
         reply = self.client.request(spec.problem, planner=spec.planner,
-                                  max_loops=options.max_loops, time_limit=spec.time_limit,
-                                  seed=spec.seed, wall_limit=options.wall_limit,
-                                  speculative=options.speculative, timeout=timeout)
-        from folifarm.coordinator.construction import load_problem
-
-        problem = load_problem(spec.problem)
+                                  max_loops=o.max_loops, time_limit=o.time_limit, rho=o.rho,
+                                  seed=o.seed, wall_limit=o.wall_limit,
+                                  speculative=o.speculative, timeout=timeout)
+        problem = self.cache.problem(spec.problem)
         return _checked(dict(reply.summary), reply.result if reply.success else None, problem)
 
     def close(self) -> None:
         self.client.close()
+
+
+def solve_options(spec: RunSpec, options: PaperOptions, workers: int) -> Any:
+    """The :class:`~folifarm.coordinator.solving.SolveOptions` of one run: the bench's loop
+    limits and loop choice, the run's seed and time limit, speculation planned for the
+    farm's ``workers`` (pinned: the live count would make runs depend on when workers
+    joined); every other value the one default."""
+    from folifarm.coordinator.solving import SolveOptions
+
+    return SolveOptions(seed=spec.seed, time_limit=spec.time_limit,
+                        wall_limit=options.wall_limit, max_loops=options.max_loops,
+                        speculative=options.speculative, speculative_workers=max(1, workers))
 
 
 def _checked(summary: dict[str, Any], plan: dict[str, Any] | None, problem: Any

@@ -1,5 +1,5 @@
 """``folifarm bench``: benchmarks. Each benchmark is a sub-command (``motion``, ``farm``,
-``paper``, ``mbm``, ``plan-time``), each with its own ``_add_*`` function."""
+``paper``, ``mbm``, ``plan-time``, ``startup``), each with its own ``_add_*`` function."""
 
 from __future__ import annotations
 
@@ -402,3 +402,5 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     _add_paper(sub)
     _add_mbm(sub)
     _add_plan_time(sub)
+    from folifarm.bench.startup import add_startup
+    add_startup(sub)
