@@ -31,24 +31,24 @@ def _client(farm: Farm) -> FarmClient:
 @pytest.mark.slow
 def test_a_request_chooses_speculative_dispatch_and_the_default_applies(farm2) -> None:
     coord = farm2.coordinator
-    assert coord.speculative is False
+    assert coord.speculative is True  # SolveOptions' one default
     base = coord.speculative_plans
     kw = dict(planner="mtg-repmap", max_loops=30, time_limit=2.0, seed=0, timeout=300)
     with _client(farm2) as c:
-        on = c.request("simple", speculative=True, **kw)
+        on = c.request("simple", **kw)  # nil: the coordinator's default, on
         assert on.summary["speculative"] is True and on.success, on.summary
         assert coord.speculative_plans == base + 1
-        off = c.request("simple", **kw)  # nil: the coordinator's default, off
+        off = c.request("simple", speculative=False, **kw)  # a client opts out
         assert off.summary["speculative"] is False and off.success, off.summary
         assert coord.speculative_plans == base + 1
-        coord.speculative = True  # what `folifarm coordinator --speculative` sets
+        coord.speculative = False  # what `folifarm coordinator --no-speculative` gives
         try:
             dflt = c.request("simple", **kw)
-            assert dflt.summary["speculative"] is True and coord.speculative_plans == base + 2
-            paper = c.request("simple", speculative=False, **kw)  # a client opts out
-            assert paper.summary["speculative"] is False and coord.speculative_plans == base + 2
+            assert dflt.summary["speculative"] is False and coord.speculative_plans == base + 1
+            spec = c.request("simple", speculative=True, **kw)  # a client opts in
+            assert spec.summary["speculative"] is True and coord.speculative_plans == base + 2
         finally:
-            coord.speculative = False
+            coord.speculative = True
 
 
 def test_a_bad_speculative_value_is_refused(farm2) -> None:
