@@ -114,33 +114,41 @@ class FarmClient:
             f"no coordinator answered on {self.keys.status} within {timeout:g} s", "no_answer")
 
     def solve(self, problem: str | Problem, *, planner: str = "mtg-repmap",
-              max_loops: int = 100, time_limit: float = 2.0, rho: float = 0.8, seed: int = 0,
-              timeout: float = 3600.0, wall_limit: float | None = None,
+              max_loops: int | None = None, time_limit: float | None = None,
+              rho: float | None = None, seed: int | None = None, timeout: float = 3600.0,
+              wall_limit: float | None = None,
               speculative: bool | None = None) -> PlanResult:
         """Plan ``problem`` (a shipped problem name, or a built :class:`Problem`, sent in
         full) on the farm; blocks until the plan arrives (see :meth:`request` for the
-        reply as sent). ``wall_limit``: optional budget of the whole solve (s).
-        ``speculative``: plan with speculative dispatch (``None``: the coordinator's
-        default, on unless it runs with ``--no-speculative``)."""
+        reply as sent). An option not given is
+        :class:`~folifarm.coordinator.solving.SolveOptions`' default. ``wall_limit``:
+        optional budget of the whole solve (s). ``speculative``: plan with speculative
+        dispatch (``None``: the coordinator's default, on unless it runs with
+        ``--no-speculative``)."""
         return PlanResult.from_json_dict(self.request(
             problem, planner=planner, max_loops=max_loops, time_limit=time_limit, rho=rho,
             seed=seed, timeout=timeout, wall_limit=wall_limit,
             speculative=speculative).result)
 
     def request(self, problem: str | Problem, *, planner: str = "mtg-repmap",
-                max_loops: int = 100, time_limit: float = 2.0, rho: float = 0.8,
-                seed: int = 0, timeout: float = 3600.0,
+                max_loops: int | None = None, time_limit: float | None = None,
+                rho: float | None = None, seed: int | None = None, timeout: float = 3600.0,
                 wall_limit: float | None = None,
                 speculative: bool | None = None) -> PlanReply:
         """:meth:`solve`, returning the :class:`PlanReply` message itself."""
+        from dataclasses import replace
+
+        from folifarm.coordinator.solving import SolveOptions
+
+        given = {"max_loops": max_loops, "time_limit": time_limit, "rho": rho, "seed": seed}
+        o = replace(SolveOptions(), wall_limit=wall_limit,
+                    **{k: v for k, v in given.items() if v is not None})  # validated here
+        loop = dict(planner=planner, max_loops=o.max_loops, time_limit=o.time_limit,
+                    rho=o.rho, seed=o.seed, wall_limit=o.wall_limit, speculative=speculative)
         if isinstance(problem, Problem):
-            request = PlanRequest(problem_bytes=problem.to_bytes(), planner=planner,
-                                  max_loops=max_loops, time_limit=time_limit, rho=rho,
-                                  seed=seed, wall_limit=wall_limit, speculative=speculative)
+            request = PlanRequest(problem_bytes=problem.to_bytes(), **loop)
         else:
-            request = PlanRequest(problem_name=problem, planner=planner, max_loops=max_loops,
-                                  time_limit=time_limit, rho=rho, seed=seed,
-                                  wall_limit=wall_limit, speculative=speculative)
+            request = PlanRequest(problem_name=problem, **loop)
         return PlanReply.decode(self._ask(self.keys.plan, request.encode(), timeout))
 
     def wait_for_workers(self, n: int, timeout: float = 60.0) -> FarmStatus:

@@ -36,11 +36,17 @@ def _solve(args: argparse.Namespace) -> int:
         from folifarm.coordinator.construction import load_problem
 
         problem = load_problem(str(path), progress=not args.json)  # sent in full
+    from folifarm.commands.solve import FLAGS
+    from folifarm.shared.errors import OptionError
+
     with _client(args) as client:
-        plan = client.solve(problem, planner=args.planner, max_loops=args.max_loops,
-                            time_limit=args.time_limit, rho=args.rho, seed=args.seed,
-                            timeout=args.timeout, wall_limit=args.solve_time_limit,
-                            speculative=args.speculative)
+        try:
+            plan = client.solve(problem, planner=args.planner, max_loops=args.max_loops,
+                                time_limit=args.time_limit, rho=args.rho, seed=args.seed,
+                                timeout=args.timeout, wall_limit=args.solve_time_limit,
+                                speculative=args.speculative)
+        except OptionError as exc:
+            raise FolifarmError(f"{FLAGS.get(exc.field, exc.field)} {exc.message}") from None
     if args.out:
         Path(args.out).write_text(json.dumps(plan.to_json_dict()))
     if args.json:
@@ -89,21 +95,24 @@ def register(sub: argparse._SubParsersAction) -> None:
                       "stdout).")
     sp.add_argument("problem", metavar="PROBLEM", help="shipped problem name or problem file")
     sp.add_argument("--planner", default="mtg-repmap", help="task planner (default mtg-repmap)")
-    sp.add_argument("--max-loops", type=int, default=100)
+    # None: SolveOptions' default (the one place of them)
+    sp.add_argument("--max-loops", type=int, default=None, help="task-planner rounds "
+                    "(default 100)")
     sp.add_argument("--time-limit", "--task-time-limit", dest="time_limit", type=float,
-                    default=2.0, metavar="SECONDS",
+                    default=None, metavar="SECONDS",
                     help="motion-planning budget of EACH motion task (default 2.0); not a "
                     "limit on the whole solve")
     sp.add_argument("--solve-time-limit", type=_positive, default=None, metavar="SECONDS",
                     help="wall-clock limit of the whole solve on the farm (default: none); "
                     "checked before each round, ends with status time_limit")
-    sp.add_argument("--rho", type=float, default=0.8, help="Gaussian sampling probability")
+    sp.add_argument("--rho", type=float, default=None,
+                    help="Gaussian sampling probability (default 0.8)")
     sp.add_argument("--speculative", action=argparse.BooleanOptionalAction, default=None,
                     help="plan with speculative dispatch (beyond the paper: idle workers also "
                     "plan the next-best task sequences) or not (--no-speculative: the "
-                    "paper's loop); default: the coordinator's choice (off unless it runs "
-                    "with --speculative)")
-    sp.add_argument("--seed", type=int, default=0,
+                    "paper's loop); default: the coordinator's choice (on unless it runs "
+                    "with --no-speculative)")
+    sp.add_argument("--seed", type=int, default=None,
                     help="seed of the planners (default 0; see `folifarm solve --help`)")
     sp.add_argument("--timeout", type=float, default=3600.0, metavar="SECONDS",
                     help="how long to wait for the plan")
