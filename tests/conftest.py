@@ -28,15 +28,14 @@ def _module_file(name: str) -> Path | None:
     return None
 
 
-def _construction_digest() -> str:
-    """A digest of the construction code: ``coordinator/construction/builder.py`` and every
-    project module it imports, directly or not, at the top or inside a function (read from
-    the sources, not imported). The tests' cache folder is named by it, so a change to how
-    problems are built is never hidden by problems the code before it built (the cache's
-    own key covers the problem file, the seed and ``CONSTRUCTION_VERSION``, not the code)."""
+def code_digest(*sources: str) -> str:
+    """A digest of ``sources`` (paths from the repository root) and every project module
+    they import, directly or not, at the top or inside a function (read from the sources,
+    not imported). Folders the tests keep across runs are named by it, so a change to the
+    code that made their contents is never hidden by what the code before it made."""
     import ast
 
-    todo = [REPO / "coordinator" / "construction" / "builder.py"]
+    todo = [REPO / s for s in sources]
     seen: set[Path] = set()
     while todo:
         f = todo.pop()
@@ -60,24 +59,43 @@ def _construction_digest() -> str:
     return h.hexdigest()[:16]
 
 
-def pytest_configure(config: pytest.Config) -> None:
-    """Point the folifarm cache (problems, the robot's sphere model) at the tests' own
-    folder before anything is collected: ``.pytest_cache/d/folifarm/<construction digest>``
-    (pytest's cache, git-ignored; ``--cache-clear`` empties it), kept across runs, so a
-    session builds only the problems no earlier run of the same construction code built.
-    Entries are content-keyed and written atomically, so sessions running at once share it.
-    Tests never see a user's ``~/.cache``; with pytest's cache plugin off
-    (``-p no:cacheprovider``), a fresh temporary folder of the session."""
+def _kept_base(config: pytest.Config) -> Path:
+    """Where the tests keep what they build across runs: pytest's cache
+    (``.pytest_cache/d/folifarm``, git-ignored; ``--cache-clear`` empties it), or a fresh
+    temporary folder of the session with pytest's cache plugin off."""
     cache = getattr(config, "cache", None)
     if cache is not None:
-        base = cache.mkdir("folifarm")
-    else:
+        return Path(cache.mkdir("folifarm"))
+    if not hasattr(config, "_folifarm_tmp"):
         import tempfile
 
-        base = Path(tempfile.mkdtemp(prefix="folifarm-test-cache-"))
-    path = base / _construction_digest()
+        config._folifarm_tmp = Path(tempfile.mkdtemp(prefix="folifarm-test-cache-"))  # type: ignore[attr-defined]
+    return config._folifarm_tmp  # type: ignore[attr-defined]
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Point the folifarm cache (problems, the robot's sphere model) at the tests' own
+    folder before anything is collected: ``<kept>/<digest of the construction code>`` (see
+    :func:`_kept_base`, :func:`code_digest`), kept across runs, so a session builds only
+    the problems no earlier run of the same construction code built. Entries are
+    content-keyed and written atomically, so sessions running at once share it. Tests never
+    see a user's ``~/.cache``."""
+    path = _kept_base(config) / code_digest("coordinator/construction/builder.py")
     path.mkdir(parents=True, exist_ok=True)
     os.environ["FOLIFARM_CACHE_DIR"] = str(path)
+
+
+@pytest.fixture(scope="session")
+def kept_folder(request: pytest.FixtureRequest):
+    """``kept_folder(name, *sources)`` → a folder kept across runs for what ``sources``
+    (and the project modules they import) make: ``<kept>/<name>-<digest>``."""
+
+    def get(name: str, *sources: str) -> Path:
+        path = _kept_base(request.config) / f"{name}-{code_digest(*sources)}"
+        path.mkdir(parents=True, exist_ok=True)
+        return path
+
+    return get
 
 
 @pytest.fixture(scope="session")

@@ -234,7 +234,8 @@ def _run_chunk(args: tuple[int, int, int, str]) -> int:
     assert _GENERATOR is not None
     t0 = time.perf_counter()
     data = _GENERATOR.plan_chunk(first, count)
-    tmp = f"{path}.tmp.npz"
+    # hidden (not a chunk_*.npz) and per process: sessions may share a parts folder
+    tmp = os.path.join(os.path.dirname(path), f".{os.path.basename(path)}.{os.getpid()}.tmp.npz")
     np.savez(tmp, **data, seconds=np.array(time.perf_counter() - t0),
              fingerprint=np.array(_GENERATOR.options.fingerprint()), first=np.array(first))
     os.replace(tmp, path)

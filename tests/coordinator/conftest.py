@@ -1,4 +1,5 @@
-"""A small, freshly built Panda roadmap shared by the roadmap tests (seeded, ~15 s).
+"""A small Panda roadmap shared by the roadmap tests (seeded; ~15 s to plan its dataset,
+which later runs of the same code read back).
 
 The dataset is generated with the real robot model, collision checker and OMPL in a
 two-process pool; the mixture is fitted with scikit-learn on the waypoints.
@@ -31,9 +32,12 @@ class SmallRoadmap:
 
 
 @pytest.fixture(scope="session")
-def small(tmp_path_factory: pytest.TempPathFactory) -> SmallRoadmap:
+def small(kept_folder) -> SmallRoadmap:
+    """The dataset's chunks are kept across runs (``kept_folder``: named by a digest of the
+    dataset code), so a run of the same code resumes from them instead of planning the 300
+    paths again; ``test_roadmap_dataset.py`` generates chunks from scratch itself."""
     robot = load_panda()
-    parts = tmp_path_factory.mktemp("parts")
+    parts = kept_folder("roadmap-small-parts", "workers/dataset.py")
     # one pool process: chunks run in order, so the OMPL random stream (one per process) and
     # hence the dataset are the same on every run
     opts = DatasetOptions(n_paths=SMALL_PATHS, seed=11, workers=1, chunk_size=20)

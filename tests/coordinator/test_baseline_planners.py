@@ -391,7 +391,8 @@ def _rounds(problem: Problem, planner, n: int = 15) -> list[float]:
     return seconds
 
 
-@pytest.mark.parametrize("name", ["simple", pytest.param("crossing", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("name", ["simple", pytest.param("crossing", marks=[
+    pytest.mark.slow, pytest.mark.timeout(900)])])  # crossing: the benchmark's size, timed
 def test_shipped_problem_smoke(name: str, built_problems, capsys) -> None:
     problem: Problem = built_problems(name)
     for cls in (MTGPlanner, MDPPlanner):

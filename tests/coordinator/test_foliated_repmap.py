@@ -119,10 +119,11 @@ def test_feedback_counts_follow_the_tags(small, held_out) -> None:
         fr.add_counts(ManifoldRef(2, 1), np.array([0]), np.array([0], np.uint8))
 
 
-@pytest.mark.slow  # ~1-2 min on 2 cores when crossing is not in the construction cache yet
-def test_crossing_problem_nodes_and_edges(small) -> None:
-    from folifarm.coordinator import construction
-    prob = construction.load_problem("crossing", seed=0)
+@pytest.mark.slow  # the small roadmap (~15-20 s), crossing-small's construction when not cached
+def test_crossing_problem_nodes_and_edges(small, built_problems) -> None:
+    # crossing-small: the same foliations, cells and intersection kinds as crossing, fewer
+    # of them (what is counted here scales, it does not change)
+    prob = built_problems("crossing-small")
     rm = small.built.roadmap
     fr = FoliatedRepMap(prob, rm)
     K, E = rm.n_components, rm.graph.n_edges

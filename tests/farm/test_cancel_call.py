@@ -8,12 +8,15 @@ import threading
 import time
 
 import numpy as np
+import pytest
 
 from folifarm.bench.sim_workers import Replay, SimMode, SimOptions, run_sim_workers
 from folifarm.shared.motion_job import MotionJob
 
 from .conftest import wait_until
 from .test_ingest_farm import _backend
+
+pytestmark = pytest.mark.slow  # a real coordinator backend and simulated workers on Zenoh
 
 
 def test_a_cancelled_call_returns_quickly_and_withdraws_its_queued_jobs(simple) -> None:

@@ -17,6 +17,8 @@ from folifarm.shared.problem import ManifoldRef
 
 from .conftest import FeedbackObserver, long_job, make_farm, quick_jobs, wait_until
 
+pytestmark = pytest.mark.slow  # every test here starts worker processes
+
 
 def _jobs_done(farm) -> int:
     return sum(w.jobs_done for w in farm.coordinator.status().workers)

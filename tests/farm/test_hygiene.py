@@ -7,6 +7,8 @@ from __future__ import annotations
 import contextlib
 import threading
 
+import pytest
+
 from folifarm.shared import codec
 from folifarm.shared.errors import FolifarmError
 from folifarm.shared.messages import (
@@ -23,6 +25,8 @@ from folifarm.shared.replies import MAX_ERROR_CHARS
 from folifarm.shared.zenoh_config import ZenohFlags, ZenohMode, open_session
 
 from .conftest import make_farm, quick_jobs, wait_until
+
+pytestmark = pytest.mark.slow  # every test here starts worker processes
 
 
 def _one_error(replies) -> ErrorReply:

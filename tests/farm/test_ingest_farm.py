@@ -24,6 +24,8 @@ from folifarm.shared.zenoh_config import ZenohFlags, ZenohMode, open_session
 
 from .conftest import FeedbackObserver, long_job, make_farm, quick_jobs, wait_until
 
+pytestmark = pytest.mark.slow  # every test here starts worker processes
+
 
 @pytest.fixture(scope="module")
 def roadmap():

@@ -26,6 +26,8 @@ from folifarm.workers.process import WorkerOptions, start_workers, stop_workers
 
 from .conftest import quick_jobs, wait_until
 
+pytestmark = pytest.mark.slow  # every test here starts worker processes
+
 GARBAGE = [b"", b"\xc1\xff garbage", msgpack.packb([1, 2, 3]), codec.pack("other", {}),
            codec.encode({"schema": 99, "type": "job_request", "body": {}}),
            codec.pack("job_request", {"worker_id": "no/slash*"}),

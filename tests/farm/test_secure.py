@@ -63,6 +63,18 @@ def _open(d, role: str, **edits) -> zenoh.Session:
     return zenoh.open(config)
 
 
+def _fence(session: zenoh.Session, key: str) -> None:
+    """A query of the session's role through the router, answered by the coordinator: when
+    it returns, the router has handled everything the session sent before it (Zenoh keeps
+    a link's messages in order; declarations travel at a priority above data), and has
+    queued what it forwarded to a session before its reply to that session's query (so
+    the same fence on a receiving session flushes what was forwarded to it at the default
+    priority). Where a test proves that something did not arrive, this replaces a sleep.
+    ``key``: one the session's role may query (a client ``<p>/status``, a worker
+    ``<p>/problem/*``)."""
+    list(session.get(key, timeout=10))
+
+
 def test_unauthenticated_sessions_cannot_open(secure_farm) -> None:
     farm, d, ep, prefix = secure_farm
     plain = zenoh.Config()
@@ -120,12 +132,18 @@ def test_a_client_cannot_take_a_job_forge_a_result_cancel_or_serve(secure_farm) 
         rogue = [client.declare_queryable(k, lambda q: q.reply(str(q.key_expr), b"ROGUE"))
                  for k in (keys.plan, keys.status)]
         w_rogue = worker2.declare_queryable(keys.plan, lambda q: q.reply(keys.plan, b"ROGUE"))
-        time.sleep(0.5)
+        # the router has taken in every declaration above (each session's own round trip)
+        as_client, as_worker = keys.status, keys.problem("fence")
+        _fence(client, as_client)
+        _fence(worker, as_worker)
+        _fence(worker2, as_worker)
         client.put(keys.cancel, CancelMessage(("coord-x.1",)).encode())
         worker2.put(keys.cancel, CancelMessage(("coord-x.2",)).encode())  # workers neither
+        _fence(client, as_client)  # the router has handled both puts (dropped or forwarded)
+        _fence(worker2, as_worker)
         farm.backend._cancel_pub.put(CancelMessage(("from-coordinator",)).encode())
         wait_until(lambda: seen, 5, "the coordinator's cancel")
-        time.sleep(0.3)
+        _fence(worker, as_worker)  # a forwarded put would have reached `worker` by now
         assert [CancelMessage.decode(b).job_ids for b in seen] == [("from-coordinator",)]
         replies = list(other.get(keys.status, timeout=5))
         assert len(replies) == 1 and FarmStatus.decode(replies[0].ok.payload.to_bytes())
@@ -200,7 +218,7 @@ def test_execution_checks_pass_the_access_control(secure_farm, tmp_path) -> None
         try:
             q = rogue.declare_queryable(c.keys.validate("rogue"),
                                         lambda q: q.reply(str(q.key_expr), b"ROGUE"))
-            time.sleep(0.5)
+            _fence(rogue, c.keys.status)  # the router has taken in (or refused) the declaration
             v2 = FarmValidator(c.session, c.keys, lambda: ["rogue"], timeout=3, tries=1)
             with pytest.raises(ValidationError, match="did not answer"):
                 v2.check(PlanCheck(raw, load_problem("simple")))

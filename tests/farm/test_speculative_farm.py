@@ -51,6 +51,7 @@ def test_a_request_chooses_speculative_dispatch_and_the_default_applies(farm2) -
             coord.speculative = True
 
 
+@pytest.mark.slow  # a 2-worker farm
 def test_a_bad_speculative_value_is_refused(farm2) -> None:
     keys = farm2.coordinator.keys
     before = farm2.coordinator.speculative_plans

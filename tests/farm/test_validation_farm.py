@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import copy
 import json
+import os
 import secrets
 import threading
 from pathlib import Path
@@ -201,6 +202,21 @@ def test_bench_paper_validate_records_each_run(tmp_path: Path, built_problems) -
         f"simple--{r['planner']}--s0--t2--plain.json" for r in records if r["success"])
 
 
+def _cpu_seconds(pid: int) -> float:
+    """User + system CPU time of process ``pid`` so far (s)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _wait_mid_check(sims: set[int], before: float, what: str) -> None:
+    """Wait until the worker's (otherwise idle: blocked on its pipe) simulation processes
+    have run 0.2 s of CPU since ``before`` was read: a check is being executed there. A
+    signal of the check itself, not a guess at how long a loaded machine takes to start it."""
+    from .conftest import wait_until
+
+    wait_until(lambda: sum(_cpu_seconds(p) for p in sims) - before >= 0.2, 60, what)
+
+
 def _children(pid: int) -> set[int]:
     out: set[int] = set()
     for task in Path(f"/proc/{pid}/task").iterdir():
@@ -215,12 +231,12 @@ def _children(pid: int) -> set[int]:
 def test_a_killed_simulation_costs_one_check_not_the_worker(farm1, plan_file) -> None:
     """SIGKILL the worker's simulation process mid-check: that check is answered
     ``sim_failed``, the worker keeps its jobs loop and heartbeats, the next check runs in a
-    fresh simulation process."""
-    import os
+    fresh simulation process. The killed check is slowed down (several seconds) and the
+    kill waits for the simulation process to be running it."""
     import signal
-    import time
 
     from folifarm.coordinator.construction import load_problem
+    from folifarm.shared.validation import ValidationLimits
 
     from .conftest import wait_until
 
@@ -228,14 +244,17 @@ def test_a_killed_simulation_costs_one_check_not_the_worker(farm1, plan_file) ->
     validator = _validator(farm1)
     problem = load_problem("simple")
     check = PlanCheck(path.read_bytes(), problem)
+    slow = PlanCheck(path.read_bytes(), problem,
+                     limits=ValidationLimits(velocity_scale=0.1, acceleration_scale=0.1))
     assert validator.check(check).report.executed  # the simulation process is up
     (proc,) = farm1.processes
     before = _children(proc.pid)
     assert before, "the worker has no simulation process"
+    cpu = sum(_cpu_seconds(p) for p in before)
     result: list = []
-    t = threading.Thread(target=lambda: result.append(_try(validator, check)))
+    t = threading.Thread(target=lambda: result.append(_try(validator, slow)))
     t.start()
-    time.sleep(0.3)  # mid-check (a check of simple takes about a second)
+    _wait_mid_check(before, cpu, "the check to run in the simulation process")
     for pid in before:
         os.kill(pid, signal.SIGKILL)
     t.join(120)
@@ -271,13 +290,18 @@ def test_motion_jobs_run_while_the_same_worker_checks_a_plan(farm1, plan_file) -
     path, _ = plan_file
     problem = load_problem("simple")
     validator = _validator(farm1)
+    assert validator.check(PlanCheck(path.read_bytes(), problem)).report.executed  # sim up
+    (proc,) = farm1.processes
+    sims = _children(proc.pid)
+    assert sims, "the worker has no simulation process"
+    cpu = sum(_cpu_seconds(p) for p in sims)
     slow = PlanCheck(path.read_bytes(), problem,
                      limits=ValidationLimits(velocity_scale=0.1, acceleration_scale=0.1))
     done: list[float] = []
     t = threading.Thread(target=lambda: (validator.check(slow), done.append(
         time.monotonic())))
     t.start()
-    time.sleep(1.0)  # the check is running in the worker's simulation process
+    _wait_mid_check(sims, cpu, "the check to run in the simulation process")
     outcomes = farm1.backend.solve_jobs(problem, quick_jobs(problem, 3),
                                         lambda *a: None)
     jobs_done = time.monotonic()

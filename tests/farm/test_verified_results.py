@@ -8,6 +8,7 @@ import threading
 from dataclasses import replace
 
 import numpy as np
+import pytest
 
 from folifarm.shared.messages import (
     JobOffer,
@@ -22,6 +23,8 @@ from folifarm.shared.zenoh_config import ZenohFlags, ZenohMode, open_session
 from folifarm.workers.process import WorkerOptions, start_workers, stop_workers
 
 from .conftest import long_job, make_farm, quick_jobs, wait_until
+
+pytestmark = pytest.mark.slow  # every test here starts worker processes
 
 
 def test_a_forged_path_is_refused_and_the_job_planned_elsewhere(simple) -> None:

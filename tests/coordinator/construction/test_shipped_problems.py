@@ -47,8 +47,11 @@ def _worlds(problem: Problem):
     return get
 
 
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in HARD else n
-                                  for n in NAMES])
+# the hard ones: slow, and the first test to build them on a clean clone (minutes on 2
+# cores) gets longer than the suite's 300 s limit
+@pytest.mark.parametrize("name", [pytest.param(n, marks=[pytest.mark.slow,
+                                                         pytest.mark.timeout(900)])
+                                  if n in HARD else n for n in NAMES])
 def test_problem_is_sound(name: str, built_problems) -> None:
     problem: Problem = built_problems(name)
     robot = load_panda()
@@ -94,22 +97,39 @@ def test_problem_is_sound(name: str, built_problems) -> None:
         assert back == pytest.approx(0.09, abs=2e-3)
 
 
-def test_construction_is_deterministic_and_cached(built_problems) -> None:
-    from folifarm.coordinator.construction import build_problem, load_problem
+@pytest.mark.slow  # two builds of simple
+def test_construction_is_deterministic_and_cached(built_problems, tmp_path, monkeypatch
+                                                  ) -> None:
+    """The one test that builds a problem from scratch into an empty cache folder (the rest
+    read the tests' cache, kept across runs): built, written, read back without a build;
+    the same as the tests' cached copy (built by another run, process pool or not); another
+    seed is another problem."""
+    from folifarm.coordinator.construction import build_problem, builder, load_problem
     from folifarm.coordinator.construction.builder import resolve_problem_file
     from folifarm.coordinator.construction.spec import load_spec
 
     cached = built_problems("simple")
-    again = load_problem("simple", seed=0)  # from the session cache
-    assert again.cache_key == cached.cache_key
-    fresh = build_problem(load_spec(resolve_problem_file("simple")), seed=0, workers=1)
-    assert len(fresh.intersections) == len(cached.intersections)
-    for a, b in zip(fresh.intersections, cached.intersections, strict=True):
-        np.testing.assert_array_equal(a.motion, b.motion)
+    monkeypatch.setenv("FOLIFARM_CACHE_DIR", str(tmp_path))
+    fresh = load_problem("simple", seed=0, workers=1)  # nothing cached there: a build
+    (entry,) = (tmp_path / "problems").iterdir()
+    assert entry.name.startswith("simple-") and fresh.cache_key in entry.name
+
+    def no_build(*args, **kwargs):
+        raise AssertionError("built again instead of read from the cache")
+
+    monkeypatch.setattr(builder, "build_problem", no_build)
+    again = load_problem("simple", seed=0)  # from the new cache entry
+    monkeypatch.undo()
+    assert again.cache_key == fresh.cache_key == cached.cache_key
+    for problem in (again, cached):
+        assert len(fresh.intersections) == len(problem.intersections)
+        for a, b in zip(fresh.intersections, problem.intersections, strict=True):
+            np.testing.assert_array_equal(a.motion, b.motion)
     other = build_problem(load_spec(resolve_problem_file("simple")), seed=1, workers=2)
     assert other.cache_key != cached.cache_key
 
 
+@pytest.mark.slow  # three builds
 def test_serial_builds_of_different_scenes_do_not_share_worlds(tmp_path) -> None:
     """Two problems with the same grasps built one after the other in one process must not
     share collision worlds: a post where the hand goes blocks the start intersections of

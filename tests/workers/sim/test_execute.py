@@ -47,6 +47,7 @@ def _validate_json(path: Path, capsys) -> tuple[int, dict]:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(900)  # on a clean clone the first to build sequential and crossing
 @pytest.mark.parametrize("name", PASSING)
 def test_seeded_plans_execute(name: str, solved, capsys) -> None:
     path, _ = solved(name)
