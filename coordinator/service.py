@@ -50,6 +50,18 @@ from folifarm.shared.replies import payload_of, reply_error, reply_ok
 log = logging.getLogger("folifarm.coordinator")
 
 
+def _trim_heap() -> None:
+    """``malloc_trim(0)`` (glibc): return the heap's free pages to the system. Without it
+    the memory of big plan requests stayed with the process after they were answered
+    (issue 26: twelve 15 MiB requests, RSS 391 -> 645 MB for good). No-op elsewhere."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):
+        pass
+
+
 class Coordinator:
     """Dispatcher + ``plan``/``status`` queryables on ``session`` (closed by :meth:`close`
     when ``owns_session``). ``defaults``: the :class:`SolveOptions` whose ``speculative``
@@ -238,6 +250,7 @@ class Coordinator:
                     ticket: object = None) -> None:
         if not self._dequeue(ticket):
             return  # answered by close() meanwhile
+        big = request.problem_bytes is not None and len(request.problem_bytes) > 1 << 20
         if self.ledger is not None:
             self.ledger.begin(fp, request.problem_name or "(sent in full)", request.planner)
         try:
@@ -245,6 +258,9 @@ class Coordinator:
         finally:
             if self.ledger is not None:
                 self.ledger.end(fp)
+            if big:  # hand a big request's freed memory back to the system
+                del query, request
+                _trim_heap()
 
     def _serve(self, query: Any, request: PlanRequest) -> None:
         try:

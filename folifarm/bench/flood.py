@@ -35,7 +35,8 @@ from typing import Any
 
 from folifarm.client import FarmClient
 from folifarm.farm import free_port
-from folifarm.shared.messages import ErrorReply, PlanRequest
+from folifarm.shared.messages import ErrorCode, PlanRequest
+from folifarm.shared.replies import error_of
 from folifarm.shared.zenoh_config import ZenohFlags
 
 
@@ -56,13 +57,7 @@ def _flood(client: FarmClient, payloads: list[bytes], timeout: float) -> dict[st
     def on_reply(reply: Any) -> None:
         kind = "plan"
         if reply.ok is None:
-            kind = "other_error"
-        else:
-            try:
-                err = ErrorReply.decode(reply.ok.payload.to_bytes())
-                kind = "busy" if err.code.value == "busy" else "other_error"
-            except Exception:  # noqa: BLE001 - not an error reply: a plan
-                kind = "plan"
+            kind = "busy" if error_of(reply).code is ErrorCode.BUSY else "other_error"
         with lock:
             counts[kind] += 1
 
