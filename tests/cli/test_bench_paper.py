@@ -325,6 +325,7 @@ def test_smoke_with_speculative_dispatch(tmp_path: Path, built_problems) -> None
     assert all(r["success"] and r["plan_check"] == "ok" for r in records)
 
 
+@pytest.mark.slow  # a local solve of simple
 def test_plan_check_accepts_a_real_plan_and_rejects_a_broken_one(built_problems) -> None:
     from folifarm.bench.plan_check import check_plan
     from folifarm.coordinator.loop import LoopOptions, solve_problem

@@ -6,6 +6,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
+
 from folifarm.cli import main
 from folifarm.coordinator.experience import experience_summary
 
@@ -18,6 +20,7 @@ def _solve(capsys, *extra: str) -> tuple[int, dict | None, str]:
     return rc, (json.loads(lines[-1]) if lines else None), out.err
 
 
+@pytest.mark.slow  # two local solves of simple
 def test_solve_saves_and_loads_experience(tmp_path: Path, capsys, built_problems) -> None:
     problem = built_problems("simple")
     d = tmp_path / "xp"

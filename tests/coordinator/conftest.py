@@ -33,21 +33,40 @@ class SmallRoadmap:
 
 @pytest.fixture(scope="session")
 def small(kept_folder) -> SmallRoadmap:
-    """The dataset's chunks are kept across runs (``kept_folder``: named by a digest of the
-    dataset code), so a run of the same code resumes from them instead of planning the 300
-    paths again; ``test_roadmap_dataset.py`` generates chunks from scratch itself."""
+    """Kept across runs (``kept_folder``: named by a digest of the code that makes them,
+    this file included): the dataset's chunks, so a run resumes from them instead of
+    planning the 300 paths again, and the fitted roadmap (pickled, per scikit-learn and
+    numpy version). ``test_roadmap_dataset.py`` generates chunks from scratch itself and
+    ``test_roadmap_cli.py`` builds a roadmap end to end."""
+    import contextlib
+    import os
+    import pickle
+
+    import sklearn
+
     robot = load_panda()
     parts = kept_folder("roadmap-small-parts", "workers/dataset.py")
     # one pool process: chunks run in order, so the OMPL random stream (one per process) and
     # hence the dataset are the same on every run
     opts = DatasetOptions(n_paths=SMALL_PATHS, seed=11, workers=1, chunk_size=20)
     dataset = generate_dataset(opts, parts)
-    built = build_roadmap(
-        dataset.waypoints, dataset.offsets, robot=robot.name, joint_names=robot.joint_names,
-        lower=robot.lower, upper=robot.upper,
-        options=RoadmapOptions(GmmOptions(max_components=SMALL_COMPONENTS, subsample=4000,
-                                          max_iter=60), seed=5),
-        dataset_seed=opts.seed, dataset_seconds=dataset.seconds)
+    fitted = kept_folder("roadmap-small-fit", "tests/coordinator/conftest.py",
+                         "coordinator/roadmap.py", "workers/dataset.py") / (
+        f"build-sklearn{sklearn.__version__}-numpy{np.__version__}.pickle")
+    built = None
+    if fitted.is_file():
+        with contextlib.suppress(Exception):
+            built = pickle.loads(fitted.read_bytes())
+    if not isinstance(built, RoadmapBuild):
+        built = build_roadmap(
+            dataset.waypoints, dataset.offsets, robot=robot.name,
+            joint_names=robot.joint_names, lower=robot.lower, upper=robot.upper,
+            options=RoadmapOptions(GmmOptions(max_components=SMALL_COMPONENTS,
+                                              subsample=4000, max_iter=60), seed=5),
+            dataset_seed=opts.seed, dataset_seconds=dataset.seconds)
+        tmp = fitted.with_name(f".{fitted.name}.{os.getpid()}.tmp")
+        tmp.write_bytes(pickle.dumps(built))
+        os.replace(tmp, fitted)
     return SmallRoadmap(robot, dataset, opts, parts, built)
 
 

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from folifarm.cli import main
 from folifarm.coordinator.roadmap import Roadmap
 
 
+@pytest.mark.slow  # plans a dataset and fits a mixture
 def test_build_small_roadmap_then_info(tmp_path, capsys) -> None:
     out = tmp_path / "rm.npz"
     rc = main(["roadmap", "build", "--paths", "30", "--max-components", "8", "--subsample",

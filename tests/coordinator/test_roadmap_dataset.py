@@ -27,6 +27,7 @@ def test_densify_bounds_gaps_and_keeps_vertices() -> None:
         assert np.min(np.linalg.norm(d - v, axis=1)) < 1e-12
 
 
+@pytest.mark.slow  # every tenth path re-checked every 0.005 rad
 def test_paths_are_self_collision_free_when_rechecked_densely(small) -> None:
     world = CollisionWorld(small.robot, scene_from_dict(EMPTY_SCENE), ObjectState())
     ds = small.dataset

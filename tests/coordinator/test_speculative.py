@@ -117,6 +117,8 @@ def test_first_complete_sequence_wins_and_the_rest_are_cancelled(simple) -> None
     assert sum(planner.repmap.total_counts().values()) - before == backend.samples_fed
 
 
+@pytest.mark.slow  # ~6 s each: the best sequence's jobs take 1 s apiece (what gives idle
+# workers the time to take alternatives, were speculation on)
 @pytest.mark.parametrize(("workers", "enabled"), [(8, False), (1, True)],
                          ids=["off", "one-worker"])
 def test_off_or_one_worker_is_the_paper_loop(simple, workers: int, enabled: bool) -> None:

@@ -112,6 +112,7 @@ def _worlds():
     return out
 
 
+@pytest.mark.slow  # 600 configurations x 32 worlds, each checked by Coal too
 def test_two_tier_equals_coal_on_random_configurations():
     robot = load_panda()
     rng = np.random.default_rng(7)

@@ -95,6 +95,7 @@ def test_random_bytes(cls, payload) -> None:
     _decodes_or_refuses(cls, payload)
 
 
+@pytest.mark.slow  # ~1-2 s a kind: 150 random msgpack trees with arrays
 @pytest.mark.parametrize("cls", SENT, ids=lambda c: c.KIND)
 @SETTINGS
 @given(body=VALUES)
@@ -102,6 +103,7 @@ def test_random_bodies_in_the_right_envelope(cls, body) -> None:
     _decodes_or_refuses(cls, codec.pack(cls.KIND, body))
 
 
+@pytest.mark.slow  # as above
 @pytest.mark.parametrize("cls", SENT, ids=lambda c: c.KIND)
 @SETTINGS
 @given(data=st.data())
@@ -126,6 +128,7 @@ def test_problem_decoder(body) -> None:
         Problem.from_bytes(codec.pack("problem", body), allow_files=False)
 
 
+@pytest.mark.slow  # as above, on a whole problem
 @SETTINGS
 @given(data=st.data())
 def test_problem_with_one_field_replaced(data, built_problems) -> None:

@@ -19,6 +19,9 @@ from folifarm.shared.plan_file import plan_from_dict
 from folifarm.shared.robot import load_panda
 from folifarm.workers.sim.execute import Check, execute_plan
 
+# every test here solves a problem (--local) and runs the plan under physics (seconds each)
+pytestmark = pytest.mark.slow
+
 PASSING = ("simple", "sequential", "crossing")
 
 
@@ -46,7 +49,6 @@ def _validate_json(path: Path, capsys) -> tuple[int, dict]:
     return rc, json.loads(capsys.readouterr().out.strip().splitlines()[-1])
 
 
-@pytest.mark.slow
 @pytest.mark.timeout(900)  # on a clean clone the first to build sequential and crossing
 @pytest.mark.parametrize("name", PASSING)
 def test_seeded_plans_execute(name: str, solved, capsys) -> None:

@@ -15,16 +15,26 @@ def _sapien_imported(code: str) -> str:
                           check=True).stdout.strip().splitlines()[-1]
 
 
-@pytest.mark.parametrize("module", ["folifarm.shared", "folifarm.shared.problem",
-                                    "folifarm.shared.timing", "folifarm.shared.plan_file",
-                                    "folifarm.coordinator.loop", "folifarm.coordinator.service",
-                                    "folifarm.workers.process", "folifarm.cli",
-                                    "folifarm.shared.validation",
-                                    "folifarm.workers.validation_server",
-                                    "folifarm.validation_client"])
-def test_module_does_not_import_sapien(module: str) -> None:
-    assert _sapien_imported(f"import sys, {module}\nfrom folifarm.cli import build_parser\n"
-                            "build_parser()") == "False"
+MODULES = ["folifarm.shared", "folifarm.shared.problem", "folifarm.shared.timing",
+           "folifarm.shared.plan_file", "folifarm.coordinator.loop",
+           "folifarm.coordinator.service", "folifarm.workers.process", "folifarm.cli",
+           "folifarm.shared.validation", "folifarm.workers.validation_server",
+           "folifarm.validation_client"]
+
+
+def _imports(*modules: str) -> str:
+    return (f"import sys, {', '.join(modules)}\nfrom folifarm.cli import build_parser\n"
+            "build_parser()")
+
+
+def test_no_module_imports_sapien() -> None:
+    """One interpreter imports them all (an import only adds modules, so none of them
+    imports SAPIEN if all of them together do not); when they do, one interpreter per
+    module names the ones that did."""
+    if _sapien_imported(_imports(*MODULES)) == "False":
+        return
+    culprits = [m for m in MODULES if _sapien_imported(_imports(m)) == "True"]
+    pytest.fail(f"importing {culprits or MODULES} imports SAPIEN")
 
 
 def test_sim_package_does_import_sapien() -> None:
