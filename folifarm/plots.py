@@ -10,10 +10,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from folifarm.shared.problem import FoliationKind, Problem
 from folifarm.shared.robot import load_panda
-from folifarm.shared.scene import Scene
+from folifarm.shared.scene import ManipulatedObject, Scene
 
 _KIND_COLOURS = {"placement": "tab:blue", "grasp": "tab:orange", "intersection": "tab:green"}
 
@@ -46,6 +47,20 @@ def _draw_scene_top(ax, scene: Scene) -> None:
     ax.annotate("robot base", (0, 0), xytext=(0.02, 0.02), fontsize=7)
 
 
+def _footprint(obj: ManipulatedObject, X_WorldObject: NDArray[np.float64], **style: Any):
+    """The top-view patch of the standing object at ``X_WorldObject``: a circle of the
+    cylinder's radius, or the box's rectangle turned by the placement's yaw (m, world xy)."""
+    from matplotlib.patches import Circle, Polygon
+
+    s = obj.shape
+    if s.kind != "box":
+        return Circle(X_WorldObject[:2, 3], s.radius, **style)
+    hx, hy, _ = np.asarray(s.size) / 2
+    corners = np.array([[-hx, -hy, 0], [hx, -hy, 0], [hx, hy, 0], [-hx, hy, 0]])
+    return Polygon((corners @ X_WorldObject[:3, :3].T + X_WorldObject[:3, 3])[:, :2],
+                   closed=True, **style)
+
+
 def _finish(ax, title: str) -> None:
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
@@ -73,8 +88,6 @@ def plot_unsolved(problem: Problem, summary: dict[str, Any], path: Path | str) -
 
 def _plot_problem(problem: Problem, path: Path | str, title: str,
                   tool_ends: bool = False) -> Path:
-    from matplotlib.patches import Circle
-
     plt, fig, (ax,) = _axes(1)
     _draw_scene_top(ax, problem.scene)
     if tool_ends:
@@ -84,16 +97,17 @@ def _plot_problem(problem: Problem, path: Path | str, title: str,
             xy = robot.fk(ep.q)[:2, 3]
             ax.plot([xy[0]], [xy[1]], marker="x", ms=10, mew=2, color=colour, zorder=7,
                     ls="none", label=label)
-    r = problem.scene.object.radius
+    obj = problem.scene.object
+    r = obj.footprint_radius
     for fol in problem.foliations:
         if fol.kind is FoliationKind.PLACEMENT:
             for k, X in enumerate(fol.coparams):
-                ax.add_patch(Circle(X[:2, 3], r, fc="none", ec="tab:blue", lw=1, zorder=3))
+                ax.add_patch(_footprint(obj, X, fc="none", ec="tab:blue", lw=1, zorder=3))
                 ax.annotate(f"{fol.name}[{k}]", X[:2, 3] + r, fontsize=6, color="tab:blue")
     for ep, colour, label in ((problem.start, "tab:green", "start"),
                               (problem.goal, "tab:red", "goal")):
         X = problem.coparam(ep.manifold)
-        ax.add_patch(Circle(X[:2, 3], r, fc=colour, alpha=0.5, zorder=4, label=label))
+        ax.add_patch(_footprint(obj, X, fc=colour, alpha=0.5, zorder=4, label=label))
     X_start = problem.coparam(problem.start.manifold)
     for fol in problem.foliations:
         if fol.kind is FoliationKind.GRASP:

@@ -34,7 +34,7 @@ from folifarm.shared.sphere_model import cache_folder
 ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
 # A MoveIt scene has no manipulated object; free-arm planning never uses this one.
-NO_OBJECT = ManipulatedObject("none", 0.01, 0.01)
+NO_OBJECT = ManipulatedObject.cylinder("none", 0.01, 0.01)
 
 
 def _read_yaml(path: Path | str) -> Any:

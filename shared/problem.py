@@ -55,10 +55,11 @@ class GraspConstraintSpec:
 
 
 def support_region(scene: Scene, support: str) -> tuple[float, float, float, float]:
-    """The top face of ``support`` inset by the object's radius (world x_lo, x_hi, y_lo,
-    y_hi, m): where the object's base centre may be while it slides on that support."""
+    """The top face of ``support`` inset by the object's footprint radius (a cylinder's
+    radius, a box's half-diagonal; world x_lo, x_hi, y_lo, y_hi, m): where the object's
+    base centre may be while it slides on that support, whatever its yaw."""
     s = scene.support(support)
-    r = scene.object.radius
+    r = scene.object.footprint_radius
     return (s.x_range[0] + r, s.x_range[1] - r, s.y_range[0] + r, s.y_range[1] - r)
 
 

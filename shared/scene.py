@@ -10,8 +10,9 @@ is at the centre of its base, z along its axis (up when it stands).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import Enum
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -60,24 +61,106 @@ class Support:
                 and self.y_range[0] + margin <= y <= self.y_range[1] - margin)
 
 
-@dataclass(frozen=True)
-class ManipulatedObject:
-    """The held object: an upright cylinder (a cup). Radius and height in m."""
+class ObjectShapeKind(Enum):
+    """The shape of the manipulated object (its tag in :class:`ManipulatedObject`)."""
 
-    name: str
+    CYLINDER = "cylinder"
+    BOX = "box"
+
+
+@dataclass(frozen=True)
+class CylinderGeometry:
+    """An upright cylinder (a cup): ``radius`` and ``height`` in m, axis along object z."""
+
     radius: float
     height: float
 
+    kind: ClassVar[ObjectShapeKind] = ObjectShapeKind.CYLINDER
+
+
+@dataclass(frozen=True)
+class BoxGeometry:
+    """An upright box: full extents ``size`` (x, y, z) in m along the object frame's axes."""
+
+    size: tuple[float, float, float]
+
+    kind: ClassVar[ObjectShapeKind] = ObjectShapeKind.BOX
+
+
+ObjectGeometry = CylinderGeometry | BoxGeometry
+
+
+@dataclass(frozen=True)
+class ManipulatedObject:
+    """The held object, standing upright on its base. Frame: the centre of its base, z up
+    (a cylinder's axis; a box's ``size[2]`` edge); a box's faces are normal to the frame's
+    axes. The one collision shape of construction, the worker, verification, SAPIEN and the
+    viewer is :attr:`shape` at :attr:`X_ObjectShape`."""
+
+    name: str
+    geometry: ObjectGeometry
+
+    @staticmethod
+    def cylinder(name: str, radius: float, height: float) -> ManipulatedObject:
+        """An upright cylinder of ``radius`` and ``height`` (m)."""
+        return ManipulatedObject(name, CylinderGeometry(float(radius), float(height)))
+
+    @staticmethod
+    def box(name: str, size: tuple[float, float, float]) -> ManipulatedObject:
+        """An upright box of full extents ``size`` (m)."""
+        return ManipulatedObject(name, BoxGeometry(tuple(float(v) for v in size)))  # type: ignore[arg-type]
+
+    @property
+    def kind(self) -> ObjectShapeKind:
+        return self.geometry.kind
+
+    @property
+    def height(self) -> float:
+        """Vertical extent (m) of the standing object."""
+        g = self.geometry
+        return g.height if isinstance(g, CylinderGeometry) else g.size[2]
+
+    @property
+    def radius(self) -> float:
+        """A cylinder's radius (m); a box has none (:attr:`footprint_radius` is what
+        placements use for either)."""
+        g = self.geometry
+        if not isinstance(g, CylinderGeometry):
+            raise AttributeError("a box object has no radius (see footprint_radius, geometry)")
+        return g.radius
+
+    @property
+    def footprint_radius(self) -> float:
+        """Radius (m) of the circle about the base centre that holds the object's footprint
+        under any yaw: a cylinder's radius, a box's half-diagonal (x, y). Placements and
+        slides keep the base centre this far inside a support's edge."""
+        g = self.geometry
+        if isinstance(g, CylinderGeometry):
+            return g.radius
+        return float(np.hypot(g.size[0], g.size[1]) / 2.0)
+
     @property
     def shape(self) -> Shape:
-        return Shape(kind="cylinder", radius=self.radius, length=self.height)
+        """The collision shape (centred at :attr:`X_ObjectShape`)."""
+        g = self.geometry
+        if isinstance(g, CylinderGeometry):
+            return Shape(kind="cylinder", radius=g.radius, length=g.height)
+        return Shape(kind="box", size=g.size)
 
     @property
     def X_ObjectShape(self) -> NDArray[np.float64]:
-        """The cylinder's centre in the object (base) frame."""
+        """The collision shape's centre in the object (base) frame."""
         X = np.eye(4)
         X[2, 3] = self.height / 2.0
         return X
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data: a cylinder in the original ``{name, radius, height}`` layout (so
+        cylinder problems serialise as before), a box as ``{name, box: [x, y, z]}``."""
+        g = self.geometry
+        if isinstance(g, CylinderGeometry):
+            return {"name": self.name, "radius": g.radius, "height": g.height}
+        return {"name": self.name, "box": list(g.size)}
 
 
 @dataclass(frozen=True)
@@ -117,8 +200,7 @@ class Scene:
         return {
             "obstacles": obstacles,
             "supports": [{"name": s.name, "top_of": s.obstacle} for s in self.supports],
-            "object": {"name": self.object.name, "radius": self.object.radius,
-                       "height": self.object.height},
+            "object": self.object.to_dict(),
         }
 
 
@@ -225,14 +307,40 @@ def scene_from_dict(raw: Any, field_name: str = "scene",
         if on not in by_name:
             raise SceneError(f"{f}.top_of", f"obstacle {on!r} does not exist")
         supports.append(_support_of(entry["name"], by_name[on], f))
-    obj = raw.get("object")
-    f = f"{field_name}.object"
-    if not isinstance(obj, dict):
-        raise SceneError(f, "expected a mapping (name, radius, height)")
-    cup = ManipulatedObject(name=str(obj.get("name", "cup")),
-                            radius=_number(obj.get("radius"), f"{f}.radius", True),
-                            height=_number(obj.get("height"), f"{f}.height", True))
+    cup = object_from_dict(raw.get("object"), f"{field_name}.object")
     return Scene(tuple(obstacles), tuple(supports), cup)
+
+
+def object_from_dict(obj: Any, field_name: str = "scene.object") -> ManipulatedObject:
+    """The manipulated object from plain data: ``{name, radius, height}`` (a cylinder, the
+    original form), ``{name, cylinder: {radius, height}}`` or ``{name, box: [x, y, z]}``
+    (full extents, m). Raises :class:`SceneError` naming the field."""
+    f = field_name
+    if not isinstance(obj, dict):
+        raise SceneError(f, "expected a mapping (name, and radius/height, cylinder or box)")
+    name = str(obj.get("name", "cup"))
+    forms = [k for k in ("cylinder", "box") if k in obj]
+    if "radius" in obj or "height" in obj:
+        forms.insert(0, "radius/height")
+    if len(forms) > 1:
+        raise SceneError(f, f"the object is both a {forms[0]} and a {forms[1]}: give one "
+                         "shape (radius/height, cylinder or box)")
+    extra = sorted(set(obj) - {"name", "radius", "height", "cylinder", "box"})
+    if extra:
+        raise SceneError(f"{f}.{extra[0]}",
+                         "unknown key (allowed: name, radius, height, cylinder, box)")
+    if "box" in obj:
+        size = _vector(obj["box"], 3, f"{f}.box", positive=True)
+        return ManipulatedObject.box(name, size)  # type: ignore[arg-type]
+    spec, g = (obj["cylinder"], f"{f}.cylinder") if "cylinder" in obj else (obj, f)
+    if not isinstance(spec, dict):
+        raise SceneError(g, "expected a mapping (radius, height)")
+    if g != f:
+        bad = sorted(set(spec) - {"radius", "height"})
+        if bad:
+            raise SceneError(f"{g}.{bad[0]}", "unknown key (allowed: radius, height)")
+    return ManipulatedObject.cylinder(name, _number(spec.get("radius"), f"{g}.radius", True),
+                                      _number(spec.get("height"), f"{g}.height", True))
 
 
 def load_scene(path: Path | str) -> Scene:

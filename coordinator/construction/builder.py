@@ -1,6 +1,7 @@
 """Build a :class:`~folifarm.shared.problem.Problem` from a problem file, with a disk cache.
 
-Steps (SPEC §1–2): placements per placement foliation; side grasps per grasp foliation;
+Steps (SPEC §1–2): placements per placement foliation; side grasps per grasp foliation
+(around a cylinder, on a box's face pairs: grasps.py);
 start/goal validated against the scene; intersections for every placement × grasp of the
 paired foliations (in parallel processes, one placement per job, each with its own seeded
 generator so the result does not depend on the number of processes); grasps without the
@@ -23,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
-from folifarm.coordinator.construction.grasps import side_grasps
+from folifarm.coordinator.construction.grasps import object_grasps
 from folifarm.coordinator.construction.intersections import (
     GraspSide,
     PlacementIntersector,
@@ -179,7 +180,9 @@ def build_problem(spec: ProblemSpec, seed: int = 0, workers: int | None = None,
             coparams[fs.name] = placements(scene, fs.placements, f"foliations[{i}]")  # type: ignore[arg-type]
         else:
             g = fs.grasps
-            coparams[fs.name] = side_grasps(g.count, g.heights, g.pitches_deg, g.yaw_range_deg)  # type: ignore[union-attr]
+            coparams[fs.name] = object_grasps(  # type: ignore[union-attr]
+                scene.object, g.count, g.heights, g.pitches_deg, g.yaw_range_deg,  # type: ignore[union-attr]
+                spec.finger_opening, spec.construction.clearance)
     clearance = spec.construction.clearance
     start = _check_endpoint(spec, "start", coparams, scene, clearance)
     goal = _check_endpoint(spec, "goal", coparams, scene, clearance)

@@ -44,11 +44,12 @@ def object_clear(scene: Scene, X_WorldObject: NDArray[np.float64], ignore: str,
 def placements(scene: Scene, spec: PlacementSpec, field: str) -> NDArray[np.float64]:
     """Every placement of ``spec`` as ``[n, 4, 4]`` ``X_WorldObject``; explicit poses are
     checked (an unusable one is an error: off the support, overhanging its edge, or in
-    collision), grid cells are filtered (the same edge margin: the object's radius)."""
+    collision), grid cells are filtered (the same edge margin: the object's footprint radius,
+    a cylinder's radius or a box's half-diagonal, as :func:`support_region` insets slides)."""
     support = scene.support(spec.support, f"{field}.support")
     z = support.height + spec.lift
     out = []
-    r = scene.object.radius
+    r = scene.object.footprint_radius  # the footprint under any yaw, as the slide region
     for i, (x, y, yaw) in enumerate(spec.poses):
         X = make_pose((x, y, z), rot_z(yaw))
         if not support.contains_xy(x, y):
@@ -58,8 +59,8 @@ def placements(scene: Scene, spec: PlacementSpec, field: str) -> NDArray[np.floa
             inside = min(x - support.x_range[0], support.x_range[1] - x,
                          y - support.y_range[0], support.y_range[1] - y)
             raise ProblemError(f"{field}.poses[{i}].xy",
-                               f"the object (radius {r:g} m) at ({x}, {y}) overhangs support "
-                               f"{support.name!r} by {(r - inside) * 1e3:.1f} mm; keep its "
+                               f"the object (footprint radius {r:g} m) at ({x}, {y}) overhangs "
+                               f"support {support.name!r} by {(r - inside) * 1e3:.1f} mm; keep its "
                                f"centre at least {r:g} m inside the support's edge")
         if not object_clear(scene, X, support.obstacle):
             raise ProblemError(f"{field}.poses[{i}]", "the object collides with an obstacle there")

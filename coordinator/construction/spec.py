@@ -17,6 +17,12 @@ from typing import Any
 import numpy as np
 import yaml
 
+from folifarm.coordinator.construction.grasps import (
+    BOX_SIDE_YAWS_DEG,
+    box_sides,
+    finger_gap,
+    pair_fits,
+)
 from folifarm.shared.collision import PLANNING_CLEARANCE
 from folifarm.shared.errors import ProblemError
 from folifarm.shared.problem import FoliationKind
@@ -26,7 +32,7 @@ from folifarm.shared.robot import (
     home_configuration,
     load_panda,
 )
-from folifarm.shared.scene import Scene, scene_from_dict
+from folifarm.shared.scene import BoxGeometry, Scene, scene_from_dict
 
 KNOWN_ROBOTS = ("panda",)
 
@@ -44,7 +50,9 @@ class PlacementSpec:
 
 @dataclass(frozen=True)
 class GraspGenSpec:
-    """Side grasps around the cup: ``count`` = yaws × heights × pitches (see grasps.py)."""
+    """Side grasps: around a cylinder ``count`` = yaws × heights × pitches; on a box the
+    face-normal yaws in ``yaw_range_deg`` whose face pair fits the gripper × heights ×
+    pitches, at most ``count`` (see grasps.py). Heights in m above the base, angles in deg."""
 
     count: int = 100
     heights: tuple[float, ...] = (0.04, 0.06)
@@ -307,9 +315,31 @@ def spec_from_dict(raw: Any, base_dir: Path | None = None) -> ProblemSpec:
                        lo=0.0, hi=0.05),
         dedup_tolerance=_num(c.get("dedup_tolerance", 0.01), "construction.dedup_tolerance",
                              lo=0.0))
+    _check_box_grasps(scene, foliations, finger_opening, cons.clearance)
     description = raw.get("description", "")
     return ProblemSpec(name, str(description), robot, scene, tuple(foliations), tuple(pairs),
                        start, goal, cons, raw, finger_opening)
+
+
+def _check_box_grasps(scene: Scene, foliations: list[FoliationSpec], finger_opening: float,
+                      clearance: float) -> None:
+    """A box object must have a face pair that fits the gripper (``scene.object.box``) and
+    each grasp foliation a fitting side in its ``yaw_range_deg``: there would be no grasp."""
+    g = scene.object.geometry
+    if not isinstance(g, BoxGeometry):
+        return
+    if not any(pair_fits(w, finger_opening, clearance) for w in g.size[:2]):
+        raise ProblemError("scene.object.box", (
+            f"no grasp fits: the box's horizontal extents {g.size[0]:g} x {g.size[1]:g} m "
+            f"are both wider than the gripper's {finger_gap(finger_opening):g} m opening "
+            f"less {clearance:g} m clearance on each side"))
+    for i, fs in enumerate(foliations):
+        if fs.grasps is not None and not box_sides(g.size, fs.grasps.yaw_range_deg,
+                                                   finger_opening, clearance):
+            raise ProblemError(f"foliations[{i}].grasps.yaw_range_deg", (
+                f"no grasp fits: no side of the box in {list(fs.grasps.yaw_range_deg)} deg "
+                "closes the fingers on a face pair narrower than the gripper's opening "
+                f"(sides at {', '.join(f'{y:g}' for y in BOX_SIDE_YAWS_DEG)} deg)"))
 
 
 def _robot(v: Any) -> tuple[str, float]:

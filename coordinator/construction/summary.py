@@ -14,7 +14,8 @@ def problem_summary(problem: Problem, build_seconds: float, cached: bool) -> dic
     ``construction_seconds``: time the uncached construction took. Placement foliations
     list their ``placements`` (object base ``xyz`` in the world frame, m, and ``yaw_rad``)
     with the ``support_height`` (world z of the support's top, m); grasp foliations their
-    constraint; ``fixed_joints``: the robot's locked joints (the fingers' opening, m)."""
+    constraint; ``fixed_joints``: the robot's locked joints (the fingers' opening, m);
+    ``object``: its ``kind`` (``cylinder``, ``box``) and its scene entry (sizes in m)."""
     from folifarm.shared.robot import load_panda
 
     robot = load_panda(problem.finger_opening)
@@ -60,6 +61,7 @@ def problem_summary(problem: Problem, build_seconds: float, cached: bool) -> dic
         "goal": endpoint(problem.goal),
         "obstacles": [o.name for o in problem.scene.obstacles],
         "supports": [s.name for s in problem.scene.supports],
+        "object": {"kind": problem.scene.object.kind.value, **problem.scene.object.to_dict()},
         "support_heights": {s.name: round(s.height, 6) for s in problem.scene.supports},
         "fixed_joints": dict(robot.fixed_joints),
         "build_seconds": round(build_seconds, 3),

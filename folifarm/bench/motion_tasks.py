@@ -61,7 +61,7 @@ class MotionTask:
 def _crosses_wall(problem: Problem, a: NDArray[np.float64], b: NDArray[np.float64]) -> bool:
     """Whether the straight xy path of the cup from ``a`` to ``b`` (object poses) meets a
     box obstacle other than the support, inflated by the cup radius."""
-    radius = problem.scene.object.radius
+    radius = problem.scene.object.footprint_radius
     pts = np.linspace(a[:2, 3], b[:2, 3], 60)
     for o in problem.scene.obstacles:
         if o.shape.kind != "box" or o.name == "table":

@@ -40,6 +40,10 @@ def _show(args: argparse.Namespace) -> int:
     print(f"  file: {path}")
     print(f"  robot: {summary['robot']} ({summary['dof']} DoF, tool frame "
           f"{summary['tool_frame']})")
+    obj = summary["object"]
+    size = (f"box {' x '.join(f'{v:g}' for v in obj['box'])} m" if obj["kind"] == "box"
+            else f"cylinder radius {obj['radius']:g} m, height {obj['height']:g} m")
+    print(f"  object: {obj['name']} ({size})")
     print("  foliations:")
     for f in summary["foliations"]:
         print(f"    {f['name']:<24} {f['kind']:<10} {f['n_manifolds']:>4} manifolds "
@@ -58,8 +62,9 @@ def _show(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("problems", help="list the shipped problems or show what one builds",
-                       description="Shipped foliated problems (simple, simple-obstacles, "
-                       "sequential, crossing; sequential-small, crossing-small as smoke "
+                       description="Shipped foliated problems (simple, simple-box, "
+                       "simple-obstacles, sequential, crossing; sequential-small, "
+                       "crossing-small as smoke "
                        "tests) and user problem files (YAML/JSON; see "
                        "docs/problem-format.md).")
     s = p.add_subparsers(dest="problems_command", metavar="ACTION")

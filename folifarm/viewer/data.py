@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 
 from folifarm.shared.plan_file import Plan, PlanError, StepKind
 from folifarm.shared.robot import FINGER_OPENING_M, MAX_FINGER_OPENING_M, panda_files
-from folifarm.shared.scene import Scene
+from folifarm.shared.scene import ManipulatedObject, Scene
 from folifarm.shared.timing import TimingOptions, task_start_times, time_plan
 from folifarm.shared.transforms import inverse, matrix_to_quat_wxyz
 
@@ -129,6 +129,18 @@ def _obstacle(ob: Any) -> dict[str, Any]:
     return d
 
 
+def _object_shape(obj: ManipulatedObject) -> dict[str, Any]:
+    """The object's collision shape for the page: ``kind`` (``cylinder``: ``radius``;
+    ``box``: ``size``, full extents) and ``height`` (m); drawn from its base centre, z up."""
+    s = obj.shape
+    d: dict[str, Any] = {"kind": s.kind, "height": obj.height}
+    if s.kind == "box":
+        d["size"] = list(s.size)
+    else:
+        d["radius"] = s.radius
+    return d
+
+
 def _coparam_label(step: Any) -> str:
     if step.kind is StepKind.GRASP:
         return f"grasp {step.manifold}"
@@ -170,8 +182,7 @@ def view_data(plan: Plan, scene: Scene, options: ViewOptions | None = None,
         "n_frames": n,
         "meshes": panda.meshes(),
         "robot_poses": _b64(panda.poses(Q), "<f4"),
-        "cup": {"radius": scene.object.radius, "height": scene.object.height,
-                "poses": _b64(cup, "<f4"),
+        "cup": {**_object_shape(scene.object), "poses": _b64(cup, "<f4"),
                 "goal": _pose7(next(s.X_WorldObject for s in reversed(steps)
                                     if s.X_WorldObject is not None)).tolist()},
         "obstacles": [_obstacle(ob) for ob in scene.obstacles],

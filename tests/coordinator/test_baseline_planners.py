@@ -68,7 +68,7 @@ def make_problem(pairs=PAIRS, start: ManifoldRef = P0, goal: ManifoldRef = P2) -
     )
     its = tuple(Intersection(p, g, np.stack([np.full(7, k * 0.1), np.full(7, k * 0.1 + 0.05)]))
                 for k, (p, g) in enumerate(pairs))
-    scene = Scene((), (), ManipulatedObject("cup", 0.037, 0.106))
+    scene = Scene((), (), ManipulatedObject.cylinder("cup", 0.037, 0.106))
     return Problem(name="toy", robot="panda", scene=scene, foliations=fols, intersections=its,
                    start=Endpoint(start, np.zeros(7)), goal=Endpoint(goal, np.ones(7)))
 

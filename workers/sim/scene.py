@@ -7,9 +7,10 @@ order of :attr:`folifarm.shared.robot.Robot.joint_names`; the two finger joints 
 :attr:`SapienSceneOptions.finger_opening` (the problem's, default
 :data:`folifarm.shared.robot.FINGER_OPENING_M`) and never appear in those vectors.
 
-Obstacles are static actors; the cup (``scene.object``) is a dynamic cylinder whose frame is
-the centre of its base, z along its axis. Shapes and collision groups are made by
-:mod:`folifarm.workers.sim.shapes` (which turns PhysX cylinders' local x axis onto z).
+Obstacles are static actors; the cup (``scene.object``, a cylinder or a box: its own
+collision shape) is a dynamic actor whose frame is the centre of its base, z up. Shapes and
+collision groups are made by :mod:`folifarm.workers.sim.shapes` (which turns PhysX
+cylinders' local x axis onto z).
 
 ``sapien`` is imported inside functions only, so importing this module stays cheap. Without
 a GPU only a physics-only scene can be made (``PhysxCpuSystem``); ``render=True`` asks for
@@ -31,6 +32,7 @@ from folifarm.workers.sim.shapes import (
     add_shape,
     add_visual,
     filter_self_collisions,
+    physx_shape,
     pose_matrix,
     sapien_pose,
     shape_local_pose,
@@ -202,8 +204,6 @@ class SapienScene:
         the tool link (a driven/locked joint would let it spin). It never collides with the
         hand links. Only one attachment per scene: PhysX shapes cannot be detached again.
         """
-        import sapien
-
         if self.held_shape is not None:
             raise RuntimeError("the cup is already attached (shapes cannot be detached)")
         X = np.asarray(X_ToolObject, dtype=float)
@@ -211,8 +211,7 @@ class SapienScene:
             self.scene.remove_entity(self.cup)
             self.cup = None
         obj = self.description.object
-        shape = sapien.physx.PhysxCollisionShapeCylinder(
-            radius=obj.radius, half_length=obj.height / 2.0, material=self._material())
+        shape = physx_shape(obj.shape, self._material())  # the object's own collision shape
         shape.set_local_pose(sapien_pose(X @ obj.X_ObjectShape @ shape_local_pose(obj.shape)))
         shape.set_density(self.options.object_density)
         shape.set_collision_groups([1, 1, HELD_BIT, 0])

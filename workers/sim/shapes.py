@@ -80,6 +80,21 @@ def add_shape(builder: Any, shape: Shape, X_ActorShape: NDArray[np.float64], mat
         raise ValueError(f"unknown shape kind {shape.kind!r}")
 
 
+def physx_shape(shape: Shape, material: Any) -> Any:
+    """A free-standing PhysX collision shape of a box or cylinder ``shape`` (sizes in m;
+    the caller sets its local pose with :func:`shape_local_pose`): what a held object
+    becomes when it is attached to the tool link."""
+    import sapien
+
+    if shape.kind == "box":
+        return sapien.physx.PhysxCollisionShapeBox(
+            half_size=[s / 2.0 for s in shape.size], material=material)
+    if shape.kind == "cylinder":
+        return sapien.physx.PhysxCollisionShapeCylinder(
+            radius=shape.radius, half_length=shape.length / 2.0, material=material)
+    raise ValueError(f"a held object cannot be a {shape.kind}")
+
+
 def add_visual(builder: Any, shape: Shape, X_ActorShape: NDArray[np.float64],
                color: tuple[float, float, float, float]) -> None:
     """Visual twin of :func:`add_shape` (only for render-capable scenes)."""

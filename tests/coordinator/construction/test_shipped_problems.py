@@ -11,13 +11,15 @@ from folifarm.shared.problem import FoliationKind, Problem
 from folifarm.shared.robot import load_panda
 from folifarm.shared.transforms import inverse
 
-NAMES = ["simple", "simple-obstacles", "sequential-small", "crossing-small", "sequential",
-         "crossing"]
+NAMES = ["simple", "simple-box", "simple-obstacles", "sequential-small", "crossing-small",
+         "sequential", "crossing"]
 # the benchmark problems take minutes to build on 2 cores (crossing: 40 cells x 100 grasps)
 HARD = {"sequential", "crossing"}
 # kept grasps per grasp foliation: in the hard sequential only some drag grasps fit under
 # the upper board (17 of 100 at seed 0), and fewer deliver grasps clear its front edge (35)
-MIN_GRASPS = {"sequential": 15}
+MIN_GRASPS = {"sequential": 15, "simple-box": 6}
+# grasps generated per grasp foliation (100; a box has 3 sides x 2 heights x 2 pitches)
+GENERATED = {"simple-box": 12}
 
 
 def test_shipped_names() -> None:
@@ -59,7 +61,7 @@ def test_problem_is_sound(name: str, built_problems) -> None:
     # enough kept grasps per grasp foliation (50, fewer where the problem says why)
     for fol in problem.foliations:
         if fol.kind is FoliationKind.GRASP:
-            assert fol.n_generated == 100
+            assert fol.n_generated == GENERATED.get(name, 100)
             assert fol.n_manifolds >= MIN_GRASPS.get(name, 50), fol.name
     # every foliation pair the task must cross has intersections
     pairs = problem.intersections_by_pair()
