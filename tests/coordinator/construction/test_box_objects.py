@@ -167,3 +167,13 @@ def test_problems_show_a_box(capsys, built_problems) -> None:
     assert out["cached"] is True and out["n_intersections"] > 0
     assert main(["problems", "show", "simple-box"]) == 0
     assert "object: box (box 0.05 x 0.05 x 0.12 m)" in capsys.readouterr().out
+
+
+def test_a_built_box_problem_travels_as_bytes(built_problems) -> None:
+    """The problem bytes a client sends a farm (docs/protocol.md) carry the box."""
+    from folifarm.shared.problem import Problem
+
+    problem = built_problems("simple-box")
+    back = Problem.from_bytes(problem.to_bytes())
+    assert back.scene.object == problem.scene.object == ManipulatedObject.box(
+        "box", (0.05, 0.05, 0.12))
