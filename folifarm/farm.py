@@ -114,8 +114,11 @@ class Farm:
             time.sleep(0.05)
 
     def close(self) -> None:
-        stop_workers(self.processes)
+        for p in self.processes:  # SIGTERM first: then the coordinator answers their held
+            if p.is_alive():      # job requests as it closes, so none waits hold_seconds
+                p.terminate()
         self.coordinator.close()
+        stop_workers(self.processes)
         if shm_configured(self.flags):  # a --config turned shared memory on
             from folifarm.shared.shm_hygiene import clean_stale_segments
 
