@@ -73,6 +73,27 @@ def _kept_base(config: pytest.Config) -> Path:
     return config._folifarm_tmp  # type: ignore[attr-defined]
 
 
+KEPT_DAYS = 14
+"""Kept folders no run has used for this many days are removed (old code's digests)."""
+
+
+def _kept(config: pytest.Config, name: str) -> Path:
+    """``<kept>/<name>``, created, marked as used now; folders beside it unused for
+    :data:`KEPT_DAYS` days removed."""
+    import shutil
+    import time
+
+    base = _kept_base(config)
+    path = base / name
+    path.mkdir(parents=True, exist_ok=True)
+    os.utime(path)
+    old = time.time() - KEPT_DAYS * 86400
+    for other in base.iterdir():
+        if other.is_dir() and other != path and other.stat().st_mtime < old:
+            shutil.rmtree(other, ignore_errors=True)
+    return path
+
+
 def pytest_configure(config: pytest.Config) -> None:
     """Point the folifarm cache (problems, the robot's sphere model) at the tests' own
     folder before anything is collected: ``<kept>/<digest of the construction code>`` (see
@@ -80,8 +101,7 @@ def pytest_configure(config: pytest.Config) -> None:
     the problems no earlier run of the same construction code built. Entries are
     content-keyed and written atomically, so sessions running at once share it. Tests never
     see a user's ``~/.cache``."""
-    path = _kept_base(config) / code_digest("coordinator/construction/builder.py")
-    path.mkdir(parents=True, exist_ok=True)
+    path = _kept(config, code_digest("coordinator/construction/builder.py"))
     os.environ["FOLIFARM_CACHE_DIR"] = str(path)
 
 
@@ -91,9 +111,7 @@ def kept_folder(request: pytest.FixtureRequest):
     (and the project modules they import) make: ``<kept>/<name>-<digest>``."""
 
     def get(name: str, *sources: str) -> Path:
-        path = _kept_base(request.config) / f"{name}-{code_digest(*sources)}"
-        path.mkdir(parents=True, exist_ok=True)
-        return path
+        return _kept(request.config, f"{name}-{code_digest(*sources)}")
 
     return get
 

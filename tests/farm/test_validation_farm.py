@@ -52,31 +52,41 @@ def _json_out(capsys) -> dict:
     return json.loads(capsys.readouterr().out.strip().splitlines()[-1])
 
 
+# (joint 2, joint 4) directions tried in turn, the shoulder and elbow bent forward first:
+# which one takes the hand into the table depends on the waypoint, and which waypoints a plan
+# has on its seed and on the planner's timing (in one CI run no waypoint of the first task
+# reached the table bent forward only)
+_BENDS = ((1, 1), (1, 0), (1, -1), (0, 1), (-1, 1), (0, -1), (-1, 0), (-1, -1))
+
+
 def _into_table(q: np.ndarray) -> np.ndarray | None:
-    """``q`` with joints 2 and 4 bent until the hand is 6 cm into the table; ``None`` when
-    their limits stop it first (the loop must end: which waypoint a plan has depends on
-    its seed and on the planner's timing)."""
+    """``q`` with joints 2 and 4 bent (in the first of :data:`_BENDS` that gets there before
+    their limits) until the hand is 6 cm into the table; ``None`` when none does. Every
+    loop ends: each step moves a joint toward its limit, or the direction is given up."""
     robot = load_panda()
-    out = q.copy()
-    while robot.fk(out)[2, 3] > -0.06:
-        before = out.copy()
-        out[1] = min(out[1] + 0.02, robot.upper[1])
-        out[3] = min(out[3] + 0.02, robot.upper[3])
-        if np.array_equal(out, before):
-            return None
-    return out
+    for s2, s4 in _BENDS:
+        out = q.copy()
+        while robot.fk(out)[2, 3] > -0.06:
+            before = out.copy()
+            out[1] = np.clip(out[1] + 0.02 * s2, robot.lower[1], robot.upper[1])
+            out[3] = np.clip(out[3] + 0.02 * s4, robot.lower[3], robot.upper[3])
+            if np.array_equal(out, before):
+                break
+        else:
+            return out
+    return None
 
 
-def _push_into_table(path: np.ndarray) -> np.ndarray:
-    """``path`` with one waypoint (the middle one, or the nearest to it that can be) pushed
-    into the table."""
+def _push_into_table(path: np.ndarray) -> tuple[int, np.ndarray]:
+    """``(k, path)``: ``path`` with waypoint ``k`` (the middle one, or the nearest to it
+    that can be) pushed into the table."""
     mid = len(path) // 2
     for k in sorted(range(len(path)), key=lambda k: abs(k - mid)):
         q = _into_table(path[k])
         if q is not None:
             out = path.copy()
             out[k] = q
-            return out
+            return k, out
     raise AssertionError("no waypoint of the plan's first task reaches the table")
 
 
@@ -104,7 +114,7 @@ def test_corrupted_plans_fail_with_the_field_named(farm1, plan_file, tmp_path: P
     path, raw = plan_file
     # a waypoint pushed into the table: the physics check fails on contacts, exit 1
     bad = copy.deepcopy(raw)
-    bad["tasks"][0]["path"] = _push_into_table(np.asarray(bad["tasks"][0]["path"])).tolist()
+    bad["tasks"][0]["path"] = _push_into_table(np.asarray(bad["tasks"][0]["path"]))[1].tolist()
     f = tmp_path / "into-table.json"
     f.write_text(json.dumps(bad))
     capsys.readouterr()

@@ -69,16 +69,42 @@ def _failed(report, check: Check) -> list:
     return [f for f in report.failures if f.check is check]
 
 
-def _into_table(q: np.ndarray) -> np.ndarray:
-    """``q`` with the shoulder and elbow bent until the hand is 6 cm below the table top."""
+# (joint 2, joint 4) directions tried in turn, the shoulder and elbow bent forward first:
+# which one takes the hand into the table depends on the waypoint, and which waypoints a plan
+# has on its seed and on the planner's timing (in one CI run no waypoint of the first task
+# reached the table bent forward only)
+_BENDS = ((1, 1), (1, 0), (1, -1), (0, 1), (-1, 1), (0, -1), (-1, 0), (-1, -1))
+
+
+def _into_table(q: np.ndarray) -> np.ndarray | None:
+    """``q`` with joints 2 and 4 bent (in the first of :data:`_BENDS` that gets there before
+    their limits) until the hand is 6 cm into the table; ``None`` when none does. Every
+    loop ends: each step moves a joint toward its limit, or the direction is given up."""
     robot = load_panda()
-    out = q.copy()
-    for _ in range(200):
-        if robot.fk(out)[2, 3] < -0.06:
+    for s2, s4 in _BENDS:
+        out = q.copy()
+        while robot.fk(out)[2, 3] > -0.06:
+            before = out.copy()
+            out[1] = np.clip(out[1] + 0.02 * s2, robot.lower[1], robot.upper[1])
+            out[3] = np.clip(out[3] + 0.02 * s4, robot.lower[3], robot.upper[3])
+            if np.array_equal(out, before):
+                break
+        else:
             return out
-        out[1] = min(out[1] + 0.02, robot.upper[1])
-        out[3] = min(out[3] + 0.02, robot.upper[3])
-    raise AssertionError("could not push the hand into the table")
+    return None
+
+
+def _push_into_table(path: np.ndarray) -> tuple[int, np.ndarray]:
+    """``(k, path)``: ``path`` with waypoint ``k`` (the middle one, or the nearest to it
+    that can be) pushed into the table."""
+    mid = len(path) // 2
+    for k in sorted(range(len(path)), key=lambda k: abs(k - mid)):
+        q = _into_table(path[k])
+        if q is not None:
+            out = path.copy()
+            out[k] = q
+            return k, out
+    raise AssertionError("no waypoint of the plan's first task reaches the table")
 
 
 def test_waypoint_in_obstacle_fails_on_contacts(solved, built_problems) -> None:
@@ -87,9 +113,7 @@ def test_waypoint_in_obstacle_fails_on_contacts(solved, built_problems) -> None:
     bad = copy.deepcopy(raw)
     task = bad["tasks"][0]
     assert task["kind"] == "placement"
-    path = np.asarray(task["path"])
-    k = len(path) // 2
-    path[k] = _into_table(path[k])
+    k, path = _push_into_table(np.asarray(task["path"]))
     world = CollisionWorld(load_panda(), problem.scene,
                            ObjectState.standing(np.asarray(task["X_WorldObject"])))
     assert not world.is_free(path[k])
