@@ -116,6 +116,9 @@ class JobBook:
         self.dead_letters = 0
         #: offers whose lease ran out before their result (requeued)
         self.leases_expired = 0
+        #: since when jobs are queued with no worker alive (``None``: a worker is, or
+        #: nothing is queued)
+        self._no_worker_since: float | None = None
         self.results_rejected = 0
         self.seq_gaps = 0
         self.batches_late = 0
@@ -339,6 +342,7 @@ class JobBook:
             elif now - st.stuck_since > self.options.refused_wait:
                 self._queue.remove(uid)  # every worker that could plan it refused or left
                 out += self._fail_refused(st, "no other worker to plan it", 0, 0.0, now)
+        out += self._fail_if_no_worker(now)
         for st in list(self._jobs.values()):
             if (st.phase is JobPhase.RUNNING and not st.cancelled and st.owner is not None
                     and now > st.lease_deadline):
@@ -352,6 +356,31 @@ class JobBook:
                 st.phase = JobPhase.DONE
                 out.append(Deliver(st.call.call_id, Withdrawn(st.index, st.job)))
         return out + self._match(now)
+
+    def _fail_if_no_worker(self, now: float) -> list[Effect]:
+        """Jobs queued while no worker has been alive for ``no_worker_wait`` s are delivered
+        as ``COULD_NOT_RUN`` (a call never waits for ever on a farm with no worker left,
+        issue 25); the clock restarts whenever a worker is alive or nothing is queued."""
+        if not self._queue or any(w.alive and not w.quarantined
+                                  for w in self.registry.workers()):
+            self._no_worker_since = None
+            return []
+        if self._no_worker_since is None:
+            self._no_worker_since = now
+            return []
+        if now - self._no_worker_since <= self.options.no_worker_wait:
+            return []
+        out: list[Effect] = []
+        waited = now - self._no_worker_since
+        log.error("no worker alive for %.0f s: %d queued jobs fail", waited, len(self._queue))
+        for uid in list(self._queue):
+            st = self._jobs[uid]
+            if st.phase is not JobPhase.QUEUED:
+                continue  # withdrawn with a failed sibling meanwhile
+            self._queue.remove(uid)
+            out += self._fail(st, f"no worker alive for {waited:.0f} s", 0, 0.0, now)
+        self._no_worker_since = None
+        return out
 
     def close(self) -> list[Effect]:
         """Answer every held job request with no job."""

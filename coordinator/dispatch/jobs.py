@@ -33,6 +33,9 @@ class DispatchOptions:
     ``max_workers``: workers tracked at most (requests of more are refused).
     ``lease_grace``: how long (s) past its time limit an offered job may go unanswered
     before its lease runs out and it is requeued (whatever its holder's heartbeats say).
+    ``no_worker_wait``: how long (s) jobs stay queued while no worker is alive before
+    they are delivered as ``COULD_NOT_RUN`` (a solve on a farm whose workers all died
+    ends with a clear status instead of waiting for ever).
     ``max_attempts``: attempts of one job in all, whatever requeued it (a lost worker,
     missed heartbeats, ``COULD_NOT_RUN``, a refused result); after that it is delivered as
     ``COULD_NOT_RUN`` (a dead letter)."""
@@ -51,6 +54,7 @@ class DispatchOptions:
     max_attempts: int = 8
     lease_grace: float = 30.0
     quarantine_seconds: float = 600.0
+    no_worker_wait: float = 120.0
     max_pending_samples: int = 2_000_000
     """Raw feedback samples (not classified by their worker) waiting for the consumer at
     most; beyond, the ingest thread waits (and the feedback ring overflows: batches are
@@ -61,7 +65,8 @@ class DispatchOptions:
 
     def __post_init__(self) -> None:
         for name in ("hold_seconds", "heartbeat_timeout", "cancel_grace", "refused_wait",
-                     "forget_workers_after", "lease_grace", "quarantine_seconds"):
+                     "forget_workers_after", "lease_grace", "quarantine_seconds",
+                     "no_worker_wait"):
             v = getattr(self, name)
             if not v > 0:
                 raise ValueError(f"dispatch option {name} must be positive, got {v!r}")

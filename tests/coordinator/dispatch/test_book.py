@@ -482,3 +482,26 @@ def test_a_flood_of_fake_worker_ids_cannot_lock_out_a_real_worker() -> None:
     ids = {w.worker_id for w in f.book.status(f.now).workers}
     assert {"real", "busy"} <= ids and len(ids) == 50
     assert f.book.status(f.now).running_jobs == 1
+
+
+def test_jobs_queued_with_no_worker_alive_fail_after_no_worker_wait() -> None:
+    """Issue 25: a call on a farm whose workers all died ends with ``COULD_NOT_RUN``
+    after ``no_worker_wait`` s instead of waiting for ever; a worker alive resets it."""
+    f = Farm(DispatchOptions(no_worker_wait=10.0))
+    f.ask("w1")
+    f.book.open_call("pk", [job("a"), job("b"), job("c")], f.now)
+    f.run(f.book.token("w1", False, f.now))  # its only worker dies with job a
+    f.tick(9.0)
+    f.tick(0.5)
+    assert f.delivered == [] and f.book.status(f.now).queue_length == 3
+    f.ask("w2")  # a worker joins (and takes a): the clock restarts
+    f.tick(0.5)
+    f.run(f.book.token("w2", False, f.now))
+    f.tick(1.0)  # the clock starts again here
+    f.tick(9.5)
+    assert f.delivered == []  # 9.5 s since: it would have failed without the restart
+    f.tick(1.0)
+    done = [e for e in f.delivered if isinstance(e, Finished)]
+    assert done and all(d.result.status is MotionStatus.COULD_NOT_RUN for d in done)
+    assert "no worker alive" in done[0].result.message
+    assert f.book.status(f.now).queue_length == 0
