@@ -62,7 +62,8 @@ class Farm:
                  dispatch: DispatchOptions | None = None,
                  worker: WorkerOptions | None = None, state_dir: str | None = None,
                  worker_config: str | None = None, *, defaults: SolveOptions | None = None,
-                 experience: str | os.PathLike | None = None) -> None:
+                 experience: str | os.PathLike | None = None,
+                 supervise: bool = False) -> None:
         flags = flags.with_defaults(mode=ZenohMode.ROUTER,
                                     listen=() if flags.connect else (DEFAULT_ENDPOINT,))
         self.flags = flags
@@ -84,6 +85,21 @@ class Farm:
         except BaseException:
             stop_workers(self.processes)
             raise
+        #: ``supervise``: a thread restarts a worker process that dies (back-off as ``up``:
+        #: :class:`~folifarm.supervise.Supervisor`), so an embedded farm keeps its workers
+        self._stop_supervising = threading.Event()
+        self._supervisor_thread: threading.Thread | None = None
+        if supervise and self.processes:
+            sup = Supervisor(lambda: start_workers(self.worker_options, 1)[0],
+                             self.processes, echo=False)
+            self._supervisor_thread = threading.Thread(
+                target=self._supervise, args=(sup,), name="farm-supervisor", daemon=True)
+            self._supervisor_thread.start()
+
+    def _supervise(self, sup: Supervisor) -> None:
+        while not self._stop_supervising.wait(0.25):
+            sup.poll()
+            self.processes = sup.processes
 
     @classmethod
     def local(cls, workers: int | None = None, *, defaults: SolveOptions | None = None,
@@ -109,11 +125,16 @@ class Farm:
         while len(self.coordinator.status().alive_workers) < n:
             if time.monotonic() > deadline:
                 raise FolifarmError(f"fewer than {n} workers joined within {timeout:g} s")
-            if self.processes and not any(p.is_alive() for p in self.processes):
+            if (self._supervisor_thread is None and self.processes
+                    and not any(p.is_alive() for p in self.processes)):
                 raise FolifarmError("every worker process exited")
             time.sleep(0.05)
 
     def close(self) -> None:
+        if self._supervisor_thread is not None:  # no restart while stopping
+            self._stop_supervising.set()
+            self._supervisor_thread.join()
+            self._supervisor_thread = None
         for p in self.processes:  # SIGTERM first: then the coordinator answers their held
             if p.is_alive():      # job requests as it closes, so none waits hold_seconds
                 p.terminate()
@@ -135,11 +156,12 @@ def embedded_farm(workers: int | None = None, *, defaults: SolveOptions | None =
                   experience: str | os.PathLike | None = None) -> Farm:
     """A loopback-only farm of ``workers`` workers (default: one per core) on a free port
     and a prefix of its own; close it (or use it as a context manager) when done. Nothing
-    waits for the workers: jobs queue until they join."""
+    waits for the workers: jobs queue until they join. A worker process that dies is
+    restarted (back-off as ``folifarm up``'s), so a one-shot solve keeps its workers."""
     n = workers or os.cpu_count() or 1
     flags = ZenohFlags(listen=(f"tcp/127.0.0.1:{free_port()}",), mode=ZenohMode.ROUTER,
                        prefix=f"folifarm-embedded-{os.getpid()}-{next(_EMBEDDED)}")
-    return Farm(flags, n, defaults=defaults, experience=experience)
+    return Farm(flags, n, defaults=defaults, experience=experience, supervise=True)
 
 
 _EMBEDDED = itertools.count()

@@ -32,8 +32,11 @@ class Supervisor:
 
     def __init__(self, start: Callable[[], Any], processes: list[Any], *,
                  initial: float = 1.0, maximum: float = 30.0, stable_after: float = 60.0,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic, echo: bool = True) -> None:
         self._start, self._clock = start, clock
+        #: also print each restart on stdout (``folifarm up``/``worker``); off where stdout
+        #: is a command's result (an embedded farm under ``solve --json``): logged only
+        self.echo = echo
         self.initial, self.maximum, self.stable_after = initial, maximum, stable_after
         now = clock()
         self._slots = [_Slot(p, now, initial) for p in processes]
@@ -56,8 +59,9 @@ class Supervisor:
                 s.restart_at = now + s.backoff
                 log.warning("worker %d (pid %s) exited with %s after %.1f s; restarting in "
                             "%.1f s", i, p.pid, p.exitcode, lived, s.backoff)
-                print(f"folifarm: worker {i} (pid {p.pid}) exited with {p.exitcode}; "
-                      f"restarting in {s.backoff:.1f} s", flush=True)
+                if self.echo:
+                    print(f"folifarm: worker {i} (pid {p.pid}) exited with {p.exitcode}; "
+                          f"restarting in {s.backoff:.1f} s", flush=True)
                 s.backoff = min(self.maximum, 2 * s.backoff)
                 s.process = None
             if s.process is None and s.restart_at is not None and now >= s.restart_at:
