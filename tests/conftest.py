@@ -127,8 +127,8 @@ def compiled_kernels(_private_cache: Path) -> None:
     """Compile the numba kernels once, in this process, before a test spawns workers: on a
     clean clone the first compilation takes seconds, and worker processes started together
     would each compile them instead of loading numba's on-disk cache. Asked for by the
-    fixtures and tests that start worker processes (every test under ``tests/farm/``), not
-    by the rest, which need no robot."""
+    fixtures and tests that start worker processes (every test under ``tests/farm/``) and
+    those that time a planner's first call, not by the rest."""
     from folifarm.shared.robot import load_panda
     from folifarm.workers.warmup import warm_up
 

@@ -144,7 +144,10 @@ def walled_task(task):
                       task.q_goal)
 
 
+@pytest.mark.usefixtures("compiled_kernels")  # a first call's kernel loading is no search
 def test_timeout_returns_the_samples(slide_task):
+    """Under a 2-core CPU hog, a first planning call in the process spent 3.5 s of its
+    0.3 s limit loading the compiled kernels (1 iteration, 2 samples): hence the warm-up."""
     t = walled_task(slide_task)
     r = planner_for(t, seed=0, time_limit=0.3).plan(t.q_start, t.q_goal)
     assert r.status is MotionStatus.TIMEOUT
