@@ -51,6 +51,7 @@ import threading
 import time
 from collections import OrderedDict
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -135,6 +136,10 @@ class ZenohBackend:
         self.book = JobBook(self.options, self.coordinator_id)
         self.store = ProblemStore(self.options.problems_kept)
         self.verifier = ResultVerifier(verify)
+        #: solved results are verified here, not on Zenoh's callback thread (2-4 ms each:
+        #: it stalled every other message the thread carries; issue 25); one thread, as
+        #: the verifier's worlds are used under its lock
+        self._verify_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="verify")
         self._problems: dict[str, tuple[Problem, int]] = {}  # pinned problems, by key
         self.malformed = 0
         #: job requests received on ``jobs/next``, and carried by results (``wants_next``)
@@ -275,6 +280,7 @@ class ZenohBackend:
         if self._closed.is_set():
             return
         self._closed.set()
+        self._verify_pool.shutdown(wait=True, cancel_futures=True)
         self._house.join(timeout=2.0)
         self._ingest.join(timeout=2.0)
         with self._lock:
@@ -381,6 +387,19 @@ class ZenohBackend:
         except MessageError as exc:
             self._malformed("result", exc, query)
             return
+        if not msg.result.solved:
+            self._take_result(query, msg)
+            return
+        try:  # answered from the pool thread (the query is kept until then)
+            self._verify_pool.submit(self._take_result, query, msg)
+        except RuntimeError:  # closing: the worker's result is not taken
+            with contextlib.suppress(Exception):
+                reply_ok(query, self.keys.job_result,
+                         ResultAck(msg.job_id, msg.attempt, False).encode())
+
+    def _take_result(self, query: Any, msg: JobResultMessage) -> None:
+        """Verify a solved result (:class:`ResultVerifier`), hand the result to the book
+        and answer the worker (the ack, then its next offer when it ``wants_next``)."""
         verdict = None
         if msg.result.solved:  # checked outside the lock (milliseconds)
             with self._lock:

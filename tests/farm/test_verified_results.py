@@ -44,6 +44,10 @@ def test_a_forged_path_is_refused_and_the_job_planned_elsewhere(simple) -> None:
         while job is None:  # the fake worker asks until the job is queued
             (reply,) = fake.get(keys.job_next, payload=JobRequest("liar").encode(), timeout=5)
             job = JobOffer.decode(reply.ok.payload.to_bytes()).job
+        threads: list[str] = []  # where the verifier runs: off Zenoh's callback thread
+        verify = farm.backend.verifier.verify
+        farm.backend.verifier.verify = lambda *a: (
+            threads.append(threading.current_thread().name), verify(*a))[1]
         path = np.array([job.start, [1.2345] * 7, job.goal])
         res = MotionResult(MotionStatus.SOLVED, path, path_length(path), 1, 0.01,
                            np.zeros((0, 7)), np.zeros(0, np.uint8))
@@ -71,6 +75,7 @@ def test_a_forged_path_is_refused_and_the_job_planned_elsewhere(simple) -> None:
         assert out.job.attempt == 1
         assert not np.any(np.all(np.isclose(out.result.path, 1.2345), axis=1))
         assert farm.backend.verifier.checked == 2 and farm.backend.verifier.refused == 1
+        assert len(threads) == 2 and all(t.startswith("verify") for t in threads), threads
     finally:
         stop_workers(procs)
         fake.close()
