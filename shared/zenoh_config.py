@@ -110,6 +110,13 @@ def worker_id_prefix(flags: ZenohFlags) -> str | None:
     its user name, which starts every worker id of the processes using it (the router's
     access control lets that user speak only for ids ``NAME-…``). ``None``: no such
     identity (no config, no user, or the ``client`` role's)."""
+    user = session_user(flags)
+    return user if user is not None and user != "client" else None
+
+
+def session_user(flags: ZenohFlags) -> str | None:
+    """The user name the ``--config`` file authenticates as (``transport/auth/usrpwd``),
+    or ``None`` (no config, or no authentication: a plain farm)."""
     if not flags.config_file:
         return None
     try:
@@ -119,7 +126,7 @@ def worker_id_prefix(flags: ZenohFlags) -> str | None:
                           .get_json("transport/auth/usrpwd/user"))
     except Exception:  # noqa: BLE001 - unreadable here: open_session reports it
         return None
-    return user if isinstance(user, str) and user and user != "client" else None
+    return user if isinstance(user, str) and user else None
 
 
 def open_session(flags: ZenohFlags, *, wait_for_router: bool = False):  # -> zenoh.Session

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 from folifarm.commands.zenoh_args import add_zenoh_arguments
 from folifarm.shared.errors import FolifarmError
@@ -37,6 +38,14 @@ def _on_farm(args: argparse.Namespace, plan_path: str, problem, limits):
         validator = FarmValidator(client.session, client.keys, workers, timeout=args.timeout)
         reply = validator.check(PlanCheck(Path(plan_path).read_bytes(), problem,
                                           limits=limits, label=plan_path))
+    from folifarm.shared.zenoh_config import session_user
+
+    if session_user(flags_from_args(args)) is None:  # issue 26: say what it is worth
+        print(f"folifarm: note: the report comes from worker {reply.worker_id} of a plain "
+              "farm: unauthenticated (any program on the farm's network could have served "
+              "it; a secure farm binds each worker id to its own credential)",
+              file=sys.stderr)
+        return reply.report, f"worker {reply.worker_id}, unauthenticated"
     return reply.report, f"worker {reply.worker_id}"
 
 

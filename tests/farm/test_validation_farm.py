@@ -106,6 +106,7 @@ def test_a_seeded_plan_executes_on_a_worker_as_it_does_here(farm1, plan_file, ca
     assert main(["validate", str(path), *_argv(farm1)]) == 0
     text = capsys.readouterr().out
     assert "executes under physics" in text and ", worker " in text
+    assert "unauthenticated" in text  # a plain farm: said plainly (issue 26)
 
 
 @pytest.mark.slow
