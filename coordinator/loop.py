@@ -72,19 +72,27 @@ ProgressCallback = Callable[[LoopProgress], None]
 
 
 def _job(problem: Problem, task: Task, loop: int, k: int, options: LoopOptions,
-         gaussians: tuple[NDArray[np.float64], NDArray[np.float64]] | None) -> MotionJob:
+         gaussians: tuple[NDArray[np.float64], NDArray[np.float64]] | None,
+         hedge: bool = False) -> MotionJob:
+    """The job of ``task``: the ``k``-th of round ``loop``'s best sequence (its task
+    index), or with ``hedge`` the ``k``-th hedge job of the round (speculative dispatch).
+    Ids and seeds of the two kinds never collide, however long a sequence is."""
     dof = len(problem.start.q)
+    # (a hedge's marker is not a trailing 0 or 1: SeedSequence([s, l, 1, 0]) equals
+    # SeedSequence([s, l, 1]), trailing zero words do not count)
+    tag, entropy = (f"h{k}", [options.seed, loop, k, 0x4ED6E]) if hedge else \
+        (str(k), [options.seed, loop, k])
     if gaussians is not None and len(task.components):
         means, chol = gaussians[0][task.components], gaussians[1][task.components]
         rho = options.rho
     else:
         means, chol, rho = np.zeros((0, dof)), np.zeros((0, dof, dof)), 0.0
     return MotionJob(
-        job_id=f"{problem.cache_key}-{loop}-{k}", problem_key=problem.cache_key,
+        job_id=f"{problem.cache_key}-{loop}-{tag}", problem_key=problem.cache_key,
         manifold=task.manifold, start=task.start.configuration(problem, task.manifold),
         goal=task.goal.configuration(problem, task.manifold), means=means, choleskys=chol,
         rho=rho, time_limit=options.time_limit,
-        seed=int(np.random.SeedSequence([options.seed, loop, k]).generate_state(1)[0]))
+        seed=int(np.random.SeedSequence(entropy).generate_state(1)[0]))
 
 
 def assemble(problem: Problem, sequence: TaskSequence,

@@ -40,9 +40,9 @@ updated). A job cancelled on purpose (to make room, or when the solve ends) is n
 to the planner: nothing was learnt but its samples, already counted. Every other outcome is
 reported in the round in which it arrives. When the solve ends, every running job is
 cancelled and waited for, so the counts hold every accepted attempt's feedback. Job seeds
-come from (round, job index): the best sequence's task index, hedges numbered from 100 in
-the order sent; so a run is reproducible for a given worker count up to the workers'
-timing (which job returns first).
+come from (round, job index): the best sequence's task index, or the hedge's number in
+the round (in the order sent; tagged ``h<k>``, so no sequence length collides); so a
+run is reproducible for a given worker count up to the workers' timing (which job returns first).
 
 ``enabled=False`` is the paper-faithful loop (:func:`~folifarm.coordinator.loop.solve_problem`),
 and so is a farm of one worker.
@@ -276,7 +276,7 @@ class _Pipeline:
         self.flights = _Flights(self.rounds)
         self.proposed: dict[tuple, TaskSequence] = {}  # every sequence proposed, in order
         self._workers = 1  # the farm size of the current round
-        self._spec_k = 100
+        self._spec_k = 0
         self._hedge_jobs: set[str] = set()
 
     def _complete(self, first: list[TaskSequence]) -> bool:
@@ -287,18 +287,18 @@ class _Pipeline:
     def _launch(self, seq: TaskSequence, hedge: bool, loop: int, skip: set[tuple]) -> int:
         """Jobs for ``seq``'s tasks without a path, not running and not in ``skip``; how
         many. The best sequence (``hedge`` false) gets all of them, job index = task index;
-        a hedge only while there is room, numbered from 100 in the round."""
+        a hedge only while there is room, numbered from 0 in the round (tag ``h<k>``)."""
         fl, rounds, n = self.flights, self.rounds, 0
         for k, t in enumerate(seq.tasks):
             if hedge and fl.busy() >= self._workers:
                 break
             if t.key in rounds.paths or t.key in fl.running or t.key in skip:
                 continue
-            if hedge:  # numbered in the round from 100 on (seeds too)
+            if hedge:  # numbered in the round (ids and seeds apart from the best's)
                 idx, self._spec_k = self._spec_k, self._spec_k + 1
             else:
                 idx = k
-            job = _job(self.problem, t, loop, idx, self.options, rounds.gaussians)
+            job = _job(self.problem, t, loop, idx, self.options, rounds.gaussians, hedge)
             fl.launch(job, t)
             if hedge:
                 self._hedge_jobs.add(job.job_id)
@@ -338,7 +338,7 @@ class _Pipeline:
         """Round ``loop`` with ``best`` proposed; whether the solve is complete."""
         rounds, fl = self.rounds, self.flights
         self.proposed.setdefault(_seq_key(best), best)
-        self._spec_k = 100  # job index of the round's next speculative job
+        self._spec_k = 0  # number of the round's next hedge job
         self._workers = self.spec.workers or _alive_workers(self.backend)
         self._make_room(best)
         n_new = self._launch(best, False, loop, set())

@@ -69,3 +69,21 @@ def test_capabilities_default_to_no_ops(built_problems) -> None:
     caps = capabilities(make_task_planner("mtg", simple))
     assert caps.name == "mtg" and not caps.observes and caps.gaussians() is None
     caps.observe(None, np.empty((0, 7)), np.empty(0, np.uint8))  # a no-op, no error
+
+
+def test_job_ids_and_seeds_of_a_long_sequence_and_its_hedges_never_collide(
+        built_problems) -> None:
+    """Issue 25: hedges were numbered from 100 inside the ids of the best sequence's
+    jobs, so a sequence of more than 100 tasks collided with the round's first hedge."""
+    from folifarm.coordinator.loop import _job
+
+    problem = built_problems("simple")
+    task = make_task_planner("mtg", problem).plan().tasks[0]
+    opts = LoopOptions(seed=3)
+    jobs = [_job(problem, task, 2, k, opts, None, hedge) for hedge in (False, True)
+            for k in range(150)]
+    assert len({j.job_id for j in jobs}) == 300 and len({j.seed for j in jobs}) == 300
+    # the best sequence's ids and seeds are what they were (runs reproduce)
+    best = _job(problem, task, 2, 7, opts, None)
+    assert best.job_id == f"{problem.cache_key}-2-7"
+    assert best.seed == int(np.random.SeedSequence([3, 2, 7]).generate_state(1)[0])
