@@ -122,3 +122,48 @@ def test_results_forged_under_a_real_worker_s_id_are_ignored_not_held_against_it
     finally:
         attacker.close()
         farm.close()
+
+
+def test_a_hoarded_job_goes_to_a_real_worker_when_its_lease_runs_out(simple) -> None:
+    """Issue 26, item 2, on a real farm: a fake worker that heartbeats, takes a job and
+    never answers held the solve for as long as it stayed; now the lease (time limit +
+    ``lease_grace``) runs out and a real worker plans the job while the hoarder still
+    heartbeats."""
+    farm = make_farm(0, lease_grace=1.0)
+    keys = farm.coordinator.keys
+    hoarder = open_session(ZenohFlags(connect=(farm.endpoint,), mode=ZenohMode.CLIENT))
+    procs = []
+    try:
+        beat = threading.Event()
+
+        def heartbeats() -> None:
+            while not beat.wait(0.2):
+                hoarder.put(keys.heartbeat("hoarder"), WorkerHeartbeat(
+                    "hoarder", "nowhere", 1, 0.0, 0, WorkerState.BUSY).encode())
+
+        threading.Thread(target=heartbeats, daemon=True).start()
+        outcomes: list = []
+        t = threading.Thread(target=lambda: outcomes.extend(
+            farm.backend.solve_jobs(simple, quick_jobs(simple, 1, time_limit=1.0),
+                                    lambda *a: None)))
+        t.start()
+        job = None
+        while job is None:
+            (reply,) = hoarder.get(keys.job_next, payload=JobRequest("hoarder").encode(),
+                                   timeout=5)
+            job = JobOffer.decode(reply.ok.payload.to_bytes()).job
+        procs = start_workers(WorkerOptions(flags=replace(
+            ZenohFlags(), prefix=keys.prefix, connect=(farm.endpoint,)),
+            heartbeat_period=0.2), 1)
+        t.join(timeout=90)
+        assert not t.is_alive()
+        (out,) = outcomes
+        assert out.result.solved and out.job.attempt == 1
+        st = farm.coordinator.status()
+        assert farm.backend.book.leases_expired == 1
+        assert next(w for w in st.workers if w.worker_id == "hoarder").alive
+        beat.set()
+    finally:
+        stop_workers(procs)
+        hoarder.close()
+        farm.close()
