@@ -224,7 +224,13 @@ class TwoTierChecker:
         batch; Coal in row order on the uncertain rows, stopping at the first collision.
         ``checks`` counts the rows up to and including row ``k``."""
         Q = np.asarray(Q, dtype=float)
-        U = self.broadphase.uncertain(Q)
+        return self.first_collision_given(Q, self.broadphase.uncertain(Q))
+
+    def first_collision_given(self, Q: NDArray[np.float64], U: NDArray[np.uint8]
+                              ) -> tuple[int, SampleTag]:
+        """:meth:`first_collision` with the broadphase's answer ``U`` ``[n, P]`` (what
+        :meth:`SphereBroadphase.uncertain` gives for ``Q``) already computed, e.g. by a
+        compiled caller that ran the sphere test itself."""
         for i in np.flatnonzero(U.any(axis=1)).tolist():
             tag = self._coal_tag(Q[i], U[i])
             if tag is not SampleTag.VALID:
