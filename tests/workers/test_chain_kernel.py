@@ -118,3 +118,20 @@ def test_every_logged_tag_is_coals(pillar_task):
             continue
         assert p.world.within_limits(q)
         assert world.classify(q) is tag
+
+
+def test_chain_sphere_rows_equal_the_broadphase(pillar_task):
+    """The sphere rows the compiled chain returns are the broadphase's own answer for its
+    configurations (numba caches each file's kernels on their own: a stale cached chain
+    compiled against an older sphere kernel would show here)."""
+    task = pillar_task
+    w = _planner(task, True).world
+    rng = np.random.default_rng(3)
+    rows = 0
+    for _ in range(60):
+        target = task.q_start + rng.normal(0.0, 0.5, 7)
+        Q, _, U, _ = w.projected_chain(task.q_start, None, target, 0.1, 32, 1000)
+        if len(Q):
+            np.testing.assert_array_equal(U, w.two_tier.broadphase.uncertain(Q))
+            rows += len(Q)
+    assert rows > 100
