@@ -120,9 +120,13 @@ def _box_separated(R, t, local, start, end, o_R, o_t, dims, margin):
     frame; the joint at rotation ``R``, position ``t`` in the world) are all more than
     ``margin`` beyond one face of the box (``o_R``, ``o_t``, half-sides ``dims``): a
     separating axis among the box's face normals. The geometry lies in the convex hull
-    of its vertices, so its distance to the box is at least that separation."""
-    lo0 = lo1 = lo2 = np.inf
-    hi0 = hi1 = hi2 = -np.inf
+    of its vertices, so its distance to the box is at least that separation. Stops at the
+    first vertex that rules out all six faces (a deep collision costs a few vertices)."""
+    e0 = dims[0] + margin
+    e1 = dims[1] + margin
+    e2 = dims[2] + margin
+    # faces still possible: +x, -x, +y, -y, +z, -z
+    f0 = f1 = f2 = f3 = f4 = f5 = True
     for v in range(start, end):
         x = t[0] + R[0, 0] * local[v, 0] + R[0, 1] * local[v, 1] + R[0, 2] * local[v, 2]
         y = t[1] + R[1, 0] * local[v, 0] + R[1, 1] * local[v, 1] + R[1, 2] * local[v, 2]
@@ -133,15 +137,15 @@ def _box_separated(R, t, local, start, end, o_R, o_t, dims, margin):
         p0 = o_R[0, 0] * dx + o_R[1, 0] * dy + o_R[2, 0] * dz
         p1 = o_R[0, 1] * dx + o_R[1, 1] * dy + o_R[2, 1] * dz
         p2 = o_R[0, 2] * dx + o_R[1, 2] * dy + o_R[2, 2] * dz
-        lo0 = min(lo0, p0)
-        hi0 = max(hi0, p0)
-        lo1 = min(lo1, p1)
-        hi1 = max(hi1, p1)
-        lo2 = min(lo2, p2)
-        hi2 = max(hi2, p2)
-    return (lo0 > dims[0] + margin or hi0 < -dims[0] - margin
-            or lo1 > dims[1] + margin or hi1 < -dims[1] - margin
-            or lo2 > dims[2] + margin or hi2 < -dims[2] - margin)
+        f0 = f0 and p0 > e0
+        f1 = f1 and p0 < -e0
+        f2 = f2 and p1 > e1
+        f3 = f3 and p1 < -e1
+        f4 = f4 and p2 > e2
+        f5 = f5 and p2 < -e2
+        if not (f0 or f1 or f2 or f3 or f4 or f5):
+            return False
+    return end > start
 
 
 @njit(cache=True, nogil=True)
