@@ -40,8 +40,12 @@ def test_bench_motion_writes_the_report(tmp_path, capsys):
         assert 0.0 < rates["coal_fraction"] < 1.0
     runs = {(r["planner"], r["task"]): r for r in report["runs"]}
     for (name, task), r in runs.items():
-        if name == "folifarm":  # same seed, same answers: the same search and path
-            assert runs[("folifarm-coal", task)]["path_length"] == r["path_length"]
+        coal_run = runs.get(("folifarm-coal", task))
+        # same seed, same answers: the same search and path, where both searches ended by
+        # themselves; each has a 1 s wall-clock limit, and on a loaded machine (load 6 on
+        # 2 cores) the slower Coal-only one timed out where the two-tier one solved
+        if name == "folifarm" and r["solved"] and coal_run["solved"]:
+            assert coal_run["path_length"] == r["path_length"]
     assert "folifarm-biased" in capsys.readouterr().out
 
 
