@@ -28,7 +28,7 @@ def test_bench_mbm_writes_the_report(tmp_path, capsys):
     _layout(tmp_path / "mbm")
     out = tmp_path / "mbm.json"
     assert main(["bench", "mbm", str(tmp_path / "mbm"), "--scenarios", "cage",
-                 "table_under_pick", "--requests", "1", "--time-limit", "3", "--json",
+                 "table_under_pick", "--requests", "1", "--time-limit", "10", "--json",
                  str(out), "--no-progress", "--no-mplib", "--markdown",
                  str(tmp_path / "mbm.md")]) == 0
     report = json.loads(out.read_text())
@@ -36,7 +36,7 @@ def test_bench_mbm_writes_the_report(tmp_path, capsys):
     assert md[0].startswith("| scenario | planner | solved |")
     assert any(line.startswith("| **total** | folifarm | 1/2 | 1 |") for line in md)
     assert set(report) >= {"planners", "by_scenario", "time_limit", "requests"}
-    assert report["time_limit"] == 3.0 and report["requests"] == [1]
+    assert report["time_limit"] == 10.0 and report["requests"] == [1]
     assert report["finger_openings"] == [0.065]
     for name in ("folifarm", "ompl-rrtconnect"):
         st = report["planners"][name]
@@ -45,7 +45,9 @@ def test_bench_mbm_writes_the_report(tmp_path, capsys):
         assert st["attempted"] == 2 and st["solved"] <= 1  # the refused one is not solved
         assert st["dense_valid"] <= st["solved"]
         assert report["by_scenario"]["table_under_pick"][name]["solved"] == 0
-    assert report["planners"]["folifarm"]["solved"] == 1  # cage 1 is easy for folifarm
+    # cage 1 is easy for folifarm (well under 1 s idle; the 10 s limit is for a loaded
+    # 2-core machine: at load 6 it missed a 3 s one)
+    assert report["planners"]["folifarm"]["solved"] == 1
     assert report["planners"]["folifarm"]["dense_valid"] == 1
     (refused,) = report["refused"]
     assert "panda_joint4" in refused["reason"] and refused["scenario"] == "table_under_pick"
