@@ -109,7 +109,7 @@ def _validator_of(executor: Any) -> tuple[Any, Any]:
             return [w.worker_id for w in backend.status().alive_workers]
 
         def problem_of(name: str) -> tuple[Any, str | None]:
-            problem = inner._problem(name)
+            problem = inner.solver.problem(name)
             return problem, backend.register_problem(problem)
 
         return FarmValidator(farm.coordinator.session, farm.coordinator.keys, workers), \

@@ -228,13 +228,13 @@ def test_a_best_sequences_jobs_carry_over_uncancelled_until_the_solve_ends(simpl
                           SpeculativeOptions(workers=2, max_alternatives=2),
                           lambda p: lines.append(time.monotonic()))
     assert r.success and r.loops >= 2
-    round1 = [(st, t1) for jid, _, t1, st, _ in backend.log
-              if jid.split("-")[-2] == "1" and int(jid.split("-")[-1]) < 100]
+    round1 = [(st, t1) for jid, _, t1, st, _ in backend.log  # the best's (hedges: h<k>)
+              if jid.split("-")[-2] == "1" and not jid.split("-")[-1].startswith("h")]
     # the first failed; the others ran to the end, into later rounds
     assert len(round1) >= 3 and round1[0][0] is MotionStatus.TIMEOUT
     assert all(st is MotionStatus.SOLVED for st, _ in round1[1:]), round1
     for jid, _, t1, st, _ in backend.log:
-        if st is MotionStatus.CANCELLED and int(jid.split("-")[-1]) < 100:
+        if st is MotionStatus.CANCELLED and not jid.split("-")[-1].startswith("h"):
             assert t1 >= lines[-1] - 0.05, jid  # cancelled only once the solve had ended
     cancelled = sum(st is MotionStatus.CANCELLED for _, _, _, st, _ in backend.log)
     assert len(told) == len(backend.log) - cancelled == r.tasks_attempted
