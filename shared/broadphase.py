@@ -7,11 +7,7 @@ self-collision pairs group 2 and the object model's pairs (held cup vs arm and o
 or standing cup vs the robot, hand excluded at a grasp) group 4. Robot links and a held
 cup are sphere sets that enclose their geometry (:mod:`folifarm.shared.sphere_model`);
 world-fixed obstacles are tested exactly (box, cylinder, sphere) or, for meshes, through
-their bounding box. A link (or finger, or held box) that the spheres cannot clear of a box
-gets a second, still conservative test: its convex-hull vertices all beyond one face of the
-box by more than the margin (a separating axis; issue 27, where link 5 and link 6 against
-the table were 80 % of the configurations that reached Coal on the sliding tasks).
-:meth:`SphereBroadphase.uncertain` gives, per configuration, the
+their bounding box. :meth:`SphereBroadphase.uncertain` gives, per configuration, the
 groups the spheres cannot prove farther than the clearance (plus :data:`NUMERIC_SLACK`)
 from collision; only those go to Coal, so the two-tier answer equals Coal's.
 """
@@ -62,28 +58,6 @@ def _obstacle(go: pin.GeometryObject) -> tuple[int, NDArray, NDArray, NDArray]:
     raise BroadphaseUnsupportedError(f"obstacle {go.name!r} is a {type(g).__name__}")
 
 
-def hull_vertices(go: pin.GeometryObject) -> NDArray[np.float64]:
-    """``[k, 3]`` points whose convex hull contains the geometry, in its parent joint's
-    frame (m): a mesh's convex-hull vertices (all its vertices if the hull cannot be
-    built), a box's eight corners; ``[0, 3]`` for a curved primitive (no hull tier)."""
-    g = go.geometry
-    if isinstance(g, coal.Box):
-        h = np.asarray(g.halfSide, float)
-        V = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)],
-                     float) * h
-    elif hasattr(g, "vertices") and not isinstance(g, coal.Cylinder | coal.Sphere):
-        V = np.asarray(g.vertices(), dtype=float)
-        try:
-            from scipy.spatial import ConvexHull
-            V = V[ConvexHull(V).vertices]
-        except Exception:  # noqa: BLE001 - degenerate mesh: all its vertices still enclose it
-            pass
-    else:
-        return np.zeros((0, 3))
-    X = go.placement.homogeneous
-    return np.ascontiguousarray(V @ X[:3, :3].T + X[:3, 3])
-
-
 class SphereBroadphase:
     """Conservative sphere test of one collision world's three groups (not thread-safe)."""
 
@@ -97,7 +71,6 @@ class SphereBroadphase:
         self.margin = float(world.clearance) + NUMERIC_SLACK
         geoms: dict[tuple[str, int], int] = {}
         sets: list[tuple[int, SphereSet]] = []
-        hulls: list[NDArray[np.float64]] = []  # per geometry, for the box hull tier
         obstacles: dict[str, int] = {}
         obst_data: list[tuple[int, NDArray, NDArray, NDArray]] = []
 
@@ -109,7 +82,6 @@ class SphereBroadphase:
             if key not in geoms:
                 geoms[key] = len(sets)
                 sets.append((int(go.parentJoint), geometry_spheres(go, mesh_spheres)))
-                hulls.append(hull_vertices(go))
             return geoms[key]
 
         def obstacle_index(go: pin.GeometryObject) -> int:
@@ -141,12 +113,8 @@ class SphereBroadphase:
         self.pair_index = both[:, 3].copy()
         self.n_spheres = int(len(self.s_radius))
         parent, jR, jt, axis, iq = self.kin
-        h_end = np.cumsum([len(h) for h in hulls], dtype=np.int64)
-        h_start = h_end - np.asarray([len(h) for h in hulls], np.int64)
-        h_local = np.vstack(hulls) if hulls else np.zeros((0, 3))
         self._packed = pack(parent, jR, jt, axis, iq, self.s_joint, self.s_local,
-                            self.s_radius, *self.g, *self.o, *self.go, *self.gg,
-                            h_local, h_start, h_end)
+                            self.s_radius, *self.g, *self.o, *self.go, *self.gg)
         self._by_slot = np.argsort(self.pair_slot, kind="stable")
 
     def _arrays(self, sets, obst_data, go_pairs, gg_pairs) -> None:
@@ -256,13 +224,7 @@ class TwoTierChecker:
         batch; Coal in row order on the uncertain rows, stopping at the first collision.
         ``checks`` counts the rows up to and including row ``k``."""
         Q = np.asarray(Q, dtype=float)
-        return self.first_collision_given(Q, self.broadphase.uncertain(Q))
-
-    def first_collision_given(self, Q: NDArray[np.float64], U: NDArray[np.uint8]
-                              ) -> tuple[int, SampleTag]:
-        """:meth:`first_collision` with the broadphase's answer ``U`` ``[n, P]`` (what
-        :meth:`SphereBroadphase.uncertain` gives for ``Q``) already computed, e.g. by a
-        compiled caller that ran the sphere test itself."""
+        U = self.broadphase.uncertain(Q)
         for i in np.flatnonzero(U.any(axis=1)).tolist():
             tag = self._coal_tag(Q[i], U[i])
             if tag is not SampleTag.VALID:

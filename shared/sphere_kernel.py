@@ -115,50 +115,14 @@ def _obstacle_distance(kind, R, t, dims, x, y, z):
 
 
 @njit(cache=True, nogil=True)
-def _box_separated(R, t, local, start, end, o_R, o_t, dims, margin):
-    """Whether the points ``local[start:end]`` (a geometry's hull vertices in its joint's
-    frame; the joint at rotation ``R``, position ``t`` in the world) are all more than
-    ``margin`` beyond one face of the box (``o_R``, ``o_t``, half-sides ``dims``): a
-    separating axis among the box's face normals. The geometry lies in the convex hull
-    of its vertices, so its distance to the box is at least that separation. Stops at the
-    first vertex that rules out all six faces (a deep collision costs a few vertices)."""
-    e0 = dims[0] + margin
-    e1 = dims[1] + margin
-    e2 = dims[2] + margin
-    # faces still possible: +x, -x, +y, -y, +z, -z
-    f0 = f1 = f2 = f3 = f4 = f5 = True
-    for v in range(start, end):
-        x = t[0] + R[0, 0] * local[v, 0] + R[0, 1] * local[v, 1] + R[0, 2] * local[v, 2]
-        y = t[1] + R[1, 0] * local[v, 0] + R[1, 1] * local[v, 1] + R[1, 2] * local[v, 2]
-        z = t[2] + R[2, 0] * local[v, 0] + R[2, 1] * local[v, 1] + R[2, 2] * local[v, 2]
-        dx = x - o_t[0]
-        dy = y - o_t[1]
-        dz = z - o_t[2]
-        p0 = o_R[0, 0] * dx + o_R[1, 0] * dy + o_R[2, 0] * dz
-        p1 = o_R[0, 1] * dx + o_R[1, 1] * dy + o_R[2, 1] * dz
-        p2 = o_R[0, 2] * dx + o_R[1, 2] * dy + o_R[2, 2] * dz
-        f0 = f0 and p0 > e0
-        f1 = f1 and p0 < -e0
-        f2 = f2 and p1 > e1
-        f3 = f3 and p1 < -e1
-        f4 = f4 and p2 > e2
-        f5 = f5 and p2 < -e2
-        if not (f0 or f1 or f2 or f3 or f4 or f5):
-            return False
-    return end > start
-
-
-@njit(cache=True, nogil=True)
 def uncertain_pairs(Q, parent, jR, jt, axis, iq,
                     s_joint, s_local, s_radius,
                     g_start, g_end, g_joint, g_local, g_radius,
                     o_kind, o_R, o_t, o_dims,
-                    go_geom, go_obst, gg_a, gg_b, h_local, h_start, h_end, margin):
+                    go_geom, go_obst, gg_a, gg_b, margin):
     """``[n, P]`` uint8: 1 where the spheres cannot prove pair ``p`` of row ``i`` of ``Q``
     farther apart than ``margin``; the geometry–obstacle pairs come first, then the
-    geometry–geometry pairs. A geometry–box pair the spheres cannot clear gets a second
-    test when the geometry has hull vertices (``h_local[h_start[g]:h_end[g]]``, joint
-    frame): a separating face normal of the box (:func:`_box_separated`)."""
+    geometry–geometry pairs."""
     n = Q.shape[0]
     nj = parent.shape[0]
     n_go = go_geom.shape[0]
@@ -186,11 +150,6 @@ def uncertain_pairs(Q, parent, jR, jt, axis, iq,
                 if d <= s_radius[s] + margin:
                     out[i, p] = 1
                     break
-            if out[i, p] and o_kind[o] == 0 and h_end[g] > h_start[g]:
-                j = g_joint[g]
-                if _box_separated(oR[j], ot[j], h_local, h_start[g], h_end[g], o_R[o],
-                                  o_t[o], o_dims[o], margin):
-                    out[i, p] = 0
         for p in range(gg_a.shape[0]):
             a = gg_a[p]
             b = gg_b[p]
@@ -253,9 +212,6 @@ def uncertain_pairs_packed(Q, F, I, off, margin):
     o_t = F[f:f + 3 * O].reshape((O, 3))
     f += 3 * O
     o_dims = F[f:f + 3 * O].reshape((O, 3))
-    f += 3 * O
-    H = off[6]
-    h_local = F[f:f + 3 * H].reshape((H, 3))
     k = 0
     parent = I[k:k + nj]
     k += nj
@@ -280,31 +236,20 @@ def uncertain_pairs_packed(Q, F, I, off, margin):
     gg_a = I[k:k + R]
     k += R
     gg_b = I[k:k + R]
-    k += R
-    h_start = I[k:k + G]
-    k += G
-    h_end = I[k:k + G]
     return uncertain_pairs(Q, parent, jR, jt, axis, iq, s_joint, s_local, s_radius,
                            g_start, g_end, g_joint, g_local, g_radius, o_kind, o_R, o_t,
-                           o_dims, go_geom, go_obst, gg_a, gg_b, h_local, h_start, h_end,
-                           margin)
+                           o_dims, go_geom, go_obst, gg_a, gg_b, margin)
 
 
 def pack(parent, jR, jt, axis, iq, s_joint, s_local, s_radius, g_start, g_end, g_joint,
-         g_local, g_radius, o_kind, o_R, o_t, o_dims, go_geom, go_obst, gg_a, gg_b,
-         h_local=None, h_start=None, h_end=None):
+         g_local, g_radius, o_kind, o_R, o_t, o_dims, go_geom, go_obst, gg_a, gg_b):
     """``(F, I, off)`` for :func:`uncertain_pairs_packed` (same argument order as
-    :func:`uncertain_pairs` without ``Q`` and ``margin``; no hull vertices when
-    ``h_local`` is ``None``)."""
-    if h_local is None:
-        h_local = np.zeros((0, 3))
-        h_start = h_end = np.zeros(len(g_joint), np.int64)
+    :func:`uncertain_pairs` without ``Q`` and ``margin``)."""
     F = np.concatenate([np.ravel(a).astype(np.float64) for a in
-                        (jR, jt, s_local, s_radius, g_local, g_radius, o_R, o_t, o_dims,
-                         h_local)])
+                        (jR, jt, s_local, s_radius, g_local, g_radius, o_R, o_t, o_dims)])
     I = np.concatenate([np.ravel(a).astype(np.int64) for a in
                         (parent, axis, iq, s_joint, g_start, g_end, g_joint, o_kind, go_geom,
-                         go_obst, gg_a, gg_b, h_start, h_end)])
+                         go_obst, gg_a, gg_b)])
     off = np.array([len(parent), len(s_joint), len(g_joint), len(o_kind), len(go_geom),
-                    len(gg_a), len(h_local)], dtype=np.int64)
+                    len(gg_a)], dtype=np.int64)
     return F, I, off

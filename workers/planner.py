@@ -18,11 +18,7 @@ Steps (extension, connection, shortcuts) move 0.9 step sizes along the manifold'
 space at the node they start from (its constraint Jacobian is kept from the projection
 that made it) and are then projected: a second-order distance off the manifold, so the
 Newton projection needs one or two iterations. A projected configuration is tagged by the
-collision checks alone (it is within limits and on the manifold by construction). On grasp
-manifolds the steps run as compiled chains (:mod:`folifarm.workers.batched_steps`,
-:mod:`folifarm.workers.chain_kernel`: tangent step, projection and sphere test in one call,
-Coal on the rows the spheres cannot clear, cut at the first collision): the same steps and
-tags as one step at a time.
+collision checks alone (it is within limits and on the manifold by construction).
 
 Guarantees of a solved result: consecutive waypoints at most ``step_size`` apart (L2, rad);
 every waypoint and every segment valid at ``resolution`` in the planning world.

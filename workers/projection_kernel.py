@@ -99,40 +99,12 @@ def _within(r, aux, sliding, yawed, region, bounded, cos_tol, height_tol, yaw_ta
 
 @njit(cache=True, nogil=True)
 def _dls(J, r, lam2):
-    """``Jᵀ (J Jᵀ + λ² I)⁻¹ r`` by a written-out Cholesky factorisation of the ``m × m``
-    system (``m`` ≤ 5 rows; symmetric positive definite for ``lam2`` > 0): no BLAS or
-    LAPACK call, whose dispatch cost more than the arithmetic on systems this small."""
-    m, n = J.shape
-    L = np.zeros((m, m))
+    """``Jᵀ (J Jᵀ + λ² I)⁻¹ r``."""
+    m = J.shape[0]
+    A = J @ J.T
     for i in range(m):
-        for j in range(i + 1):
-            acc = 0.0
-            for c in range(n):
-                acc += J[i, c] * J[j, c]
-            if i == j:
-                acc += lam2
-            for k in range(j):
-                acc -= L[i, k] * L[j, k]
-            L[i, j] = np.sqrt(acc) if i == j else acc / L[j, j]
-    y = np.zeros(m)
-    for i in range(m):
-        acc = r[i]
-        for k in range(i):
-            acc -= L[i, k] * y[k]
-        y[i] = acc / L[i, i]
-    x = np.zeros(m)
-    for i in range(m - 1, -1, -1):
-        acc = y[i]
-        for k in range(i + 1, m):
-            acc -= L[k, i] * x[k]
-        x[i] = acc / L[i, i]
-    out = np.zeros(n)
-    for c in range(n):
-        acc = 0.0
-        for i in range(m):
-            acc += J[i, c] * x[i]
-        out[c] = acc
-    return out
+        A[i, i] += lam2
+    return J.T @ np.linalg.solve(A, r)
 
 
 @njit(cache=True, nogil=True)

@@ -17,17 +17,12 @@ from numpy.typing import ArrayLike, NDArray
 from folifarm.shared.motion_result import MotionResult, MotionStatus, path_length
 from folifarm.shared.robot import Robot
 from folifarm.shared.tags import SampleTag
-from folifarm.workers.batched_steps import BatchedSteps
 from folifarm.workers.sample_log import SampleLog
 from folifarm.workers.sampler import BiasedSampler
 from folifarm.workers.tree import Tree
 from folifarm.workers.world import PlanningWorld
 
 Cancel = Callable[[], bool] | threading.Event | None
-# Projected steps per compiled call (the time limit and cancellation are checked between
-# calls: 32 steps take well under a millisecond).
-CHAIN_STEPS = 32
-CHAIN_UNCERTAIN = 1000
 
 
 class _StopError(Exception):
@@ -48,7 +43,7 @@ def cancel_check(cancel: Cancel) -> Callable[[], bool]:
     raise TypeError("cancel must be a callable, a threading.Event or None")
 
 
-class Search(BatchedSteps):
+class Search:
     """The state of one planning call. ``options``: a
     :class:`~folifarm.workers.planner.PlannerOptions`; ``rng``: the planner's generator
     (shared: consecutive calls continue its stream); ``log``: where every sample goes (read
@@ -196,8 +191,6 @@ class Search(BatchedSteps):
         q = tree.Q[i]
         if self.world.projector is None:
             return self._extend_line(tree, i, target, target_tag)
-        if self.world.compiled_steps:
-            return self._extend_compiled(tree, i, target, target_tag, target_jacobian)
         J = tree.jacobians.get(i)
         d = target - q
         dist = math.sqrt(d @ d)
@@ -218,6 +211,51 @@ class Search(BatchedSteps):
                 return i, False
             i = tree.add(q_new, i, jacobian=J_new)
             q, d, dist, J = q_new, d_new, dist_new, J_new
+
+    # -- free arm: straight steps, tagged in batches ---------------------------------------
+    def _line(self, q_a: NDArray[np.float64], q_b: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The intermediate steps from ``q_a`` toward ``q_b`` without a constraint: what
+        repeated :meth:`_step` calls give (0.9 step sizes along the straight line, clipped to
+        the joint box) up to the first one within a step size of ``q_b``; ``[0, dof]`` when
+        ``q_b`` is already that close."""
+        step = self.options.step_size
+        d = q_b - q_a
+        dist = math.sqrt(d @ d)
+        if dist <= step:
+            return np.empty((0, len(q_a)))
+        k = max(math.ceil((dist - step) / (0.9 * step) - 1e-12), 1)
+        t = (0.9 * step / dist) * np.arange(1.0, k + 1.0)
+        Q = t[:, None] * d
+        Q += q_a
+        return np.clip(Q, self._lower, self._upper, out=Q)
+
+    def _line_prefix(self, Q: NDArray[np.float64]) -> int:
+        """How many leading rows of ``Q`` (straight steps) are valid: tagged in chunks that
+        double (4, 8, 16, ...) with one broadphase call each, every tagged row logged in
+        order, stopping at the first collision (later rows are neither logged nor counted)."""
+        done, chunk = 0, 4
+        while done < len(Q):
+            self._tick()
+            block = Q[done:done + chunk]
+            k, tag = self.world.first_collision(block)
+            if k < len(block):
+                self.log.extend(block[:k + 1], [SampleTag.VALID] * k + [tag])
+                return done + k
+            self.log.extend(block, [SampleTag.VALID] * len(block))
+            done += len(block)
+            chunk *= 2
+        return done
+
+    def _extend_line(self, tree: Tree, i: int, target: NDArray[np.float64],
+                     target_tag: SampleTag) -> tuple[int, bool]:
+        """:meth:`_extend` of the free arm: the straight steps from node ``i`` toward
+        ``target`` as one batch, the valid prefix added as a chain."""
+        Q = self._line(tree.Q[i], target)
+        k = self._line_prefix(Q)
+        last = tree.add_chain(Q[:k], i) if k > 0 else i
+        if k < len(Q) or target_tag is not SampleTag.VALID:
+            return last, False
+        return tree.add(target.copy(), last), True
 
     def _candidate(self, trees: list[Tree], a: int, ia: int, ib: int, direct: bool = False
                    ) -> NDArray[np.float64] | None:
@@ -281,8 +319,6 @@ class Search(BatchedSteps):
             if self._line_prefix(Q) < len(Q):
                 return None
             return [*Q, q_b]
-        if self.world.compiled_steps:
-            return self._steer_compiled(q_a, q_b)
         step = self.options.step_size
         out: list[NDArray[np.float64]] = []
         q = q_a

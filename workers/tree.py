@@ -97,11 +97,9 @@ class Tree:
         """Index of the live node closest to ``q`` (joint-space L2)."""
         return int(nearest_row(self.Q, self.n, np.asarray(q, dtype=np.float64)))
 
-    def add_chain(self, Q: NDArray[np.float64], parent: int,
-                  jacobians: NDArray[np.float64] | None = None) -> int:
+    def add_chain(self, Q: NDArray[np.float64], parent: int) -> int:
         """Append the rows of ``Q`` ``[m, dof]`` as a chain below node ``parent`` (row 0 its
-        child, row 1 row 0's, ...; ``jacobians`` ``[m, rows, dof]``: the constraint's at
-        each row, or ``None`` for the free arm); returns the last index."""
+        child, row 1 row 0's, ...; no Jacobians: the free arm); returns the last index."""
         m = len(Q)
         while self.n + m > len(self.Q):
             self._grow()
@@ -112,9 +110,6 @@ class Tree:
         self.parent[i + 1:i + m] = idx[:-1]
         self.verified[i:i + m] = False
         self.alive[i:i + m] = True
-        if jacobians is not None:
-            for k in range(m):
-                self.jacobians[i + k] = jacobians[k]
         self.n += m
         self.n_alive += m
         return i + m - 1

@@ -1,8 +1,7 @@
 """Compile (or load from numba's on-disk cache) the worker's kernels before it takes jobs.
 
 The two-tier collision check (:mod:`folifarm.shared.sphere_kernel`) and the compiled
-projection (:mod:`folifarm.workers.projection_kernel`), the compiled extension steps
-(:mod:`folifarm.workers.chain_kernel`) and the search tree's nearest-neighbour
+projection (:mod:`folifarm.workers.projection_kernel`) and the search tree's nearest-neighbour
 scan (:mod:`folifarm.workers.tree`) are numba functions: their first call
 in a process compiles them or loads them from the cache, which holds the GIL for up to
 seconds. Done inside a job it would stall the worker's heartbeat thread and make the first
@@ -52,7 +51,3 @@ def warm_up(robot: Robot, seed: int = 0) -> None:
     tree.remove_subtree(tree.add(Q[1], 0))
     if world.projector is not None:
         world.projector.project(Q[0])
-    if world.compiled_steps:  # the compiled extension steps (workers/chain_kernel.py)
-        q, ok = world.project(Q[0])
-        C, _, U, _ = world.projected_chain(q, None, Q[1], 0.1, 4)
-        world.chain_first_collision(C, U)

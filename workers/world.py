@@ -25,9 +25,7 @@ from folifarm.shared.collision import CollisionWorld, ObjectState
 from folifarm.shared.constraint import ManifoldConstraint
 from folifarm.shared.robot import Robot
 from folifarm.shared.scene import Scene
-from folifarm.shared.sphere_kernel import chain_arrays, pack
 from folifarm.shared.tags import SampleTag
-from folifarm.workers.chain_kernel import pack_projection, projected_chain
 from folifarm.workers.constraints import ConstraintProjector, ProjectionOptions
 
 DEFAULT_RESOLUTION = 0.005
@@ -111,72 +109,6 @@ class PlanningWorld:
                 self.two_tier = TwoTierChecker(c)
             except BroadphaseUnsupportedError:
                 self.two_tier = None  # a geometry without a sphere model: Coal alone
-        self._chain = self._chain_arguments()
-
-    def _chain_arguments(self) -> tuple | None:
-        """Packed arguments of :func:`~folifarm.workers.chain_kernel.projected_chain`, or
-        ``None`` when the steps cannot be compiled (free arm, or a kinematic model the
-        compiled projection does not cover)."""
-        p = self.projector
-        if p is None or p._compiled is None:
-            return None
-        o = p.options
-        PF, PI = pack_projection(p._compiled, p._lower, p._upper, o.tolerance,
-                                 o.max_iterations, p._lam2s, o.max_step, p._cos_tol,
-                                 p._height_tol, p._yaw_tan)
-        if self.two_tier is not None:
-            bp = self.two_tier.broadphase
-            F, I, off = bp._packed
-            return PF, PI, F, I, off, bp.margin, True, len(bp.pair_slot)
-        kin = chain_arrays(self._model)
-        if kin is None:
-            return None
-        i0, f0 = np.zeros(0, np.int64), np.zeros(0)
-        F, I, off = pack(*kin, i0, np.zeros((0, 3)), f0, i0, i0, i0, np.zeros((0, 3)), f0,
-                         i0, np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros((0, 3)), i0, i0,
-                         i0, i0)
-        return PF, PI, F, I, off, 0.0, False, 1
-
-    @property
-    def compiled_steps(self) -> bool:
-        """Whether :meth:`projected_chain` is available (constrained, compiled model)."""
-        return self._chain is not None
-
-    def projected_chain(self, q: NDArray[np.float64], J: NDArray[np.float64] | None,
-                        target: NDArray[np.float64], step: float, max_steps: int,
-                        max_uncertain: int = 1
-                        ) -> tuple[NDArray[np.float64], NDArray[np.float64],
-                                   NDArray[np.uint8], int]:
-        """Up to ``max_steps`` projected steps (rad; at most ``step`` apart) from ``q`` (on
-        the manifold; ``J`` its constraint Jacobian or ``None``) toward ``target``, in one
-        compiled call: ``(Q [n, dof], Js [n, m, dof], U [n, P], why)`` with ``why`` one of
-        :data:`~folifarm.workers.chain_kernel.REACHED` / ``BLOCKED`` / ``LIMIT``. The rows
-        are not collision-checked yet: pass ``Q, U`` to :meth:`chain_first_collision`."""
-        assert self._chain is not None and self.projector is not None
-        PF, PI, F, I, off, margin, spheres, P = self._chain
-        dof = len(q)
-        m = self.projector.n_rows
-        out_Q = np.empty((max_steps, dof))
-        out_J = np.empty((max_steps, m, dof))
-        out_U = np.empty((max_steps, P), np.uint8)
-        J0 = np.zeros((m, dof)) if J is None else np.ascontiguousarray(J, dtype=float)
-        n, why, ev = projected_chain(np.ascontiguousarray(q, dtype=float), J0, J is not None,
-                                     np.ascontiguousarray(target, dtype=float), float(step),
-                                     int(max_steps), int(max_uncertain), PF, PI, F, I, off,
-                                     margin, spheres, out_Q, out_J, out_U)
-        self.projector.evaluations += ev
-        return out_Q[:n], out_J[:n], out_U[:n], int(why)
-
-    def chain_first_collision(self, Q: NDArray[np.float64], U: NDArray[np.uint8]
-                              ) -> tuple[int, SampleTag]:
-        """:meth:`first_collision` of the rows of a :meth:`projected_chain`, given their
-        sphere answer ``U`` (Coal asked only about the uncertain pairs, row by row, up to
-        the first collision; without the broadphase ``U`` is ignored: Coal alone)."""
-        if self.two_tier is None:
-            return self.first_collision(Q)
-        k, tag = self.two_tier.first_collision_given(Q, U)
-        self.collision_checks += min(k + 1, len(Q))
-        return k, tag
 
     @property
     def coal_checks(self) -> int:
