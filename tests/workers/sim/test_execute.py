@@ -111,9 +111,19 @@ def test_waypoint_in_obstacle_fails_on_contacts(solved, built_problems) -> None:
     _, raw = solved("simple")
     problem = built_problems("simple")
     bad = copy.deepcopy(raw)
-    task = bad["tasks"][0]
-    assert task["kind"] == "placement"
-    k, path = _push_into_table(np.asarray(task["path"]))
+    # the first transit (placement) task with a waypoint that bends into the table: which
+    # waypoints a plan has depends on its seed and on the planner's timing (in one CI run
+    # none of the first task's did)
+    for i, task in enumerate(bad["tasks"]):  # noqa: B007 - i: the task found
+        if task["kind"] != "placement":
+            continue
+        try:
+            k, path = _push_into_table(np.asarray(task["path"]))
+        except AssertionError:
+            continue
+        break
+    else:
+        raise AssertionError("no waypoint of the plan's transit tasks reaches the table")
     world = CollisionWorld(load_panda(), problem.scene,
                            ObjectState.standing(np.asarray(task["X_WorldObject"])))
     assert not world.is_free(path[k])
@@ -121,8 +131,8 @@ def test_waypoint_in_obstacle_fails_on_contacts(solved, built_problems) -> None:
     report = execute_plan(problem, plan_from_dict(bad))
     assert not report.executed
     hits = _failed(report, Check.CONTACTS)
-    assert hits and hits[0].task == 0
-    assert any(e.obstacle == "table" and e.task == 0 for e in report.unexpected_contacts)
+    assert hits and hits[0].task == i
+    assert any(e.obstacle == "table" and e.task == i for e in report.unexpected_contacts)
 
 
 def test_tilted_cup_fails_on_tilt(solved, built_problems) -> None:
