@@ -24,7 +24,6 @@ import argparse
 import json
 import os
 import secrets
-import signal
 import statistics
 import subprocess
 import sys
@@ -33,6 +32,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from folifarm.bench.soak import stop_up
 from folifarm.client import FarmClient
 from folifarm.farm import free_port
 from folifarm.shared.messages import ErrorCode, PlanRequest
@@ -143,11 +143,7 @@ def flood(*, workers: int = 2, plans: int = 200, round_trips: int = 200, big: in
                              "rss_after_over_before": round(after / before, 3),
                              "rss_mb_at_start": round(rss0, 1)}
     finally:
-        up.send_signal(signal.SIGTERM)
-        try:
-            up.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            up.kill()
+        stop_up(up)
     return report
 
 

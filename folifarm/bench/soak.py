@@ -39,6 +39,15 @@ def _client(secure_dir: Path | None, endpoint: str, prefix: str) -> FarmClient:
     return FarmClient.connect(endpoint, flags=ZenohFlags(prefix=prefix))
 
 
+def stop_up(up: subprocess.Popen) -> None:
+    """SIGTERM a ``folifarm up`` process and wait for it (SIGKILL after 30 s)."""
+    up.send_signal(signal.SIGTERM)
+    try:
+        up.wait(timeout=30)
+    except subprocess.TimeoutExpired:
+        up.kill()
+
+
 def soak(*, secure: bool, minutes: float, every: float, workers: int = 2,
          problem: str = "simple", planner: str = "mtg", solve_timeout: float = 120.0,
          progress: bool = True) -> dict[str, Any]:
@@ -91,11 +100,7 @@ def soak(*, secure: bool, minutes: float, every: float, workers: int = 2,
                 print(json.dumps(row), flush=True)
             i += 1
     finally:
-        up.send_signal(signal.SIGTERM)
-        try:
-            up.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            up.kill()
+        stop_up(up)
         log.close()
     failures = [r for r in rows if not r["success"]]
     secs = sorted(r["seconds"] for r in rows if r["success"])
