@@ -7,6 +7,7 @@ import hashlib
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
@@ -149,3 +150,66 @@ def built_problems(_private_cache: Path):
         return cache[name]
 
     return get
+
+
+# (joint 2, joint 4) directions tried in turn, the shoulder and elbow bent forward first:
+# which one takes the hand into the table depends on the waypoint, and which waypoints a plan
+# has on its seed and on the planner's timing (in one CI run no waypoint of the first task
+# reached the table bent forward only)
+_BENDS = ((1, 1), (1, 0), (1, -1), (0, 1), (-1, 1), (0, -1), (-1, 0), (-1, -1))
+
+
+def _into_table(q: np.ndarray) -> np.ndarray | None:
+    """``q`` with joints 2 and 4 bent (in the first of :data:`_BENDS` that gets there before
+    their limits) until the hand is 6 cm into the table; ``None`` when none does. Every
+    loop ends: each step moves a joint toward its limit, or the direction is given up."""
+    from folifarm.shared.robot import load_panda
+
+    robot = load_panda()
+    for s2, s4 in _BENDS:
+        out = q.copy()
+        while robot.fk(out)[2, 3] > -0.06:
+            before = out.copy()
+            out[1] = np.clip(out[1] + 0.02 * s2, robot.lower[1], robot.upper[1])
+            out[3] = np.clip(out[3] + 0.02 * s4, robot.lower[3], robot.upper[3])
+            if np.array_equal(out, before):
+                break
+        else:
+            return out
+    return None
+
+
+def _push_into_table(path: np.ndarray) -> tuple[int, np.ndarray]:
+    """``(k, path)``: ``path`` with waypoint ``k`` (the middle one, or the nearest to it
+    that can be) pushed into the table."""
+    mid = len(path) // 2
+    for k in sorted(range(len(path)), key=lambda k: abs(k - mid)):
+        q = _into_table(path[k])
+        if q is not None:
+            out = path.copy()
+            out[k] = q
+            return k, out
+    raise AssertionError("no waypoint of the plan's first task reaches the table")
+
+
+def _push_plan_into_table(tasks: list[dict]) -> tuple[int, int]:
+    """``(i, k)``: waypoint ``k`` of ``tasks[i]``, the first transit (placement) task with a
+    waypoint that bends into the table, pushed there (``tasks`` edited in place). Which
+    waypoints a plan has depends on its seed and on the planner's timing: in one CI run none
+    of the first task's did."""
+    for i, task in enumerate(tasks):
+        if task["kind"] != "placement":
+            continue
+        try:
+            k, path = _push_into_table(np.asarray(task["path"]))
+        except AssertionError:
+            continue
+        task["path"] = path.tolist()
+        return i, k
+    raise AssertionError("no waypoint of the plan's transit tasks reaches the table")
+
+
+@pytest.fixture(scope="session")
+def push_into_table():
+    """:func:`_push_plan_into_table`, for the execution-check tests here and on a farm."""
+    return _push_plan_into_table

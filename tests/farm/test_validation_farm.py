@@ -12,14 +12,12 @@ import secrets
 import threading
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from folifarm.cli import main
 from folifarm.farm import Farm
 from folifarm.shared.messages import ErrorCode, ErrorReply
 from folifarm.shared.replies import payload_of
-from folifarm.shared.robot import load_panda
 from folifarm.shared.validation import ValidateReply, ValidateRequest
 from folifarm.shared.zenoh_config import ZenohFlags, ZenohMode, open_session
 from folifarm.validation_client import FarmValidator, PlanCheck, ValidationError
@@ -52,44 +50,6 @@ def _json_out(capsys) -> dict:
     return json.loads(capsys.readouterr().out.strip().splitlines()[-1])
 
 
-# (joint 2, joint 4) directions tried in turn, the shoulder and elbow bent forward first:
-# which one takes the hand into the table depends on the waypoint, and which waypoints a plan
-# has on its seed and on the planner's timing (in one CI run no waypoint of the first task
-# reached the table bent forward only)
-_BENDS = ((1, 1), (1, 0), (1, -1), (0, 1), (-1, 1), (0, -1), (-1, 0), (-1, -1))
-
-
-def _into_table(q: np.ndarray) -> np.ndarray | None:
-    """``q`` with joints 2 and 4 bent (in the first of :data:`_BENDS` that gets there before
-    their limits) until the hand is 6 cm into the table; ``None`` when none does. Every
-    loop ends: each step moves a joint toward its limit, or the direction is given up."""
-    robot = load_panda()
-    for s2, s4 in _BENDS:
-        out = q.copy()
-        while robot.fk(out)[2, 3] > -0.06:
-            before = out.copy()
-            out[1] = np.clip(out[1] + 0.02 * s2, robot.lower[1], robot.upper[1])
-            out[3] = np.clip(out[3] + 0.02 * s4, robot.lower[3], robot.upper[3])
-            if np.array_equal(out, before):
-                break
-        else:
-            return out
-    return None
-
-
-def _push_into_table(path: np.ndarray) -> tuple[int, np.ndarray]:
-    """``(k, path)``: ``path`` with waypoint ``k`` (the middle one, or the nearest to it
-    that can be) pushed into the table."""
-    mid = len(path) // 2
-    for k in sorted(range(len(path)), key=lambda k: abs(k - mid)):
-        q = _into_table(path[k])
-        if q is not None:
-            out = path.copy()
-            out[k] = q
-            return k, out
-    raise AssertionError("no waypoint of the plan's first task reaches the table")
-
-
 @pytest.mark.slow
 def test_a_seeded_plan_executes_on_a_worker_as_it_does_here(farm1, plan_file, capsys) -> None:
     path, _ = plan_file
@@ -110,12 +70,13 @@ def test_a_seeded_plan_executes_on_a_worker_as_it_does_here(farm1, plan_file, ca
 
 
 @pytest.mark.slow
-def test_corrupted_plans_fail_with_the_field_named(farm1, plan_file, tmp_path: Path,
+def test_corrupted_plans_fail_with_the_field_named(farm1, plan_file, push_into_table,
+                                                    tmp_path: Path,
                                                     capsys) -> None:
     path, raw = plan_file
     # a waypoint pushed into the table: the physics check fails on contacts, exit 1
     bad = copy.deepcopy(raw)
-    bad["tasks"][0]["path"] = _push_into_table(np.asarray(bad["tasks"][0]["path"]))[1].tolist()
+    i, _ = push_into_table(bad["tasks"])
     f = tmp_path / "into-table.json"
     f.write_text(json.dumps(bad))
     capsys.readouterr()
@@ -123,7 +84,7 @@ def test_corrupted_plans_fail_with_the_field_named(farm1, plan_file, tmp_path: P
     report = _json_out(capsys)
     assert report["executed"] is False
     assert "unexpected_contacts" in {x["check"] for x in report["failures"]}
-    assert any(c["obstacle"] == "table" and c["task"] == 0
+    assert any(c["obstacle"] == "table" and c["task"] == i
                for c in report["unexpected_contacts"])
     # a malformed plan sent as it is (the client does not parse it): the worker names the
     # field, exit 2, and keeps serving

@@ -69,65 +69,16 @@ def _failed(report, check: Check) -> list:
     return [f for f in report.failures if f.check is check]
 
 
-# (joint 2, joint 4) directions tried in turn, the shoulder and elbow bent forward first:
-# which one takes the hand into the table depends on the waypoint, and which waypoints a plan
-# has on its seed and on the planner's timing (in one CI run no waypoint of the first task
-# reached the table bent forward only)
-_BENDS = ((1, 1), (1, 0), (1, -1), (0, 1), (-1, 1), (0, -1), (-1, 0), (-1, -1))
-
-
-def _into_table(q: np.ndarray) -> np.ndarray | None:
-    """``q`` with joints 2 and 4 bent (in the first of :data:`_BENDS` that gets there before
-    their limits) until the hand is 6 cm into the table; ``None`` when none does. Every
-    loop ends: each step moves a joint toward its limit, or the direction is given up."""
-    robot = load_panda()
-    for s2, s4 in _BENDS:
-        out = q.copy()
-        while robot.fk(out)[2, 3] > -0.06:
-            before = out.copy()
-            out[1] = np.clip(out[1] + 0.02 * s2, robot.lower[1], robot.upper[1])
-            out[3] = np.clip(out[3] + 0.02 * s4, robot.lower[3], robot.upper[3])
-            if np.array_equal(out, before):
-                break
-        else:
-            return out
-    return None
-
-
-def _push_into_table(path: np.ndarray) -> tuple[int, np.ndarray]:
-    """``(k, path)``: ``path`` with waypoint ``k`` (the middle one, or the nearest to it
-    that can be) pushed into the table."""
-    mid = len(path) // 2
-    for k in sorted(range(len(path)), key=lambda k: abs(k - mid)):
-        q = _into_table(path[k])
-        if q is not None:
-            out = path.copy()
-            out[k] = q
-            return k, out
-    raise AssertionError("no waypoint of the plan's first task reaches the table")
-
-
-def test_waypoint_in_obstacle_fails_on_contacts(solved, built_problems) -> None:
+def test_waypoint_in_obstacle_fails_on_contacts(solved, built_problems,
+                                                push_into_table) -> None:
     _, raw = solved("simple")
     problem = built_problems("simple")
     bad = copy.deepcopy(raw)
-    # the first transit (placement) task with a waypoint that bends into the table: which
-    # waypoints a plan has depends on its seed and on the planner's timing (in one CI run
-    # none of the first task's did)
-    for i, task in enumerate(bad["tasks"]):  # noqa: B007 - i: the task found
-        if task["kind"] != "placement":
-            continue
-        try:
-            k, path = _push_into_table(np.asarray(task["path"]))
-        except AssertionError:
-            continue
-        break
-    else:
-        raise AssertionError("no waypoint of the plan's transit tasks reaches the table")
+    i, k = push_into_table(bad["tasks"])
+    task = bad["tasks"][i]
     world = CollisionWorld(load_panda(), problem.scene,
                            ObjectState.standing(np.asarray(task["X_WorldObject"])))
-    assert not world.is_free(path[k])
-    task["path"] = path.tolist()
+    assert not world.is_free(np.asarray(task["path"])[k])
     report = execute_plan(problem, plan_from_dict(bad))
     assert not report.executed
     hits = _failed(report, Check.CONTACTS)
