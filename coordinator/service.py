@@ -163,13 +163,12 @@ class Coordinator:
         except Exception as exc:
             log.debug("token undeclare failed: %s", exc)
         self._pool.shutdown(wait=False, cancel_futures=True)
-        with self._lock:
-            waiting = list(self._waiting)
-        for ticket in waiting:  # requests still queued: told now, not left to time out
-            with self._lock:
-                entry = self._waiting.get(ticket)
-            if entry is not None and self._dequeue(ticket):
-                reply_error(entry[0], ErrorCode.SHUTTING_DOWN, "the coordinator is stopping")
+        with self._lock:  # requests still queued: told now, not left to time out
+            waiting = [query for query, _ in self._waiting.values()]
+            self._waiting.clear()
+            self._queued = self._queued_bytes = 0
+        for query in waiting:
+            reply_error(query, ErrorCode.SHUTTING_DOWN, "the coordinator is stopping")
         self.backend.close()
         if self.owns_session:
             self.session.close()
