@@ -35,9 +35,12 @@ class FoliatedRepMap:
     """Roadmap × manifolds of one problem, with mutable experience counts."""
 
     def __init__(self, problem: Problem, roadmap: Roadmap) -> None:
-        if problem.robot != roadmap.metadata.robot:
-            raise RepMapError(f"problem robot {problem.robot!r} but roadmap robot "
-                              f"{roadmap.metadata.robot!r}")
+        if problem.robot.name != roadmap.metadata.robot or (
+                roadmap.metadata.joint_names
+                and tuple(roadmap.metadata.joint_names) != problem.robot.arm_joints):
+            raise RepMapError(f"problem robot {problem.robot.name!r} but roadmap robot "
+                              f"{roadmap.metadata.robot!r} (joints "
+                              f"{list(roadmap.metadata.joint_names)})")
         self.problem = problem
         self.roadmap = roadmap
         K = roadmap.n_components

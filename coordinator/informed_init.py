@@ -21,7 +21,7 @@ import numpy as np
 from folifarm.coordinator.foliated_repmap import FoliatedRepMap
 from folifarm.shared.collision import PLANNING_CLEARANCE, CollisionWorld, ObjectState
 from folifarm.shared.problem import ManifoldRef
-from folifarm.shared.robot import load_panda
+from folifarm.shared.robot import load_robot
 from folifarm.shared.tags import SampleTag
 
 
@@ -48,7 +48,7 @@ def informed_init(repmap: FoliatedRepMap, options: InformedInitOptions = Informe
     """Seed ``repmap``'s counts from collision checks of component samples (in place)."""
     t0 = time.perf_counter()
     problem = repmap.problem
-    robot = load_panda(problem.finger_opening)
+    robot = load_robot(problem.robot)
     rng = np.random.default_rng(options.seed)
     comps = repmap.roadmap.components
     K, s = comps.n_components, options.samples_per_component

@@ -39,7 +39,7 @@ from folifarm.coordinator.tasks import (
 from folifarm.shared.motion_job import MotionJob
 from folifarm.shared.motion_result import MotionStatus
 from folifarm.shared.problem import FoliationKind, Problem
-from folifarm.shared.robot import load_panda
+from folifarm.shared.robot import load_robot
 
 
 @dataclass(frozen=True)
@@ -145,7 +145,7 @@ class LoopRounds:
 
     def __init__(self, problem: Problem, planner: TaskPlanner, backend: MotionBackend,
                  options: LoopOptions) -> None:
-        self.robot = load_panda(problem.finger_opening)
+        self.robot = load_robot(problem.robot)
         self.clock = options.clock
         self.t0 = self.clock()
         self.problem, self.planner, self.backend, self.options = (problem, planner, backend,
@@ -316,7 +316,8 @@ class LoopRounds:
             task_planner_seconds=float(sum(tp_per_loop)),
             motion_planner_seconds=self.motion_seconds,
             task_planner_seconds_per_loop=tuple(tp_per_loop), steps=self.steps,
-            robot=self.problem.robot, joint_names=tuple(robot.joint_names),
+            robot=self.problem.robot.name, robot_digest=self.problem.robot.digest,
+            joint_names=tuple(robot.joint_names),
             tool_frame=robot.tool_frame, seed=self.options.seed, message=self.message,
             fixed_joints=robot.fixed_joints, tasks_attempted=self.attempted,
             tasks_failed=self.failed_total, grasp_tasks_attempted=self.grasp_attempted,

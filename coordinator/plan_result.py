@@ -107,6 +107,7 @@ class PlanResult:
     grasp_tasks_failed: int = 0
     fixed_joints: tuple[tuple[str, float], ...] = ()
     total_seconds: float | None = None
+    robot_digest: str = ""  # the robot description's content hash (robot_description.py)
 
     @property
     def success(self) -> bool:
@@ -163,6 +164,7 @@ class PlanResult:
                 fixed_joints=tuple((str(k), float(v))
                                    for k, v in dict(d.get("fixed_joints", {})).items()),
                 total_seconds=(float(d["total_seconds"]) if "total_seconds" in d else None),
+                robot_digest=str(d.get("robot_digest", "")),
                 tasks_attempted=int(d.get("tasks_attempted", 0)),
                 tasks_failed=int(d.get("tasks_failed", 0)),
                 grasp_tasks_attempted=int(d.get("grasp_tasks_attempted", 0)),
@@ -173,6 +175,7 @@ class PlanResult:
 
     def to_json_dict(self) -> dict[str, Any]:
         return {"format_version": PLAN_FORMAT_VERSION, **self.summary(), "robot": self.robot,
-                "joint_names": list(self.joint_names), "tool_frame": self.tool_frame,
+                "robot_digest": self.robot_digest, "joint_names": list(self.joint_names),
+                "tool_frame": self.tool_frame,
                 "fixed_joints": dict(self.fixed_joints),
                 "tasks": [s.to_json() for s in self.steps]}

@@ -12,7 +12,7 @@ from folifarm.coordinator.motion_backend import FeedbackCallback, JobOutcome
 from folifarm.shared.motion_job import MotionJob
 from folifarm.shared.motion_result import MotionResult
 from folifarm.shared.problem import Problem
-from folifarm.shared.robot import load_panda
+from folifarm.shared.robot import default_robot
 from folifarm.workers.job_planner import JobPlanners
 from folifarm.workers.planner import PlannerOptions
 
@@ -26,7 +26,7 @@ class LocalBackend:
     other)."""
 
     def __init__(self, base_options: PlannerOptions | None = None) -> None:
-        self.planners = JobPlanners(load_panda(), base_options)
+        self.planners = JobPlanners(default_robot(), base_options)
 
     @property
     def base(self) -> PlannerOptions:

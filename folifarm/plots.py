@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from folifarm.shared.problem import FoliationKind, Problem
-from folifarm.shared.robot import load_panda
+from folifarm.shared.robot import load_robot
 from folifarm.shared.scene import ManipulatedObject, Scene
 
 _KIND_COLOURS = {"placement": "tab:blue", "grasp": "tab:orange", "intersection": "tab:green"}
@@ -91,7 +91,7 @@ def _plot_problem(problem: Problem, path: Path | str, title: str,
     plt, fig, (ax,) = _axes(1)
     _draw_scene_top(ax, problem.scene)
     if tool_ends:
-        robot = load_panda()
+        robot = load_robot(problem.robot)
         for ep, colour, label in ((problem.start, "tab:green", "start tool position"),
                                   (problem.goal, "tab:red", "goal tool position")):
             xy = robot.fk(ep.q)[:2, 3]
@@ -132,7 +132,7 @@ def plot_plan(problem: Problem, plan: dict[str, Any], path: Path | str) -> Path:
 
     from folifarm.shared.transforms import inverse
 
-    robot = load_panda()
+    robot = load_robot(problem.robot)
     plt, fig, (top, side) = _axes(2)
     _draw_scene_top(top, problem.scene)
     for o in problem.scene.obstacles:

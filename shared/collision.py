@@ -27,7 +27,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from folifarm.shared.robot import BASE_LINK, HAND_LINKS, Robot
+from folifarm.shared.robot import Robot
 from folifarm.shared.scene import Scene, Shape
 from folifarm.shared.tags import SampleTag
 
@@ -92,8 +92,9 @@ class CollisionWorld:
         model = robot.model
         n_robot = len(robot.geometry.geometryObjects)
         links = [robot.geometry_link(i) for i in range(n_robot)]
-        moving = [i for i in range(n_robot) if links[i] != BASE_LINK]
-        arm = [i for i in range(n_robot) if links[i] not in HAND_LINKS]
+        moving = [i for i in range(n_robot) if links[i] != robot.base_link]
+        hand = set(robot.hand_links)
+        arm = [i for i in range(n_robot) if links[i] not in hand]
 
         self.self_model = robot.geometry.copy()
         self.env_model = self._robot_copy()

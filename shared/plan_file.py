@@ -1,8 +1,9 @@
 """Reading a plan file (docs/plan-format.md) into typed steps, with field-named errors.
 
-Frames: the world is the Panda's base frame; ``X_WorldObject`` is the object's (cup base
-centre) pose in the world, ``X_ObjectHand`` the tool frame (``panda_hand_tcp``) in the
-object frame, both 4x4 in metres. Paths are ``[n, 7]`` arrays of arm joint angles (rad).
+Frames: the world is the robot's base frame; ``X_WorldObject`` is the object's (base
+centre) pose in the world, ``X_ObjectHand`` the robot's tool frame in the object frame,
+both 4x4 in metres. Paths are ``[n, dof]`` arrays of arm joint angles (rad), in the order
+of the plan's ``joint_names``.
 """
 
 from __future__ import annotations
@@ -79,6 +80,8 @@ def plan_from_dict(raw: Any) -> Plan:
     tasks = raw.get("tasks")
     if not isinstance(tasks, list) or not tasks:
         raise PlanError("tasks", "expected a non-empty list")
+    names = raw.get("joint_names")
+    dof = len(names) if isinstance(names, list) and names else None
     steps = []
     for i, t in enumerate(tasks):
         where = f"tasks[{i}]"
@@ -91,9 +94,12 @@ def plan_from_dict(raw: Any) -> Plan:
         try:
             path = np.asarray(t.get("path"), dtype=float)
         except (TypeError, ValueError):
-            raise PlanError(f"{where}.path", "not a list of 7-vectors") from None
-        if path.ndim != 2 or path.shape[1] != 7 or len(path) == 0 or not np.isfinite(path).all():
-            raise PlanError(f"{where}.path", f"expected finite [n, 7], got shape {path.shape}")
+            raise PlanError(f"{where}.path", "not a list of joint vectors") from None
+        if dof is None and path.ndim == 2:
+            dof = path.shape[1]
+        if path.ndim != 2 or path.shape[1] != dof or len(path) == 0 or not np.isfinite(path).all():
+            raise PlanError(f"{where}.path", f"expected finite [n, {dof or 'dof'}] (one value "
+                            f"per joint of joint_names), got shape {path.shape}")
         X_WO = _pose(t, "X_WorldObject", where)
         X_OH = _pose(t, "X_ObjectHand", where)
         if kind is not StepKind.GRASP and X_WO is None:

@@ -25,7 +25,13 @@ from folifarm.shared import codec
 from folifarm.shared.collision import ObjectState
 from folifarm.shared.constraint import ManifoldConstraint
 from folifarm.shared.errors import MessageError, clip
-from folifarm.shared.robot import FINGER_OPENING_M, MAX_FINGER_OPENING_M
+from folifarm.shared.robot_description import (
+    RobotDescription,
+    RobotError,
+    description_from_wire,
+    description_to_wire,
+)
+from folifarm.shared.robot_presets import PANDA_FINGER_OPENING_M, PANDA_MAX_FINGER_OPENING_M
 from folifarm.shared.scene import Scene, scene_from_dict
 from folifarm.shared.transforms import inverse
 
@@ -120,7 +126,7 @@ class Endpoint:
 @dataclass(frozen=True)
 class Problem:
     name: str
-    robot: str
+    robot: RobotDescription
     scene: Scene
     foliations: tuple[Foliation, ...]
     intersections: tuple[Intersection, ...]
@@ -129,7 +135,11 @@ class Problem:
     seed: int = 0
     build_seconds: float = 0.0
     cache_key: str = ""
-    finger_opening: float = FINGER_OPENING_M  # m per finger, locked: load_panda(this)
+
+    @property
+    def finger_opening(self) -> float:
+        """Half the gripper's locked pad distance (m): the Panda's per-finger opening."""
+        return 0.5 * float(self.robot.gripper.opening_m)
 
     # -- lookups --------------------------------------------------------------------------
     def foliation_index(self, name: str) -> int:
@@ -200,14 +210,14 @@ class Problem:
         its = np.array([[i.placement.foliation, i.placement.coparam, i.grasp.foliation,
                          i.grasp.coparam] for i in self.intersections], dtype=np.int64)
         return {
-            "name": self.name, "robot": self.robot, "scene": self.scene.to_dict(),
+            "name": self.name, "robot": description_to_wire(self.robot),
+            "scene": self.scene.to_dict(),
             "foliations": fols,
             "intersection_refs": its.reshape(-1, 4),
             "intersection_motions": [i.motion for i in self.intersections],
             "start": [self.start.manifold.foliation, self.start.manifold.coparam, self.start.q],
             "goal": [self.goal.manifold.foliation, self.goal.manifold.coparam, self.goal.q],
             "seed": self.seed, "build_seconds": self.build_seconds, "cache_key": self.cache_key,
-            "finger_opening": self.finger_opening,
         }
 
     @staticmethod
@@ -236,14 +246,13 @@ class Problem:
                                                    strict=True))
             s, g = body["start"], body["goal"]
             problem = Problem(
-                name=_text(body["name"], "name"), robot=_text(body["robot"], "robot"),
+                name=_text(body["name"], "name"), robot=_robot(body),
                 scene=scene_from_dict(body["scene"]),
                 foliations=tuple(fols), intersections=its,
                 start=Endpoint(ManifoldRef(int(s[0]), int(s[1])), np.asarray(s[2], float)),
                 goal=Endpoint(ManifoldRef(int(g[0]), int(g[1])), np.asarray(g[2], float)),
                 seed=int(body["seed"]), build_seconds=float(body["build_seconds"]),
-                cache_key=_text(body["cache_key"], "cache_key"),
-                finger_opening=_finger(body.get("finger_opening", FINGER_OPENING_M)))
+                cache_key=_text(body["cache_key"], "cache_key"))
         except MessageError:
             raise
         except KeyError as exc:
@@ -269,9 +278,6 @@ class Problem:
         return Problem.from_wire(codec.unpack(payload, "problem"), allow_files=allow_files)
 
 
-ROBOT_DOF = {"panda": 7}
-
-
 def _text(v: Any, field_: str, max_len: int = 256) -> str:
     if not isinstance(v, str):
         raise MessageError(f"problem.{field_}: expected a string, got {type(v).__name__}")
@@ -281,12 +287,30 @@ def _text(v: Any, field_: str, max_len: int = 256) -> str:
 
 
 def _finger(v: Any) -> float:
-    """The optional ``finger_opening`` (m per finger; absent in older bytes: 0.04)."""
+    """The Panda's ``finger_opening`` of older bytes (m per finger; absent: 0.04)."""
     if isinstance(v, bool) or not isinstance(v, int | float) or not (
-            np.isfinite(v) and 0.0 <= v <= MAX_FINGER_OPENING_M):
+            np.isfinite(v) and 0.0 <= v <= PANDA_MAX_FINGER_OPENING_M):
         raise MessageError(f"problem.finger_opening: expected a finite number in "
-                           f"[0, {MAX_FINGER_OPENING_M}] m, got {v!r}")
+                           f"[0, {PANDA_MAX_FINGER_OPENING_M}] m, got {v!r}")
     return float(v)
+
+
+def _robot(body: dict[str, Any]) -> RobotDescription:
+    """The problem's robot: a wire description, or (older bytes) a preset name with the
+    Panda's ``finger_opening``."""
+    from folifarm.shared import robot_presets
+    from folifarm.shared.sphere_model import cache_folder
+
+    raw = body["robot"]
+    try:
+        if isinstance(raw, str):
+            if raw == "panda":
+                return robot_presets.panda(_finger(body.get("finger_opening",
+                                                            PANDA_FINGER_OPENING_M)))
+            return robot_presets.preset(raw, "problem.robot")
+        return description_from_wire(raw, cache_folder())
+    except RobotError as exc:
+        raise MessageError(str(exc)) from None
 
 
 def _refuse_files(body: Any) -> None:
@@ -306,9 +330,7 @@ def _check(p: Problem) -> None:
     def bad(field_: str, why: str) -> MessageError:
         return MessageError(f"problem.{field_}: {why}")
 
-    dof = ROBOT_DOF.get(p.robot)
-    if dof is None:
-        raise bad("robot", f"unknown robot {p.robot!r} (known: {', '.join(ROBOT_DOF)})")
+    dof = p.robot.dof
     if not p.foliations:
         raise bad("foliations", "empty")
     for i, f in enumerate(p.foliations):

@@ -1,12 +1,14 @@
-"""The Panda arm: 7-DoF reduced Pinocchio model with its Coal collision geometry.
+"""A loaded robot: the reduced Pinocchio model of a :class:`RobotDescription` with its Coal
+collision geometry.
 
-The URDF/SRDF come from the installed ``example-robot-data`` package (located through
-``importlib.metadata``, never a hard-coded path). The two finger joints are locked open at
-``finger_opening`` m each (default 0.04 m, the URDF's upper limit: 8 cm opening; a data
-set may use another, e.g. MotionBenchMaker's 0.065 m, see :func:`load_panda`), the SRDF's
-disabled self-collision pairs are removed, and the
-tool frame is ``panda_hand_tcp`` (z: approach axis, y: finger closing axis, origin midway
-between the finger pads). The robot base frame is the world frame.
+:func:`load_robot` builds it from any description (``folifarm.shared.robot_description``;
+the shipped presets are in ``folifarm.shared.robot_presets``): the URDF's movable joints
+other than ``arm_joints`` are locked (at ``locked_joints``' values, else 0), the SRDF's
+disabled self-collision pairs are removed, a parametric parallel-jaw gripper is added as
+three boxes on its mount frame (pairs with geometry on the mount's own joint skipped), and
+an offset tool frame is added as an operational frame ``folifarm_tool``. The robot's base
+frame is the world frame; the tool frame's z is the approach axis, y the fingers' closing
+axis, origin midway between the pads.
 """
 
 from __future__ import annotations
@@ -14,74 +16,92 @@ from __future__ import annotations
 import threading
 from dataclasses import dataclass, field
 from functools import lru_cache
-from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from folifarm.shared.errors import ConfigurationError
+from folifarm.shared.robot_description import (
+    GripperKind,
+    RobotDescription,
+    RobotError,
+)
+from folifarm.shared.robot_presets import (
+    PANDA_FINGER_OPENING_M as FINGER_OPENING_M,
+)
+from folifarm.shared.robot_presets import (
+    PANDA_MAX_FINGER_OPENING_M as MAX_FINGER_OPENING_M,
+)
+from folifarm.shared.robot_presets import panda as panda_description
 
-FINGER_OPENING_M = 0.04
-MAX_FINGER_OPENING_M = 0.1  # the largest opening load_panda accepts (m per finger)
-TOOL_FRAME = "panda_hand_tcp"
-# Links whose geometry may touch a grasped object (the gripper itself).
-HAND_LINKS = ("panda_hand", "panda_leftfinger", "panda_rightfinger")
-# The base link never moves; it rests on the support the robot stands on.
-BASE_LINK = "panda_link0"
-HOME_Q = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785)
+__all__ = ["FINGER_OPENING_M", "MAX_FINGER_OPENING_M", "Robot", "RobotError", "load_panda",
+           "load_robot"]
 
-
-@dataclass(frozen=True)
-class RobotFiles:
-    """Paths of the robot's description files inside the installed package."""
-
-    urdf: Path
-    srdf: Path
-    package_dir: Path
-
-
-def panda_files() -> RobotFiles:
-    """Locate the Panda's URDF/SRDF inside the installed ``example-robot-data``."""
-    from importlib import metadata
-
-    try:
-        dist = metadata.distribution("example-robot-data")
-    except metadata.PackageNotFoundError as exc:  # pragma: no cover - install problem
-        raise ConfigurationError("the example-robot-data package is not installed") from exc
-    share = Path(str(dist.locate_file("cmeel.prefix/share")))
-    root = share / "example-robot-data" / "robots" / "panda_description"
-    files = RobotFiles(root / "urdf" / "panda.urdf", root / "srdf" / "panda.srdf", share)
-    if not files.urdf.is_file():  # pragma: no cover - broken install
-        raise ConfigurationError(f"Panda URDF not found at {files.urdf}")
-    return files
+DEFAULT_ACCELERATION = 10.0  # rad/s² per joint when a description gives none
+TOOL_FRAME_NAME = "folifarm_tool"  # the operational frame of an offset tool frame
 
 
 @dataclass
 class Robot:
-    """A loaded robot model. One instance per process is enough (see :func:`load_panda`).
+    """A loaded robot model (:func:`load_robot`; cached per description digest).
 
     ``model`` is Pinocchio's (never modified after loading); ``geometry`` is the robot's
     own collision model (self pairs already filtered by the SRDF). ``fixed_joints``: the
-    joints locked out of the model with their values (Panda: both finger joints at 0.04 m).
-    ``data``, the default scratch of :meth:`fk` and friends, is private to each thread, so one
-    cached robot is safe to share between threads; use :meth:`new_data` for a private one in
-    each world.
+    joints locked out of the model with their values (m or rad). ``hand_links``: the links
+    whose geometry may touch a grasped object (the gripper); ``base_link`` never moves.
+    ``finger_gap`` (m): distance between the locked pads. ``velocity_limits`` (rad/s, from
+    the URDF) and ``acceleration_limits`` (rad/s², from the description) per arm joint.
+    ``data``, the default scratch of :meth:`fk` and friends, is private to each thread, so
+    one cached robot is safe to share between threads; use :meth:`new_data` for a private
+    one in each world.
     """
 
-    name: str
+    description: RobotDescription
     model: pin.Model
     geometry: pin.GeometryModel
     tool_frame: str
-    files: RobotFiles
+    visual: pin.GeometryModel | None = field(default=None, repr=False)
     fixed_joints: tuple[tuple[str, float], ...] = ()  # (joint name, locked value: m or rad)
-    finger_opening: float = FINGER_OPENING_M  # m per finger (locked)
     tool_frame_id: int = field(init=False)
     _local: threading.local = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         self.tool_frame_id = self.model.getFrameId(self.tool_frame)
         self._local = threading.local()
+
+    @property
+    def name(self) -> str:
+        return self.description.name
+
+    @property
+    def digest(self) -> str:
+        return self.description.digest
+
+    @property
+    def base_link(self) -> str:
+        return self.description.base_link
+
+    @property
+    def hand_links(self) -> tuple[str, ...]:
+        return self.description.gripper.links
+
+    @property
+    def finger_gap(self) -> float:
+        return float(self.description.gripper.opening_m)
+
+    @property
+    def home(self) -> NDArray[np.float64]:
+        return np.array(self.description.home, dtype=float)
+
+    @property
+    def velocity_limits(self) -> NDArray[np.float64]:
+        return np.asarray(self.model.velocityLimit, dtype=float).copy()
+
+    @property
+    def acceleration_limits(self) -> NDArray[np.float64]:
+        a = self.description.acceleration_limits
+        return np.full(self.dof, DEFAULT_ACCELERATION) if a is None else np.array(a, float)
 
     @property
     def data(self) -> pin.Data:
@@ -106,6 +126,42 @@ class Robot:
     @property
     def upper(self) -> NDArray[np.float64]:
         return np.asarray(self.model.upperPositionLimit, dtype=float)
+
+    @property
+    def reach(self) -> tuple[NDArray[np.float64], float]:
+        """``(shoulder, radius)``: the world position (m) of the second arm joint at home and
+        how far the tool frame reaches from it (m): the description's ``reach_m``, else the
+        largest distance over 4000 seeded random configurations, plus 2 %."""
+        cached = getattr(self, "_reach", None)
+        if cached is None:
+            data = self.model.createData()
+            pin.framesForwardKinematics(self.model, data, self.home)
+            shoulder = np.array(data.oMi[min(2, self.model.njoints - 1)].translation)
+            r = self.description.reach_m
+            if r is None:
+                Q = self.random_configurations(np.random.default_rng(0), 4000)
+                far = 0.0
+                for q in Q:
+                    pin.framesForwardKinematics(self.model, data, q)
+                    far = max(far, float(np.linalg.norm(
+                        data.oMf[self.tool_frame_id].translation - shoulder)))
+                r = 1.02 * far
+            cached = self._reach = (shoulder, float(r))
+        return cached
+
+    def nearest_equivalent(self, q: NDArray[np.float64], ref: NDArray[np.float64]
+                           ) -> NDArray[np.float64]:
+        """``q`` with each joint whose range spans more than a turn moved by whole turns
+        (2π) to the value nearest ``ref`` within the limits: the same pose, not the far side
+        of a ±2π joint range (a UR arm's)."""
+        q = np.array(q, dtype=float)
+        wide = (self.upper - self.lower) > 2.0 * np.pi
+        if not wide.any():
+            return q
+        k = np.round((ref - q) / (2.0 * np.pi))
+        cand = q + 2.0 * np.pi * k
+        ok = (cand >= self.lower - 1e-9) & (cand <= self.upper + 1e-9)
+        return np.where(wide & ok, cand, q)
 
     def new_data(self) -> pin.Data:
         return self.model.createData()
@@ -157,35 +213,159 @@ class Robot:
 
 
 def load_panda(finger_opening: float = FINGER_OPENING_M) -> Robot:
-    """The reduced 7-DoF Panda with both fingers locked at ``finger_opening`` (m per
-    finger), built once per process and opening. The arm's joint limits stay the model's;
-    an opening beyond the finger joint's limit (a data set's convention) is honoured as
-    given — the finger geometry is placed there."""
+    """The ``panda`` preset with both fingers locked ``finger_opening`` m (per finger) from
+    closed; an opening beyond the finger joint's limit (a data set's convention, e.g.
+    MotionBenchMaker's 0.065 m) is honoured as given."""
     v = float(finger_opening)
     if not (np.isfinite(v) and 0.0 <= v <= MAX_FINGER_OPENING_M):
         raise ConfigurationError(f"finger opening must be in [0, {MAX_FINGER_OPENING_M}] m, "
                                  f"got {finger_opening!r}")
-    return _load_panda(round(v, 9))
+    return load_robot(panda_description(round(v, 9)))
 
 
-@lru_cache(maxsize=4)
-def _load_panda(finger_opening: float) -> Robot:
-    files = panda_files()
-    full, collision, _visual = pin.buildModelsFromUrdf(
-        str(files.urdf), package_dirs=[str(files.package_dir)],
-        geometry_types=[pin.COLLISION, pin.VISUAL])
-    finger_ids = [full.getJointId(n) for n in full.names if "finger" in n]
+_DESCRIPTIONS: dict[str, RobotDescription] = {}
+_LOCK = threading.Lock()
+
+
+def load_robot(description: RobotDescription) -> Robot:
+    """The robot of ``description``, built once per process and digest. Raises
+    :class:`RobotError` naming the field for a frame, joint or link the model lacks, a
+    home configuration outside the limits or in self-collision."""
+    if not description.digest:
+        description = description.with_digest()
+    with _LOCK:
+        _DESCRIPTIONS.setdefault(description.digest, description)
+    return _load(description.digest)
+
+
+@lru_cache(maxsize=8)
+def _load(digest: str) -> Robot:
+    d = _DESCRIPTIONS[digest]
+    dirs = [str(p) for p in d.package_dirs]
+    try:
+        full, collision, visual = pin.buildModelsFromUrdf(
+            str(d.urdf), package_dirs=dirs, geometry_types=[pin.COLLISION, pin.VISUAL])
+    except (RuntimeError, ValueError) as exc:
+        raise RobotError("robot.urdf", f"cannot load {str(d.urdf)!r}: "
+                         f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}"
+                         ) from None
+    names = [str(n) for n in full.names]
+    locked = dict(d.locked_joints)
+    for k in locked:
+        if k not in names:
+            raise RobotError(f"robot.locked_joints.{k}", f"no joint {k!r} in the URDF")
+    for i, j in enumerate(d.arm_joints):
+        if j not in names:
+            raise RobotError(f"robot.arm_joints[{i}]",
+                             f"no joint {j!r} in the URDF (joints: {', '.join(names[1:])})")
+        if j in locked:
+            raise RobotError(f"robot.locked_joints.{j}", f"{j!r} is also an arm joint")
+        jm = full.joints[full.getJointId(j)]
+        if jm.nq != 1:
+            raise RobotError(f"robot.arm_joints[{i}]", f"{j!r} has {jm.nq} configuration "
+                             "values; arm joints must be revolute or prismatic")
+    lock_ids = [full.getJointId(n) for n in names[1:] if n not in d.arm_joints]
     q_ref = pin.neutral(full)
-    for jid in finger_ids:
-        q_ref[full.joints[jid].idx_q] = finger_opening
-    model, geometry = pin.buildReducedModel(full, collision, finger_ids, q_ref)
+    for jid in lock_ids:
+        jm = full.joints[jid]
+        if jm.nq == 1:
+            q_ref[jm.idx_q] = locked.get(names[jid], 0.0)
+    model, (geometry, vis) = pin.buildReducedModel(full, [collision, visual], lock_ids, q_ref)
+    order = [str(n) for n in model.names[1:]]
+    if order != list(d.arm_joints):
+        raise RobotError("robot.arm_joints", f"list them in the URDF's chain order: {order}")
+    fixed = tuple((names[j], float(q_ref[full.joints[j].idx_q])) for j in lock_ids
+                  if full.joints[j].nq == 1)
+    _check_frame(model, d.base_link, "robot.base_link")
+    for i, link in enumerate(d.gripper.links if d.gripper.kind is GripperKind.LINKS else ()):
+        _check_frame(model, link, f"robot.gripper.links[{i}]")
+    if d.gripper.jaw is not None:
+        _add_jaw(model, geometry, vis, d)
+    tool = _tool_frame(model, d)
     geometry.addAllCollisionPairs()
-    pin.removeCollisionPairs(model, geometry, str(files.srdf))
-    fixed = tuple((str(full.names[jid]), float(finger_opening)) for jid in finger_ids)
-    return Robot(name="panda", model=model, geometry=geometry, tool_frame=TOOL_FRAME, files=files,
-                 fixed_joints=fixed, finger_opening=finger_opening)
+    if d.srdf is not None:
+        try:
+            pin.removeCollisionPairs(model, geometry, str(d.srdf))
+        except (RuntimeError, ValueError) as exc:
+            raise RobotError("robot.srdf", f"cannot read {str(d.srdf)!r}: {exc}") from None
+    robot = Robot(description=d, model=model, geometry=geometry, tool_frame=tool, visual=vis,
+                  fixed_joints=fixed)
+    _check_home(robot)
+    return robot
 
 
-def home_configuration() -> NDArray[np.float64]:
-    """The Panda's ready pose (rad), used as default start/goal configuration."""
-    return np.array(HOME_Q, dtype=float)
+def _check_frame(model: pin.Model, name: str, field_name: str) -> int:
+    if not model.existFrame(name):
+        raise RobotError(field_name, f"no frame or link {name!r} in the model")
+    return int(model.getFrameId(name))
+
+
+def _tool_frame(model: pin.Model, d: RobotDescription) -> str:
+    t = d.tool_frame
+    fid = _check_frame(model, t.frame, "robot.tool_frame")
+    if not t.is_offset:
+        return t.frame
+    base = model.frames[fid]
+    offset = pin.SE3(pin.rpy.rpyToMatrix(*t.rpy), np.asarray(t.xyz, float))
+    model.addFrame(pin.Frame(TOOL_FRAME_NAME, base.parentJoint, fid, base.placement * offset,
+                             pin.FrameType.OP_FRAME))
+    return TOOL_FRAME_NAME
+
+
+def _add_jaw(model: pin.Model, geometry: pin.GeometryModel, visual: pin.GeometryModel,
+             d: RobotDescription) -> None:
+    """The parametric parallel jaw (:class:`~folifarm.shared.robot_description.ParallelJaw`)
+    as three boxes, each on a frame of its own on the mount frame's joint."""
+    import coal
+
+    jaw = d.gripper.jaw
+    assert jaw is not None
+    fid = _check_frame(model, jaw.mount_frame, "robot.gripper.parallel_jaw.mount_frame")
+    mount = model.frames[fid]
+    px, py, pz = jaw.palm
+    fx, fy, fz = jaw.finger
+    half = 0.5 * jaw.opening_m + 0.5 * fy
+    parts = (("gripper_palm", jaw.palm, (0.0, 0.0, 0.5 * pz)),
+             ("gripper_left_finger", jaw.finger, (0.0, half, pz + 0.5 * fz)),
+             ("gripper_right_finger", jaw.finger, (0.0, -half, pz + 0.5 * fz)))
+    for name, size, xyz in parts:
+        placement = mount.placement * pin.SE3(np.eye(3), np.asarray(xyz, float))
+        frame = model.addFrame(pin.Frame(name, mount.parentJoint, fid, placement,
+                                         pin.FrameType.OP_FRAME))
+        for gm in (geometry, visual):
+            go = pin.GeometryObject(f"{name}_0", mount.parentJoint, frame, placement,
+                                    coal.Box(*size))
+            go.meshColor = np.array([0.35, 0.35, 0.38, 1.0])
+            gm.addGeometryObject(go)
+
+
+def _check_home(robot: Robot) -> None:
+    d = robot.description
+    q = np.asarray(d.home, float)
+    if q.shape != (robot.dof,):
+        raise RobotError("robot.home", f"expected {robot.dof} joint values, got {q.size}")
+    bad = np.flatnonzero((q < robot.lower - 1e-9) | (q > robot.upper + 1e-9))
+    if bad.size:
+        j = int(bad[0])
+        raise RobotError(f"robot.home[{j}]", f"{q[j]:g} is outside the limits of "
+                         f"{robot.joint_names[j]} [{robot.lower[j]:g}, {robot.upper[j]:g}]")
+    data = robot.model.createData()
+    gdata = pin.GeometryData(robot.geometry)
+    pin.computeCollisions(robot.model, data, robot.geometry, gdata, q, True)
+    for k, res in enumerate(gdata.collisionResults):
+        if res.isCollision():
+            pair = robot.geometry.collisionPairs[k]
+            a, b = (robot.geometry_link(pair.first), robot.geometry_link(pair.second))
+            raise RobotError("robot.home", f"the home configuration is in self-collision "
+                             f"({a} / {b})")
+
+
+def home_configuration(robot: Robot | None = None) -> NDArray[np.float64]:
+    """The robot's home configuration (rad; the Panda's ready pose by default)."""
+    return (robot if robot is not None else load_panda()).home
+
+
+def default_robot() -> Robot:
+    """The robot a process loads before it knows which problems come (the default
+    ``panda`` preset): workers warm up on it; another problem's robot is loaded on use."""
+    return load_panda()

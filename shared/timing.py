@@ -1,6 +1,6 @@
-"""Time-optimal parameterisation of a plan's joint paths under the Panda's limits (toppra).
+"""Time-optimal parameterisation of a plan's joint paths under a robot's limits (toppra).
 
-Each task's path (``[n, 7]`` rad, the joint order of :func:`folifarm.shared.robot.load_panda`)
+Each task's path (``[n, dof]`` rad, the joint order of the robot's ``arm_joints``)
 becomes a trajectory that starts and ends at rest, interpolated by a cubic spline through the
 waypoints (densified and chord-length parameterised, so it stays within a few mrad of the
 planned polyline) and timed
@@ -19,15 +19,35 @@ from numpy.typing import ArrayLike, NDArray
 
 from folifarm.shared.errors import FolifarmError
 
-# Franka Emika Panda joint limits (Franka control interface documentation): velocity from the
-# URDF, acceleration from the datasheet. rad/s and rad/s^2.
-PANDA_VELOCITY_LIMITS = np.array([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61])
-PANDA_ACCELERATION_LIMITS = np.array([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0])
+
+@dataclass(frozen=True, eq=False)
+class JointLimits:
+    """Per-joint ``velocity`` (rad/s) and ``acceleration`` (rad/s²) bounds, ``[dof]`` each:
+    a robot's (:func:`limits_of`: velocity from its URDF, acceleration from its
+    description)."""
+
+    velocity: NDArray[np.float64]
+    acceleration: NDArray[np.float64]
+
+    @property
+    def dof(self) -> int:
+        return len(self.velocity)
+
+
+def limits_of(robot) -> JointLimits:  # robot: folifarm.shared.robot.Robot
+    return JointLimits(robot.velocity_limits, robot.acceleration_limits)
+
+
+def default_limits() -> JointLimits:
+    """The default robot's (the ``panda`` preset's) limits."""
+    from folifarm.shared.robot import default_robot
+
+    return limits_of(default_robot())
 
 
 @dataclass(frozen=True)
 class TimingOptions:
-    """``velocity_scale``/``acceleration_scale``: fractions (0, 1] of the Panda's limits.
+    """``velocity_scale``/``acceleration_scale``: fractions (0, 1] of the robot's limits.
     ``min_segment_rad``: consecutive waypoints closer than this (L2, rad) are merged.
     ``max_segment_rad``: longer segments get evenly spaced points on them before the spline
     is fitted, so it stays within a few mrad of the planned (collision-checked) polyline
@@ -81,16 +101,20 @@ def _densify(P: NDArray[np.float64], step: float) -> NDArray[np.float64]:
     return np.concatenate(out)
 
 
-def time_parameterise(path: ArrayLike, options: TimingOptions | None = None) -> Trajectory:
-    """Time a joint path (``[n, 7]`` rad) from rest to rest under the scaled Panda limits."""
+def time_parameterise(path: ArrayLike, options: TimingOptions | None = None,
+                      limits: JointLimits | None = None) -> Trajectory:
+    """Time a joint path (``[n, dof]`` rad) from rest to rest under the scaled ``limits``
+    (default: the default robot's)."""
     import toppra as ta
     import toppra.algorithm as algo
     import toppra.constraint as constraint
 
     options = options or TimingOptions()
+    limits = limits or default_limits()
     P = np.asarray(path, dtype=float)
-    if P.ndim != 2 or P.shape[1] != 7 or len(P) == 0 or not np.all(np.isfinite(P)):
-        raise FolifarmError(f"a path must be a finite [n, 7] array, got shape {P.shape}")
+    dof = limits.dof
+    if P.ndim != 2 or P.shape[1] != dof or len(P) == 0 or not np.all(np.isfinite(P)):
+        raise FolifarmError(f"a path must be a finite [n, {dof}] array, got shape {P.shape}")
     keep = [0]
     for k in range(1, len(P)):
         if np.linalg.norm(P[k] - P[keep[-1]]) > options.min_segment_rad:
@@ -100,8 +124,8 @@ def time_parameterise(path: ArrayLike, options: TimingOptions | None = None) -> 
         return Trajectory(0.0, None, P[0].copy())
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
     spline = ta.SplineInterpolator(s, P, bc_type="clamped")
-    vlim = PANDA_VELOCITY_LIMITS * options.velocity_scale
-    alim = PANDA_ACCELERATION_LIMITS * options.acceleration_scale
+    vlim = limits.velocity * options.velocity_scale
+    alim = limits.acceleration * options.acceleration_scale
     shrink = 1.0
     for _ in range(options.max_rescales + 1):
         instance = algo.TOPPRA(
@@ -120,10 +144,11 @@ def time_parameterise(path: ArrayLike, options: TimingOptions | None = None) -> 
     return Trajectory(float(traj.duration), traj, P[0].copy(), ratio)
 
 
-def time_plan(paths: list[ArrayLike], options: TimingOptions | None = None
-              ) -> list[Trajectory]:
+def time_plan(paths: list[ArrayLike], options: TimingOptions | None = None,
+              limits: JointLimits | None = None) -> list[Trajectory]:
     """One :class:`Trajectory` per task path, in order."""
-    return [time_parameterise(p, options) for p in paths]
+    limits = limits or default_limits()
+    return [time_parameterise(p, options, limits) for p in paths]
 
 
 def task_start_times(trajectories: list[Trajectory]) -> NDArray[np.float64]:

@@ -21,7 +21,7 @@ from folifarm.shared.errors import FolifarmError
 from folifarm.shared.motion_job import MotionJob
 from folifarm.shared.motion_result import MotionResult
 from folifarm.shared.problem import ManifoldRef, Problem
-from folifarm.shared.robot import Robot, load_panda
+from folifarm.shared.robot import Robot, load_robot
 from folifarm.workers.planner import Cancel, MotionPlanner, PlannerOptions
 from folifarm.workers.sample_log import SampleLog
 
@@ -51,8 +51,8 @@ def check_manifold(problem: Problem, manifold: ManifoldRef) -> None:
 class JobPlanners:
     """Motion planners by (problem key, manifold), least recently used dropped beyond
     ``size``. ``robot``: this process's robot model (not shared across threads), used for
-    problems with its finger opening; a problem with another ``finger_opening`` gets
-    ``load_panda(problem.finger_opening)``."""
+    problems of the same robot description (digest); a problem of another robot gets
+    ``load_robot(problem.robot)``."""
 
     def __init__(self, robot: Robot, base: PlannerOptions | None = None,
                  size: int = 64) -> None:
@@ -62,10 +62,10 @@ class JobPlanners:
         self._planners: OrderedDict[tuple[str, ManifoldRef], MotionPlanner] = OrderedDict()
 
     def robot_for(self, problem: Problem) -> Robot:
-        """The robot model of ``problem`` (its fingers locked at ``problem.finger_opening``)."""
-        if self.robot.finger_opening == problem.finger_opening:
+        """The robot model of ``problem`` (its description's)."""
+        if self.robot.digest == problem.robot.digest:
             return self.robot
-        return load_panda(problem.finger_opening)
+        return load_robot(problem.robot)
 
     def planner_for(self, problem_key: str, problem: Problem, job: MotionJob) -> MotionPlanner:
         """The planner of the job's manifold, set to the job's options and seed."""

@@ -151,10 +151,10 @@ class Worker:
         # the robot model and the compiled kernels first (seconds holding the GIL): loaded
         # while holding a job, they would delay the heartbeats past a short heartbeat timeout
         self._job_planners()
-        from folifarm.shared.robot import load_panda
+        from folifarm.shared.robot import default_robot
         from folifarm.workers.warmup import warm_up
 
-        warm_up(load_panda())
+        warm_up(default_robot())
         session = open_session(flags, wait_for_router=True)
         self._session = session
         try:
@@ -300,10 +300,10 @@ class Worker:
 
     def _job_planners(self) -> JobPlanners:
         if self._planners is None:  # this process's robot model, built on first use
-            from folifarm.shared.robot import load_panda
+            from folifarm.shared.robot import default_robot
             from folifarm.workers.job_planner import JobPlanners
 
-            self._planners = JobPlanners(load_panda(), self.options.planner,
+            self._planners = JobPlanners(default_robot(), self.options.planner,
                                          self.options.planner_cache)
         return self._planners
 

@@ -45,7 +45,8 @@ from folifarm.shared.problem import (
     Problem,
     support_region,
 )
-from folifarm.shared.robot import load_panda
+from folifarm.shared.robot import load_robot
+from folifarm.shared.robot_description import RobotDescription
 from folifarm.shared.scene import Scene, scene_from_dict
 from folifarm.shared.similarity import similarity_matrix
 
@@ -85,7 +86,7 @@ class _Chunk:
     sides: tuple[tuple[int, GraspSide], ...]
     spec_construction: ConstructionSpec
     seed: tuple[int, ...]
-    finger_opening: float  # m per finger (load_panda's)
+    robot: RobotDescription
 
 
 class _HeldWorlds:
@@ -98,10 +99,10 @@ class _HeldWorlds:
         self.items: dict[tuple, tuple[CollisionWorld, object]] = {}
 
     def use(self, chunk: _Chunk) -> None:
-        """Start a chunk: forget the worlds if its scene, construction spec or finger
-        opening differ."""
+        """Start a chunk: forget the worlds if its scene, construction spec or robot
+        differ."""
         context = hashlib.sha256(repr((chunk.scene, chunk.spec_construction,
-                                       chunk.finger_opening)).encode()).hexdigest()
+                                       chunk.robot.digest)).encode()).hexdigest()
         if context != self.context:
             self.context, self.items = context, {}
 
@@ -131,7 +132,7 @@ def _run_chunk(chunk: _Chunk, held: _HeldWorlds | None = None
     ``held``: the held worlds to reuse (a pool process's own when ``None``)."""
     held = _POOL_HELD if held is None else held
     assert held is not None, "a pool process without its initialiser"
-    robot = load_panda(chunk.finger_opening)
+    robot = load_robot(chunk.robot)
     scene: Scene = scene_from_dict(chunk.scene)
     rng = np.random.default_rng(list(chunk.seed))
     inter = PlacementIntersector(robot, scene, chunk.X_WorldObject, chunk.spec_construction,
@@ -161,7 +162,7 @@ def _check_endpoint(spec: ProblemSpec, which: str, coparams: dict[str, NDArray[n
     elif index >= len(poses):
         raise ProblemError(f"{which}.index", f"{ep.foliation!r} has only {len(poses)} placements")
     q = np.asarray(ep.q, dtype=float)
-    world = CollisionWorld(load_panda(spec.finger_opening), scene,
+    world = CollisionWorld(load_robot(spec.robot), scene,
                            ObjectState.standing(poses[index]), clearance)
     if not world.is_free(q):
         pairs = ", ".join(f"{a}/{b}" for a, b in world.colliding_pairs(q)[:3]) or "limits"
@@ -211,7 +212,7 @@ def build_problem(spec: ProblemSpec, seed: int = 0, workers: int | None = None,
             continue
         for k, X in enumerate(coparams[pname]):
             chunks.append((pi, k, _Chunk(scene_dict, X, paired, spec.construction,
-                                         (seed, pi, k), spec.finger_opening)))
+                                         (seed, pi, k), spec.robot)))
     n_workers = min(workers or os.cpu_count() or 1, len(chunks))
     raw: list[tuple[int, int, int, int, NDArray[np.float64]]] = []
     bar = tqdm(total=len(chunks), desc=f"intersections {spec.name}", unit="placement",
@@ -280,8 +281,7 @@ def build_problem(spec: ProblemSpec, seed: int = 0, workers: int | None = None,
         start=Endpoint(ManifoldRef(start[0], start[1]), start[2]),
         goal=Endpoint(ManifoldRef(goal[0], goal[1]), goal[2]),
         seed=seed, build_seconds=time.perf_counter() - t0,
-        cache_key=spec.cache_key(seed, CONSTRUCTION_VERSION),
-        finger_opening=spec.finger_opening)
+        cache_key=spec.cache_key(seed, CONSTRUCTION_VERSION))
 
 
 def _slide_lift(spec: ProblemSpec, grasp_name: str, support: str) -> float:

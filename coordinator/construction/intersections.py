@@ -27,8 +27,6 @@ from folifarm.shared.robot import Robot
 from folifarm.shared.scene import Scene
 from folifarm.shared.transforms import inverse, translate
 
-SHOULDER_XYZ = np.array([0.0, 0.0, 0.333])
-MAX_REACH_M = 0.88
 MAX_APPROACH_JOINT_JUMP = 0.3  # rad between IK solutions 1 approach step apart
 MOTION_RESOLUTION = 0.05  # rad: largest joint step between stored motion waypoints
 _APPROACH_IK = IKOptions(max_iterations=60, max_step=0.1)
@@ -87,7 +85,8 @@ class PlacementIntersector:
                   constraint: ManifoldConstraint) -> list[NDArray[np.float64]]:
         """Approach motions ``[k, dof]`` (pre-grasp → grasp) for one grasp; maybe empty."""
         X_WorldTool = self.X_WorldObject @ X_ObjectHand
-        if np.linalg.norm(X_WorldTool[:3, 3] - SHOULDER_XYZ) > MAX_REACH_M:
+        shoulder, reach = self.robot.reach
+        if np.linalg.norm(X_WorldTool[:3, 3] - shoulder) > reach:
             return []
         seeds = list(self._seeds[-2:])
         seeds.extend(self.robot.random_configurations(self.rng,
@@ -96,6 +95,8 @@ class PlacementIntersector:
         motions: list[NDArray[np.float64]] = []
         for seed in seeds:
             q = solve_ik_once(self.robot, X_WorldTool, seed, IKOptions(), self.data)
+            if q is not None:
+                q = self.robot.nearest_equivalent(q, self.robot.home)
             if q is None or any(np.linalg.norm(q - f) < self.cons.dedup_tolerance for f in found):
                 continue
             found.append(q)

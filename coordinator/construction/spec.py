@@ -26,15 +26,9 @@ from folifarm.coordinator.construction.grasps import (
 from folifarm.shared.collision import PLANNING_CLEARANCE
 from folifarm.shared.errors import ProblemError
 from folifarm.shared.problem import FoliationKind
-from folifarm.shared.robot import (
-    FINGER_OPENING_M,
-    MAX_FINGER_OPENING_M,
-    home_configuration,
-    load_panda,
-)
-from folifarm.shared.scene import BoxGeometry, Scene, scene_from_dict
-
-KNOWN_ROBOTS = ("panda",)
+from folifarm.shared.robot import Robot, load_robot
+from folifarm.shared.robot_description import RobotDescription, description_from_dict
+from folifarm.shared.scene import BoxGeometry, CylinderGeometry, Scene, scene_from_dict
 
 
 @dataclass(frozen=True)
@@ -102,7 +96,7 @@ class ConstructionSpec:
 class ProblemSpec:
     name: str
     description: str
-    robot: str
+    robot: RobotDescription
     scene: Scene
     foliations: tuple[FoliationSpec, ...]
     intersect: tuple[tuple[str, str], ...]
@@ -110,7 +104,11 @@ class ProblemSpec:
     goal: EndpointSpec
     construction: ConstructionSpec
     raw: dict[str, Any]
-    finger_opening: float = FINGER_OPENING_M  # m per finger, locked (``robot.finger_opening``)
+
+    @property
+    def finger_opening(self) -> float:
+        """Half the gripper's locked pad distance (m; the Panda's per-finger opening)."""
+        return 0.5 * float(self.robot.gripper.opening_m)
 
     def foliation(self, name: str) -> FoliationSpec:
         for f in self.foliations:
@@ -119,8 +117,8 @@ class ProblemSpec:
         raise KeyError(name)
 
     def cache_key(self, seed: int, version: str) -> str:
-        blob = json.dumps({"spec": self.raw, "seed": seed, "version": version,
-                           "finger_opening": self.finger_opening},
+        blob = json.dumps({"spec": {k: v for k, v in self.raw.items() if k != "robot"},
+                           "seed": seed, "version": version, "robot": self.robot.digest},
                           sort_keys=True, default=str)
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
@@ -238,7 +236,8 @@ def _foliation(d: Any, i: int, scene: Scene) -> FoliationSpec:
                          min_placements=_int(d.get("min_placements", 0), f"{f}.min_placements"))
 
 
-def _endpoint(d: Any, f: str, foliations: dict[str, FoliationSpec]) -> EndpointSpec:
+def _endpoint(d: Any, f: str, foliations: dict[str, FoliationSpec], robot: Robot
+              ) -> EndpointSpec:
     d = _map(d, f)
     _unknown(d, {"foliation", "index", "xy", "q"}, f)
     name = d.get("foliation")
@@ -249,8 +248,7 @@ def _endpoint(d: Any, f: str, foliations: dict[str, FoliationSpec]) -> EndpointS
     index = _int(d.get("index", 0), f"{f}.index")
     xy = _nums(d["xy"], f"{f}.xy", 2) if "xy" in d else None
     q_raw = d.get("q", "home")
-    robot = load_panda()
-    q = home_configuration() if q_raw == "home" else np.asarray(_nums(q_raw, f"{f}.q", robot.dof))
+    q = robot.home if q_raw == "home" else np.asarray(_nums(q_raw, f"{f}.q", robot.dof))
     bad = (q < robot.lower - 1e-9) | (q > robot.upper + 1e-9)
     if bad.any():
         j = int(np.flatnonzero(bad)[0])
@@ -267,7 +265,8 @@ def spec_from_dict(raw: Any, base_dir: Path | None = None) -> ProblemSpec:
     name = raw.get("name")
     if not isinstance(name, str) or not name:
         raise ProblemError("name", "expected a non-empty string")
-    robot, finger_opening = _robot(raw.get("robot", "panda"))
+    robot = description_from_dict(raw.get("robot", "panda"), base_dir)
+    model = load_robot(robot)
     if "scene" not in raw:
         raise ProblemError("scene", "missing")
     scene = scene_from_dict(raw["scene"], "scene", base_dir)
@@ -300,8 +299,8 @@ def spec_from_dict(raw: Any, base_dir: Path | None = None) -> ProblemSpec:
     for key in ("start", "goal"):
         if key not in raw:
             raise ProblemError(key, "missing")
-    start = _endpoint(raw["start"], "start", by_name)
-    goal = _endpoint(raw["goal"], "goal", by_name)
+    start = _endpoint(raw["start"], "start", by_name, model)
+    goal = _endpoint(raw["goal"], "goal", by_name, model)
     c = _map(raw.get("construction", {}), "construction")
     _unknown(c, set(ConstructionSpec.__dataclass_fields__), "construction")
     cons = ConstructionSpec(
@@ -315,10 +314,21 @@ def spec_from_dict(raw: Any, base_dir: Path | None = None) -> ProblemSpec:
                        lo=0.0, hi=0.05),
         dedup_tolerance=_num(c.get("dedup_tolerance", 0.01), "construction.dedup_tolerance",
                              lo=0.0))
+    finger_opening = 0.5 * robot.gripper.opening_m
+    _check_cylinder_grasps(scene, robot)
     _check_box_grasps(scene, foliations, finger_opening, cons.clearance)
     description = raw.get("description", "")
     return ProblemSpec(name, str(description), robot, scene, tuple(foliations), tuple(pairs),
-                       start, goal, cons, raw, finger_opening)
+                       start, goal, cons, raw)
+
+
+def _check_cylinder_grasps(scene: Scene, robot: RobotDescription) -> None:
+    """A cylinder wider than the gripper's locked opening cannot be grasped at all."""
+    g = scene.object.geometry
+    if isinstance(g, CylinderGeometry) and 2.0 * g.radius > robot.gripper.opening_m + 1e-12:
+        raise ProblemError("scene.object.radius", (
+            f"no grasp fits: the cylinder is {2.0 * g.radius:g} m across, wider than the "
+            f"gripper of {robot.name!r} opens ({robot.gripper.opening_m:g} m between the pads)"))
 
 
 def _check_box_grasps(scene: Scene, foliations: list[FoliationSpec], finger_opening: float,
@@ -340,23 +350,6 @@ def _check_box_grasps(scene: Scene, foliations: list[FoliationSpec], finger_open
                 f"no grasp fits: no side of the box in {list(fs.grasps.yaw_range_deg)} deg "
                 "closes the fingers on a face pair narrower than the gripper's opening "
                 f"(sides at {', '.join(f'{y:g}' for y in BOX_SIDE_YAWS_DEG)} deg)"))
-
-
-def _robot(v: Any) -> tuple[str, float]:
-    """``robot:`` as a name (``panda``) or a map ``{name: panda, finger_opening: m}``:
-    the robot's name and its fingers' locked opening (m per finger)."""
-    f = "robot"
-    if isinstance(v, dict):
-        _unknown(v, {"name", "finger_opening"}, f)
-        name = v.get("name", "panda")
-        f = "robot.name"
-        opening = _num(v.get("finger_opening", FINGER_OPENING_M), "robot.finger_opening",
-                       lo=0.0, hi=MAX_FINGER_OPENING_M)
-    else:
-        name, opening = v, FINGER_OPENING_M
-    if name not in KNOWN_ROBOTS:
-        raise ProblemError(f, f"unknown robot {name!r} (known: {', '.join(KNOWN_ROBOTS)})")
-    return str(name), opening
 
 
 def _yaml_error(path: Path, exc: yaml.YAMLError) -> tuple[str, str]:

@@ -16,9 +16,9 @@ def problem_summary(problem: Problem, build_seconds: float, cached: bool) -> dic
     with the ``support_height`` (world z of the support's top, m); grasp foliations their
     constraint; ``fixed_joints``: the robot's locked joints (the fingers' opening, m);
     ``object``: its ``kind`` (``cylinder``, ``box``) and its scene entry (sizes in m)."""
-    from folifarm.shared.robot import load_panda
+    from folifarm.shared.robot import load_robot
 
-    robot = load_panda(problem.finger_opening)
+    robot = load_robot(problem.robot)
 
     def endpoint(ep: Any) -> dict[str, Any]:
         fol = problem.foliations[ep.manifold.foliation]

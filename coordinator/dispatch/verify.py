@@ -38,7 +38,7 @@ from folifarm.shared.constraint import ManifoldConstraint
 from folifarm.shared.motion_job import MotionJob
 from folifarm.shared.motion_result import MotionResult, path_length
 from folifarm.shared.problem import ManifoldRef, Problem
-from folifarm.shared.robot import Robot, load_panda
+from folifarm.shared.robot import Robot, load_robot
 
 
 @dataclass(frozen=True)
@@ -97,7 +97,7 @@ class _World:
 
 class ResultVerifier:
     """See the module docstring. ``robot``: the model for problems with its finger opening
-    (otherwise, and by default, ``load_panda(problem.finger_opening)`` on first use)."""
+    (otherwise, and by default, ``load_robot(problem.robot)`` on first use)."""
 
     def __init__(self, options: VerifyOptions | None = None, robot: Robot | None = None) -> None:
         self.options = options or VerifyOptions()
@@ -130,8 +130,8 @@ class ResultVerifier:
         w = self._worlds.get((key, m))
         if w is None:
             robot = self._robot
-            if robot is None or robot.finger_opening != problem.finger_opening:
-                robot = load_panda(problem.finger_opening)
+            if robot is None or robot.digest != problem.robot.digest:
+                robot = load_robot(problem.robot)
             w = self._worlds[(key, m)] = _World(robot, problem, m)
             while len(self._worlds) > self.options.worlds_kept:
                 self._worlds.popitem(last=False)

@@ -44,7 +44,7 @@ from folifarm.bench.ompl_peer import OmplPlanner, seed_ompl
 from folifarm.shared.collision import CollisionWorld
 from folifarm.shared.motion_result import path_length
 from folifarm.shared.problem import Problem
-from folifarm.shared.robot import load_panda
+from folifarm.shared.robot import load_panda, load_robot
 from folifarm.shared.tags import SampleTag
 from folifarm.workers.planner import MotionPlanner, PlannerOptions
 from folifarm.workers.sampler import Gaussian
@@ -92,7 +92,7 @@ class Run:
 
 def dense_valid(problem: Problem, task: MotionTask, path: NDArray[np.float64]) -> bool:
     """Independent re-check of ``path`` by linear interpolation every 0.005 rad."""
-    robot = load_panda(problem.finger_opening)
+    robot = load_robot(problem.robot)
     world = CollisionWorld(robot, problem.scene, task.object_state, clearance=0.0)
     if len(path) == 0 or not np.all(np.isfinite(path)):
         return False
@@ -123,7 +123,7 @@ def fit_gaussians(paths: list[NDArray[np.float64]], chunk: int = 8,
 
 def _folifarm(problem: Problem, task: MotionTask, opts: PlannerOptions,
               gaussians: list[Gaussian], name: str) -> Run:
-    planner = MotionPlanner(load_panda(problem.finger_opening), problem.scene,
+    planner = MotionPlanner(load_robot(problem.robot), problem.scene,
                             task.object_state, task.constraint, opts)
     r = planner.plan(task.q_start, task.q_goal, gaussians)
     return Run(name, task.label, task.family, r.solved, r.planning_seconds, r.path_length,
@@ -273,7 +273,7 @@ def run_motion_bench(options: BenchOptions) -> dict[str, Any]:
     paths: dict[str, list[NDArray[np.float64]]] = {f: [] for f in FAMILIES}
     for t in tqdm(training, desc="training", disable=not options.progress, leave=False):
         prob = problems[t.problem]
-        r = MotionPlanner(load_panda(prob.finger_opening), prob.scene, t.object_state,
+        r = MotionPlanner(load_robot(prob.robot), prob.scene, t.object_state,
                           t.constraint, train_opts).plan(t.q_start, t.q_goal)
         if r.solved:
             paths[t.family].append(r.path)

@@ -33,7 +33,7 @@ from numpy.typing import NDArray
 from folifarm.shared.collision import ObjectState
 from folifarm.shared.constraint import ManifoldConstraint
 from folifarm.shared.problem import FoliationKind, Intersection, ManifoldRef, Problem
-from folifarm.shared.robot import load_panda
+from folifarm.shared.robot import load_robot
 from folifarm.workers.world import PlanningWorld
 
 FAMILIES = ("slide", "slide-obstacle", "placement")
@@ -137,7 +137,7 @@ def candidate_tasks(problem: Problem, family: str, rng: np.random.Generator,
 
 def world_for(problem: Problem, task: MotionTask, clearance: float,
               broadphase: bool = True) -> PlanningWorld:
-    return PlanningWorld(load_panda(problem.finger_opening), problem.scene, task.object_state,
+    return PlanningWorld(load_robot(problem.robot), problem.scene, task.object_state,
                          task.constraint, clearance=clearance, broadphase=broadphase)
 
 

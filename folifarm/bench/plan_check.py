@@ -1,7 +1,7 @@
 """Independent re-check of a returned plan (benchmarks and tests do not trust the planner's
 word); the one plan checker of the project (``folifarm bench paper`` and the solve tests).
 
-With fresh models (:func:`load_panda`, a new :class:`CollisionWorld` per step), a plan
+With fresh models (:func:`load_robot`, a new :class:`CollisionWorld` per step), a plan
 (``PlanResult.to_json_dict()``, docs/plan-format.md) is checked against the problem: its
 header (robot, joint names, tool frame, ``n_tasks``); each step's manifold is one of the
 problem's, with the object pose / grasp the problem gives it
@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 
 from folifarm.shared.collision import CollisionWorld
 from folifarm.shared.problem import FoliationKind, ManifoldRef, Problem
-from folifarm.shared.robot import load_panda
+from folifarm.shared.robot import load_robot
 
 JOINT_ATOL = 1e-6  # rad: consecutive steps must meet
 CONSTRAINT_SLACK = 1e-6
@@ -109,7 +109,7 @@ def _check_step(k: int, step: dict[str, Any], path: NDArray[np.float64], problem
 def check_plan(plan: dict[str, Any], problem: Problem) -> str:
     """``""`` when ``plan`` is a valid plan of ``problem``, else one line saying what is
     wrong first."""
-    robot = load_panda(problem.finger_opening)
+    robot = load_robot(problem.robot)
     try:
         if plan.get("robot") != problem.robot:
             raise _PlanDefectError(f"robot {plan.get('robot')!r} is not the problem's")

@@ -37,6 +37,7 @@ from folifarm.shared.problem import (
     ManifoldRef,
     Problem,
 )
+from folifarm.shared.robot_presets import panda as panda_description
 from folifarm.shared.scene import ManipulatedObject, Scene
 
 PL, GR = 0, 1
@@ -69,7 +70,8 @@ def make_problem(pairs=PAIRS, start: ManifoldRef = P0, goal: ManifoldRef = P2) -
     its = tuple(Intersection(p, g, np.stack([np.full(7, k * 0.1), np.full(7, k * 0.1 + 0.05)]))
                 for k, (p, g) in enumerate(pairs))
     scene = Scene((), (), ManipulatedObject.cylinder("cup", 0.037, 0.106))
-    return Problem(name="toy", robot="panda", scene=scene, foliations=fols, intersections=its,
+    return Problem(name="toy", robot=panda_description(), scene=scene, foliations=fols,
+                   intersections=its,
                    start=Endpoint(start, np.zeros(7)), goal=Endpoint(goal, np.ones(7)))
 
 

@@ -71,7 +71,7 @@ def test_mbm_fingers_at_0065_make_the_cage_goal_valid():
     assert req.finger_opening == pytest.approx(0.065)
     assert len(scene.obstacles) == 8
     wide, narrow = load_panda(req.finger_opening), load_panda()
-    assert wide.finger_opening == 0.065 and narrow.finger_opening == 0.04
+    assert wide.finger_gap == pytest.approx(0.13) and narrow.finger_gap == pytest.approx(0.08)
     assert np.allclose(wide.lower, narrow.lower) and np.allclose(wide.upper, narrow.upper)
     check_request(wide, req)
     assert CollisionWorld(wide, scene).classify(req.q_goal) is SampleTag.VALID

@@ -103,7 +103,8 @@ def test_codec_round_trip_and_errors() -> None:
 def test_problem_round_trip(built_problems) -> None:
     problem: Problem = built_problems("simple")
     again = Problem.from_bytes(problem.to_bytes())
-    assert again.name == problem.name and again.robot == "panda"
+    assert again.name == problem.name and again.robot.name == "panda"
+    assert again.robot.digest == problem.robot.digest
     assert again.scene.to_dict() == problem.scene.to_dict()
     assert len(again.foliations) == len(problem.foliations)
     for a, b in zip(again.foliations, problem.foliations, strict=True):
@@ -121,22 +122,36 @@ def test_problem_round_trip(built_problems) -> None:
         Problem.from_wire({"name": "x"})
 
 
-def test_finger_opening_on_the_wire(built_problems) -> None:
-    """``finger_opening`` round-trips; bytes without it (older senders) decode to 0.04 m;
-    a bad value is refused naming the field."""
+def test_robot_on_the_wire(built_problems) -> None:
+    """The robot description round-trips (a preset by name and digest, the Panda's finger
+    opening with it); older bytes (``robot: "panda"`` and ``finger_opening``) decode to the
+    Panda preset at that opening; a bad value or a digest the receiver cannot rebuild is
+    refused naming the field."""
     from dataclasses import replace
+
+    from folifarm.shared.robot_presets import panda
 
     problem: Problem = built_problems("simple")
     assert problem.finger_opening == 0.04
-    wide = replace(problem, finger_opening=0.05)
-    assert Problem.from_bytes(wide.to_bytes()).finger_opening == 0.05
+    wide = replace(problem, robot=panda(0.05))
+    again = Problem.from_bytes(wide.to_bytes())
+    assert again.finger_opening == 0.05 and again.robot.digest == panda(0.05).digest
     body = wide.to_wire()
-    del body["finger_opening"]
+    body["robot"] = "panda"
     assert Problem.from_bytes(codec.pack("problem", body)).finger_opening == 0.04
+    body["finger_opening"] = 0.05
+    assert Problem.from_bytes(codec.pack("problem", body)).robot.digest == panda(0.05).digest
     for bad in (0.2, -0.01, float("nan"), "wide", True):
         body["finger_opening"] = bad
         with pytest.raises(MessageError, match=r"problem\.finger_opening"):
             Problem.from_bytes(codec.pack("problem", body))
+    body = wide.to_wire()
+    body["robot"] = {**body["robot"], "digest": "0" * 16}
+    with pytest.raises(MessageError, match=r"problem\.robot\.digest"):
+        Problem.from_bytes(codec.pack("problem", body))
+    body["robot"] = {"fields": {"preset": "kuka"}, "digest": "0" * 16}
+    with pytest.raises(MessageError, match=r"problem\.robot.*kuka"):
+        Problem.from_bytes(codec.pack("problem", body))
 
 
 def test_heading_bound_survives_the_wire_and_a_bad_one_is_refused() -> None:

@@ -9,7 +9,7 @@ import pytest
 from folifarm.shared.collision import CollisionWorld
 from folifarm.shared.errors import ConfigurationError
 from folifarm.shared.ik import IKOptions, solve_ik
-from folifarm.shared.robot import home_configuration, load_panda, panda_files
+from folifarm.shared.robot import home_configuration, load_panda
 from folifarm.shared.scene import scene_from_dict
 
 TABLE = {"obstacles": [{"name": "table", "box": [1.2, 1.6, 0.05], "xyz": [0.4, 0.0, -0.025]}],
@@ -28,13 +28,12 @@ def test_reduced_model_shape() -> None:
               robot.geometry.geometryObjects[p.second].name)
              for p in robot.geometry.collisionPairs}
     assert ("panda_link1_0", "panda_link2_0") not in names
-    assert panda_files().urdf.is_file()
+    assert robot.description.urdf.is_file()
 
 
 def test_fk_matches_full_model_with_open_fingers() -> None:
     robot = load_panda()
-    files = panda_files()
-    full = pin.buildModelFromUrdf(str(files.urdf))
+    full = pin.buildModelFromUrdf(str(robot.description.urdf))
     data = full.createData()
     fid = full.getFrameId("panda_hand_tcp")
     rng = np.random.default_rng(3)

@@ -6,11 +6,10 @@ import numpy as np
 import pytest
 
 from folifarm.shared.errors import FolifarmError
-from folifarm.shared.robot import HOME_Q
+from folifarm.shared.robot import home_configuration
 from folifarm.shared.timing import (
-    PANDA_ACCELERATION_LIMITS,
-    PANDA_VELOCITY_LIMITS,
     TimingOptions,
+    default_limits,
     task_start_times,
     time_parameterise,
     time_plan,
@@ -18,7 +17,7 @@ from folifarm.shared.timing import (
 
 
 def _path() -> np.ndarray:
-    q0 = np.asarray(HOME_Q)
+    q0 = home_configuration()
     rng = np.random.default_rng(4)
     return q0 + np.cumsum(rng.normal(0.0, 0.05, (40, 7)), axis=0)
 
@@ -32,12 +31,12 @@ def test_rest_to_rest_within_limits(scale: float) -> None:
     np.testing.assert_allclose(q[0], P[0], atol=1e-9)
     np.testing.assert_allclose(q[-1], P[-1], atol=1e-6)
     assert np.abs(qd[[0, -1]]).max() < 1e-6
-    assert np.all(np.abs(qd) <= PANDA_VELOCITY_LIMITS * scale * 1.01)
-    assert np.all(np.abs(qdd) <= PANDA_ACCELERATION_LIMITS * scale * 1.02)
+    assert np.all(np.abs(qd) <= default_limits().velocity * scale * 1.01)
+    assert np.all(np.abs(qdd) <= default_limits().acceleration * scale * 1.02)
     assert tr.peak_acceleration_ratio <= 1.0
     # Near time-optimal: some joint gets within 10 % of its velocity or acceleration limit.
-    assert (np.max(np.abs(qd) / (PANDA_VELOCITY_LIMITS * scale)) > 0.9
-            or np.max(np.abs(qdd) / (PANDA_ACCELERATION_LIMITS * scale)) > 0.9)
+    assert (np.max(np.abs(qd) / (default_limits().velocity * scale)) > 0.9
+            or np.max(np.abs(qdd) / (default_limits().acceleration * scale)) > 0.9)
 
 
 def test_spline_stays_near_the_polyline() -> None:

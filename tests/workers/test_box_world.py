@@ -16,7 +16,7 @@ from folifarm.shared.collision import CollisionWorld, ObjectState
 from folifarm.shared.motion_job import MotionJob
 from folifarm.shared.motion_result import path_length
 from folifarm.shared.problem import ManifoldRef, Problem
-from folifarm.shared.robot import HAND_LINKS, load_panda
+from folifarm.shared.robot import load_panda
 from folifarm.shared.transforms import inverse
 from folifarm.workers.job_planner import JobPlanners
 from folifarm.workers.world import PlanningWorld
@@ -132,7 +132,7 @@ def test_held_box_in_the_worker_world_agrees_with_coal(box, robot) -> None:
         # held: the box moves with the tool, and the hand that holds it is not a partner
         X_WorldObject = robot.fk(q) @ inverse(box.coparam(ref))
         expected = (_coal_box_hits(robot, q, X_WorldObject,
-                                   lambda link: link not in HAND_LINKS, 0.003)
+                                   lambda link: link not in load_panda().hand_links, 0.003)
                     or _coal_box_hits_table(box, X_WorldObject, 0.003))
         assert exact.collision.object_in_collision(q) is expected
         hits, misses = hits + expected, misses + (not expected)

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from folifarm.shared.ik import solve_ik
-from folifarm.shared.robot import HOME_Q, load_panda
+from folifarm.shared.robot import home_configuration, load_panda
 from folifarm.shared.scene import Scene, scene_from_dict
 from folifarm.shared.transforms import make_pose
 from folifarm.workers.sim.scene import (
@@ -23,6 +23,7 @@ from folifarm.workers.sim.scene import (
     place_object,
 )
 
+HOME_Q = tuple(home_configuration())
 TABLE = {"name": "table", "box": [1.2, 1.6, 0.05], "xyz": [0.4, 0, -0.025]}
 # A vertical cylinder (axis = world z): top at z = 0.3 m, centre (0.5, 0.45).
 PILLAR = {"name": "pillar", "cylinder": {"radius": 0.05, "length": 0.3},
