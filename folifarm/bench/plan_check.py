@@ -111,8 +111,11 @@ def check_plan(plan: dict[str, Any], problem: Problem) -> str:
     wrong first."""
     robot = load_robot(problem.robot)
     try:
-        if plan.get("robot") != problem.robot:
+        if plan.get("robot") != problem.robot.name:
             raise _PlanDefectError(f"robot {plan.get('robot')!r} is not the problem's")
+        if plan.get("robot_digest", problem.robot.digest) != problem.robot.digest:
+            raise _PlanDefectError(f"robot digest {plan.get('robot_digest')!r} is not the "
+                                   f"problem's robot's ({problem.robot.digest})")
         if list(plan.get("joint_names") or []) != list(robot.joint_names):
             raise _PlanDefectError("joint_names are not the robot's")
         if plan.get("tool_frame") != robot.tool_frame:
