@@ -32,7 +32,7 @@ class PlanStep:
     ``coparam``: ``X_ObjectHand`` (grasp; the hand in the object frame) or
     ``X_WorldObject`` (placement); an intersection carries both (``X_WorldObject`` of its
     placement in ``coparam``, ``X_ObjectHand`` of its grasp in ``coparam_grasp``).
-    ``path``: ``[n, 7]`` joint waypoints (rad); starts where the previous step ended.
+    ``path``: ``[n, dof]`` joint waypoints (rad); starts where the previous step ended.
     """
 
     foliation: str
@@ -92,7 +92,7 @@ class PlanResult:
     motion_planner_seconds: float
     task_planner_seconds_per_loop: tuple[float, ...]
     steps: tuple[PlanStep, ...] = ()
-    robot: str = "panda"
+    robot: str = ""  # the robot description's name
     joint_names: tuple[str, ...] = ()
     tool_frame: str = ""
     seed: int = 0

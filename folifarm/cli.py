@@ -23,6 +23,7 @@ COMMANDS = {
     "solve": "plan a problem end to end (task planner + motion planner)",
     "bench": "benchmarks (motion planner, farm, the paper's experiment)",
     "roadmap": "build or describe the repetition roadmap",
+    "robots": "list the robot presets or show a description",
     "coordinator": "run the farm coordinator (Zenoh router) without local workers",
     "worker": "run motion-planning worker processes for a farm",
     "up": "start a farm: coordinator (Zenoh router) plus local workers",

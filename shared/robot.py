@@ -33,7 +33,7 @@ from folifarm.shared.robot_presets import (
 from folifarm.shared.robot_presets import (
     PANDA_MAX_FINGER_OPENING_M as MAX_FINGER_OPENING_M,
 )
-from folifarm.shared.robot_presets import panda as panda_description
+from folifarm.shared.robot_presets import panda as panda_preset
 
 __all__ = ["FINGER_OPENING_M", "MAX_FINGER_OPENING_M", "Robot", "RobotError", "load_panda",
            "load_robot"]
@@ -220,7 +220,7 @@ def load_panda(finger_opening: float = FINGER_OPENING_M) -> Robot:
     if not (np.isfinite(v) and 0.0 <= v <= MAX_FINGER_OPENING_M):
         raise ConfigurationError(f"finger opening must be in [0, {MAX_FINGER_OPENING_M}] m, "
                                  f"got {finger_opening!r}")
-    return load_robot(panda_description(round(v, 9)))
+    return load_robot(panda_preset(round(v, 9)))
 
 
 _DESCRIPTIONS: dict[str, RobotDescription] = {}

@@ -60,3 +60,22 @@ def test_bad_robot_input(case: str, command: str, tmp_path: Path, capsys,
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"{field}:" in err[0], err
     assert not cache.exists() or not any(p.suffix == ".msgpack" for p in cache.rglob("*"))
+
+
+def test_robots_list_and_show(tmp_path: Path, capsys) -> None:
+    import json
+
+    assert main(["robots", "list", "--json"]) == 0
+    rows = {r["name"]: r for r in json.loads(capsys.readouterr().out)}
+    assert (rows["panda"]["dof"], rows["ur5"]["dof"]) == (7, 6)
+    assert rows["panda"]["roadmap"] is not None  # shipped
+    assert rows["ur5"]["gripper"] == "parallel_jaw"
+    xarm_description(tmp_path)
+    path = _problem(tmp_path, {"file": "xarm7.yaml"})
+    assert main(["robots", "show", str(path), "--json"]) == 0  # a problem file's robot
+    shown = json.loads(capsys.readouterr().out)
+    assert shown["name"] == "xarm7" and shown["dof"] == 7 and len(shown["digest"]) == 16
+    assert main(["robots", "show", str(tmp_path / "xarm7.yaml")]) == 0
+    assert "xarm7 (description), digest " + shown["digest"] in capsys.readouterr().out
+    assert main(["robots", "show", str(tmp_path / "nope.yaml")]) == 2
+    assert "robot.file: file" in capsys.readouterr().err
