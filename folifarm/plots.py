@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 
 from folifarm.shared.problem import FoliationKind, Problem
 from folifarm.shared.robot import load_robot
-from folifarm.shared.scene import ManipulatedObject, Scene
+from folifarm.shared.scene import ManipulatedObject, Scene, footprint_polygon
 
 _KIND_COLOURS = {"placement": "tab:blue", "grasp": "tab:orange", "intersection": "tab:green"}
 
@@ -49,14 +49,15 @@ def _draw_scene_top(ax, scene: Scene) -> None:
 
 def _footprint(obj: ManipulatedObject, X_WorldObject: NDArray[np.float64], **style: Any):
     """The top-view patch of the standing object at ``X_WorldObject``: a circle of the
-    cylinder's radius, or the box's rectangle turned by the placement's yaw (m, world xy)."""
+    cylinder's radius, or the outline of the box or of a mesh's convex hull (its collision
+    shape) turned by the placement's yaw (m, world xy)."""
     from matplotlib.patches import Circle, Polygon
 
     s = obj.shape
-    if s.kind != "box":
+    if s.kind not in ("box", "convex"):
         return Circle(X_WorldObject[:2, 3], s.radius, **style)
-    hx, hy, _ = np.asarray(s.size) / 2
-    corners = np.array([[-hx, -hy, 0], [hx, -hy, 0], [hx, hy, 0], [-hx, hy, 0]])
+    outline = footprint_polygon(obj)
+    corners = np.column_stack([outline, np.zeros(len(outline))])
     return Polygon((corners @ X_WorldObject[:3, :3].T + X_WorldObject[:3, 3])[:, :2],
                    closed=True, **style)
 

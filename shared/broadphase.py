@@ -6,10 +6,11 @@ Coal's: the environment model's pairs (moving links vs obstacles) form group 1, 
 self-collision pairs group 2 and the object model's pairs (held cup vs arm and obstacles,
 or standing cup vs the robot, hand excluded at a grasp) group 4. Robot links and a held
 cup are sphere sets that enclose their geometry (:mod:`folifarm.shared.sphere_model`);
-world-fixed obstacles are tested exactly (box, cylinder, sphere) or, for meshes, through
-their bounding box. :meth:`SphereBroadphase.uncertain` gives, per configuration, the
-groups the spheres cannot prove farther than the clearance (plus :data:`NUMERIC_SLACK`)
-from collision; only those go to Coal, so the two-tier answer equals Coal's.
+world-fixed obstacles are tested exactly (box, cylinder, sphere) or, for meshes and a
+standing mesh object's convex hull, through their bounding box.
+:meth:`SphereBroadphase.uncertain` gives, per configuration, the groups the spheres cannot
+prove farther than the clearance (plus :data:`NUMERIC_SLACK`) from collision; only those go
+to Coal, so the two-tier answer equals Coal's.
 """
 
 from __future__ import annotations
@@ -50,8 +51,9 @@ def _obstacle(go: pin.GeometryObject) -> tuple[int, NDArray, NDArray, NDArray]:
         return CYLINDER, X[:3, :3], X[:3, 3], np.array([g.radius, g.halfLength, 0.0])
     if isinstance(g, coal.Sphere):
         return SPHERE, X[:3, :3], X[:3, 3], np.array([g.radius, 0.0, 0.0])
-    if hasattr(g, "vertices"):
-        V = np.asarray(g.vertices(), dtype=float)
+    if hasattr(g, "vertices") or isinstance(g, coal.ConvexBase):  # its bounding box
+        V = np.asarray(g.points() if isinstance(g, coal.ConvexBase) else g.vertices(),
+                       dtype=float)
         lo, hi = V.min(axis=0), V.max(axis=0)
         centre = X[:3, :3] @ (lo + hi) / 2 + X[:3, 3]
         return BOX, X[:3, :3], centre, (hi - lo) / 2 + 1e-9

@@ -75,8 +75,21 @@ def coal_geometry(shape: Shape) -> coal.CollisionGeometry:
         return coal.Cylinder(shape.radius, shape.length)
     if shape.kind == "sphere":
         return coal.Sphere(shape.radius)
+    if shape.kind == "convex":  # a mesh object's hull: solid (GJK), not a triangle soup
+        return convex_geometry(np.asarray(shape.points, float), np.asarray(shape.faces))
     loader = coal.MeshLoader()
     return loader.load(shape.mesh, np.asarray(shape.scale, dtype=float))
+
+
+def convex_geometry(points: NDArray[np.float64], faces: NDArray[np.int64]) -> coal.Convex:
+    """A solid ``coal.Convex`` of a convex polyhedron: ``points`` ``[n, 3]`` (m) and its
+    outward triangles ``faces`` ``[k, 3]``."""
+    pts = coal.StdVec_Vec3s()
+    pts.extend(list(np.asarray(points, dtype=float)))
+    tris = coal.StdVec_Triangle()
+    for a, b, c in np.asarray(faces, dtype=np.int64).tolist():
+        tris.append(coal.Triangle(a, b, c))
+    return coal.Convex(pts, tris)
 
 
 class CollisionWorld:

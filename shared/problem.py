@@ -322,6 +322,13 @@ def _refuse_files(body: Any) -> None:
                 f"problem.scene.obstacles[{i}].mesh: a problem sent to a farm cannot use mesh "
                 "obstacles (their file would be read on the farm's machines, which never "
                 "read paths a client names); use box, cylinder or sphere obstacles")
+    obj = scene.get("object") if isinstance(scene, dict) else None
+    mesh = obj.get("mesh") if isinstance(obj, dict) else None
+    if isinstance(mesh, dict) and "file" in mesh:
+        raise MessageError(
+            "problem.scene.object.mesh.file: a problem sent to a farm carries its mesh "
+            "object's vertices and faces (as Problem.to_bytes writes them), never a file the "
+            "farm's machines would read")
 
 
 def _check(p: Problem) -> None:

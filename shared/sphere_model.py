@@ -136,6 +136,53 @@ def cylinder_spheres(radius: float, length: float, slices: int | None = None) ->
     return SphereSet(centres, np.full(slices, float(np.hypot(radius, h))))
 
 
+def convex_spheres(V: NDArray[np.float64], T: NDArray[np.int64], slices: int | None = None
+                   ) -> SphereSet:
+    """Spheres enclosing a *solid* convex polyhedron (vertices ``V``, triangles ``T``) about
+    its local z axis: cut into ``slices`` slabs along z (as :func:`cylinder_spheres` cuts a
+    cylinder), each slab's piece lies in the cylinder about the z axis through its farthest
+    point from that axis (a vertex of the piece: a hull vertex inside the slab or where a
+    hull edge crosses a slab plane), so in the sphere about the slab's centre through that
+    cylinder's rim."""
+    V = np.asarray(V, dtype=float)
+    T = np.asarray(T, dtype=np.int64)
+    z0, z1 = float(V[:, 2].min()), float(V[:, 2].max())
+    length = max(z1 - z0, 1e-9)
+    rho = np.hypot(V[:, 0], V[:, 1])
+    if slices is None:
+        slices = int(np.clip(np.ceil(length / max(float(rho.max()), 1e-9)), 1, 16))
+    planes = np.linspace(z0, z1, slices + 1)
+    E = np.unique(np.sort(np.concatenate([T[:, [0, 1]], T[:, [1, 2]], T[:, [2, 0]]]), axis=1),
+                  axis=0)
+    a, b = V[E[:, 0]], V[E[:, 1]]
+    # the farthest distance from the axis of the polyhedron's section at each plane
+    at_plane = np.zeros(len(planes))
+    for k, z in enumerate(planes):
+        lo, hi = np.minimum(a[:, 2], b[:, 2]), np.maximum(a[:, 2], b[:, 2])
+        cross = (lo <= z) & (hi >= z) & (hi > lo)
+        t = (z - a[cross, 2]) / (b[cross, 2] - a[cross, 2])
+        P = a[cross, :2] + t[:, None] * (b[cross, :2] - a[cross, :2])
+        on = np.abs(V[:, 2] - z) <= 0.0
+        r = [np.hypot(P[:, 0], P[:, 1]).max()] if len(P) else []
+        r += [rho[on].max()] if on.any() else []
+        at_plane[k] = max(r) if r else 0.0
+    centres, radii = [], []
+    for k in range(slices):
+        inside = (V[:, 2] >= planes[k]) & (V[:, 2] <= planes[k + 1])
+        r = max(at_plane[k], at_plane[k + 1], float(rho[inside].max()) if inside.any() else 0.0)
+        h = (planes[k + 1] - planes[k]) / 2.0
+        centres.append([0.0, 0.0, planes[k] + h])
+        radii.append(float(np.hypot(r, h)) * (1.0 + 1e-9) + 1e-12)
+    return SphereSet(np.asarray(centres), np.asarray(radii))
+
+
+def convex_triangles(geometry) -> NDArray[np.int64]:
+    """Triangles ``[k, 3]`` of a Coal ``Convex`` (vertex indices into its points)."""
+    return np.array([[t[0], t[1], t[2]] for t in
+                     (geometry.polygons(i) for i in range(geometry.num_polygons))],
+                    dtype=np.int64).reshape(-1, 3)
+
+
 def cache_folder() -> Path:
     """The folifarm cache folder: ``$FOLIFARM_CACHE_DIR``, else ``$XDG_CACHE_HOME/folifarm``
     (default ``~/.cache/folifarm``), as for the problem cache."""
@@ -194,6 +241,8 @@ def geometry_spheres(go: pin.GeometryObject, n_mesh: int = MESH_SPHERES) -> Sphe
         s = SphereSet(np.zeros((1, 3)), np.array([float(g.radius)]))
     elif isinstance(g, coal.Cylinder):
         s = cylinder_spheres(float(g.radius), 2.0 * float(g.halfLength))
+    elif isinstance(g, coal.ConvexBase):  # a mesh object's hull (solid)
+        s = convex_spheres(np.asarray(g.points(), dtype=float), convex_triangles(g))
     elif hasattr(g, "vertices"):
         key = (str(go.meshPath), tuple(np.asarray(go.meshScale, float)), n_mesh,
                int(g.num_vertices), int(g.num_tris))

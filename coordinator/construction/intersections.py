@@ -3,7 +3,8 @@
 For placement ``X_WorldObject`` and grasp ``X_ObjectHand`` the grasp configuration puts the
 tool at ``X_WorldTool = X_WorldObject @ X_ObjectHand`` (IK from a few seeds; solutions within
 ``dedup_tolerance`` rad merged). It must be collision-free with the object standing there,
-contact between the gripper links and the object being allowed at this configuration only;
+contact between the gripper links and the object being allowed at this configuration only
+(except for a mesh object, whose antipodal grasps must leave the open hand clear of it);
 collision-free with the object held (the grasp manifold's world); and satisfy the grasp
 manifold's constraint. The pre-grasp is the tool backed off ``pregrasp_distance`` m along its
 approach axis; the straight Cartesian segment between them is followed by IK in
@@ -24,7 +25,7 @@ from folifarm.shared.collision import CollisionWorld, ObjectState
 from folifarm.shared.constraint import ManifoldConstraint
 from folifarm.shared.ik import IKOptions, solve_ik_once
 from folifarm.shared.robot import Robot
-from folifarm.shared.scene import Scene
+from folifarm.shared.scene import ObjectShapeKind, Scene
 from folifarm.shared.transforms import inverse, translate
 
 MAX_APPROACH_JOINT_JUMP = 0.3  # rad between IK solutions 1 approach step apart
@@ -56,8 +57,12 @@ class PlacementIntersector:
         self.cons = cons
         self.rng = rng
         self.data = robot.new_data()
+        # A mesh's grasp puts the pads on its contacts with the gripper locked open, so the
+        # hand must clear the object there too (its palm behind a contact line near the far
+        # side does not: grasps.py); a cylinder's and a box's grasps are checked as always.
+        hand_contact = scene.object.kind is not ObjectShapeKind.MESH
         self.grasp_world = CollisionWorld(robot, scene, ObjectState.standing(
-            X_WorldObject, allow_hand_contact=True), cons.clearance)
+            X_WorldObject, allow_hand_contact=hand_contact), cons.clearance)
         self.approach_world = CollisionWorld(robot, scene, ObjectState.standing(X_WorldObject),
                                              cons.clearance)
         self._seeds: list[NDArray[np.float64]] = []

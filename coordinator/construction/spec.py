@@ -21,6 +21,7 @@ from folifarm.coordinator.construction.grasps import (
     BOX_SIDE_YAWS_DEG,
     box_sides,
     finger_gap,
+    mesh_grasp_refusal,
     pair_fits,
 )
 from folifarm.shared.collision import PLANNING_CLEARANCE
@@ -46,7 +47,9 @@ class PlacementSpec:
 class GraspGenSpec:
     """Side grasps: around a cylinder ``count`` = yaws × heights × pitches; on a box the
     face-normal yaws in ``yaw_range_deg`` whose face pair fits the gripper × heights ×
-    pitches, at most ``count`` (see grasps.py). Heights in m above the base, angles in deg."""
+    pitches, at most ``count``; on a mesh antipodal contact pairs sampled at the heights,
+    each from its approach yaws in ``yaw_range_deg`` × pitches, at most ``count`` (see
+    grasps.py). Heights in m above the base, angles in deg."""
 
     count: int = 100
     heights: tuple[float, ...] = (0.04, 0.06)
@@ -120,6 +123,7 @@ class ProblemSpec:
         blob = json.dumps({"spec": {k: v for k, v in self.raw.items() if k != "robot"},
                            "seed": seed, "version": version, "robot": self.robot.digest},
                           sort_keys=True, default=str)
+        blob += self.scene.object.content_digest  # a mesh's content, not its file's path
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -334,7 +338,14 @@ def _check_cylinder_grasps(scene: Scene, robot: RobotDescription) -> None:
 def _check_box_grasps(scene: Scene, foliations: list[FoliationSpec], finger_opening: float,
                       clearance: float) -> None:
     """A box object must have a face pair that fits the gripper (``scene.object.box``) and
-    each grasp foliation a fitting side in its ``yaw_range_deg``: there would be no grasp."""
+    each grasp foliation a fitting side in its ``yaw_range_deg``: there would be no grasp.
+    A mesh object must have an antipodal grasp that fits for each grasp foliation
+    (:func:`~.grasps.mesh_grasp_refusal`)."""
+    refusal = mesh_grasp_refusal(scene.object, [
+        (f"foliations[{i}].grasps", fs.grasps) for i, fs in enumerate(foliations)
+        if fs.grasps is not None], finger_opening, clearance)
+    if refusal is not None:
+        raise ProblemError(*refusal)
     g = scene.object.geometry
     if not isinstance(g, BoxGeometry):
         return

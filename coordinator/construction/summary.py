@@ -7,6 +7,20 @@ from typing import Any
 import numpy as np
 
 from folifarm.shared.problem import Foliation, FoliationKind, Problem
+from folifarm.shared.scene import ManipulatedObject, MeshGeometry
+
+
+def object_summary(obj: ManipulatedObject) -> dict[str, Any]:
+    """The object's ``kind`` and its scene entry (sizes in m); a mesh's counts instead of its
+    arrays: ``vertices``, ``faces``, ``hull_vertices`` (its collision shape), ``height``,
+    ``footprint_radius`` (m) and ``digest`` (the first 16 hex digits of its content's)."""
+    g = obj.geometry
+    if not isinstance(g, MeshGeometry):
+        return {"kind": obj.kind.value, **obj.to_dict()}
+    return {"kind": obj.kind.value, "name": obj.name, "vertices": len(g.vertices),
+            "faces": len(g.faces), "hull_vertices": len(g.hull_vertices),
+            "height": round(g.height, 6), "footprint_radius": round(g.footprint_radius, 6),
+            "digest": g.digest[:16]}
 
 
 def problem_summary(problem: Problem, build_seconds: float, cached: bool) -> dict[str, Any]:
@@ -15,7 +29,8 @@ def problem_summary(problem: Problem, build_seconds: float, cached: bool) -> dic
     list their ``placements`` (object base ``xyz`` in the world frame, m, and ``yaw_rad``)
     with the ``support_height`` (world z of the support's top, m); grasp foliations their
     constraint; ``fixed_joints``: the robot's locked joints (the fingers' opening, m);
-    ``object``: its ``kind`` (``cylinder``, ``box``) and its scene entry (sizes in m)."""
+    ``object``: its ``kind`` (``cylinder``, ``box``, ``mesh``) and its scene entry (sizes in m;
+see :func:`object_summary`)."""
     from folifarm.shared.robot import load_robot
 
     robot = load_robot(problem.robot)
@@ -61,7 +76,7 @@ def problem_summary(problem: Problem, build_seconds: float, cached: bool) -> dic
         "goal": endpoint(problem.goal),
         "obstacles": [o.name for o in problem.scene.obstacles],
         "supports": [s.name for s in problem.scene.supports],
-        "object": {"kind": problem.scene.object.kind.value, **problem.scene.object.to_dict()},
+        "object": object_summary(problem.scene.object),
         "support_heights": {s.name: round(s.height, 6) for s in problem.scene.supports},
         "fixed_joints": dict(robot.fixed_joints),
         "build_seconds": round(build_seconds, 3),

@@ -41,8 +41,14 @@ def _show(args: argparse.Namespace) -> int:
     print(f"  robot: {summary['robot']} ({summary['dof']} DoF, tool frame "
           f"{summary['tool_frame']})")
     obj = summary["object"]
-    size = (f"box {' x '.join(f'{v:g}' for v in obj['box'])} m" if obj["kind"] == "box"
-            else f"cylinder radius {obj['radius']:g} m, height {obj['height']:g} m")
+    if obj["kind"] == "box":
+        size = f"box {' x '.join(f'{v:g}' for v in obj['box'])} m"
+    elif obj["kind"] == "mesh":
+        size = (f"mesh of {obj['vertices']} vertices, {obj['faces']} faces; convex hull of "
+                f"{obj['hull_vertices']} vertices, height {obj['height']:g} m, footprint "
+                f"radius {obj['footprint_radius']:g} m")
+    else:
+        size = f"cylinder radius {obj['radius']:g} m, height {obj['height']:g} m"
     print(f"  object: {obj['name']} ({size})")
     print("  foliations:")
     for f in summary["foliations"]:
@@ -63,7 +69,7 @@ def _show(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("problems", help="list the shipped problems or show what one builds",
                        description="Shipped foliated problems (simple, simple-box, "
-                       "simple-obstacles, sequential, crossing; sequential-small, "
+                       "simple-mesh, simple-obstacles, sequential, crossing; sequential-small, "
                        "crossing-small as smoke "
                        "tests) and user problem files (YAML/JSON; see "
                        "docs/problem-format.md).")

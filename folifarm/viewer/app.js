@@ -93,9 +93,11 @@
     scene.add(mesh);
     return mesh;
   });
-  // The object's collision shape (a box: full extents; a cylinder: axis along z), base at z = 0.
+  // The object's collision shape (a box: full extents; a mesh: its convex hull; a cylinder:
+  // axis along z), centred at half its height, then moved so its base is at z = 0.
   let cupGeo;
   if (D.cup.kind === "box") cupGeo = new THREE.BoxGeometry(D.cup.size[0], D.cup.size[1], D.cup.size[2]);
+  else if (D.cup.kind === "mesh") cupGeo = meshGeometry(D.cup);
   else { cupGeo = new THREE.CylinderGeometry(D.cup.radius, D.cup.radius, D.cup.height, 48); cupGeo.rotateX(Math.PI / 2); }
   cupGeo.translate(0, 0, D.cup.height / 2);
   const cup = new THREE.Mesh(cupGeo, new THREE.MeshStandardMaterial({ color: 0xd9552b, roughness: 0.5 }));

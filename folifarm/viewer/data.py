@@ -131,11 +131,16 @@ def _obstacle(ob: Any) -> dict[str, Any]:
 
 def _object_shape(obj: ManipulatedObject) -> dict[str, Any]:
     """The object's collision shape for the page: ``kind`` (``cylinder``: ``radius``;
-    ``box``: ``size``, full extents) and ``height`` (m); drawn from its base centre, z up."""
+    ``box``: ``size``, full extents; ``mesh``: a mesh object's convex hull, ``positions``
+    and ``indices`` as the obstacles' meshes, centred at half the height like the box) and
+    ``height`` (m); drawn from its base centre, z up."""
     s = obj.shape
     d: dict[str, Any] = {"kind": s.kind, "height": obj.height}
     if s.kind == "box":
         d["size"] = list(s.size)
+    elif s.kind == "convex":
+        d.update(kind="mesh", positions=_b64(np.asarray(s.points, float), "<f4"),
+                 indices=_b64(np.asarray(s.faces, np.uint32), "<u4"), index_bytes=4)
     else:
         d["radius"] = s.radius
     return d

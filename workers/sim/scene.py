@@ -7,10 +7,10 @@ order of :attr:`folifarm.shared.robot.Robot.joint_names`; the two finger joints 
 :attr:`SapienSceneOptions.finger_opening` (the problem's, default
 :data:`folifarm.shared.robot.FINGER_OPENING_M`) and never appear in those vectors.
 
-Obstacles are static actors; the cup (``scene.object``, a cylinder or a box: its own
-collision shape) is a dynamic actor whose frame is the centre of its base, z up. Shapes and
-collision groups are made by :mod:`folifarm.workers.sim.shapes` (which turns PhysX
-cylinders' local x axis onto z).
+Obstacles are static actors; the cup (``scene.object``, a cylinder, a box or a mesh's
+hull: its own collision shape) is a dynamic actor whose frame is the centre of its base, z
+up. Shapes and collision groups are made by :mod:`folifarm.workers.sim.shapes` (which
+turns PhysX cylinders' local x axis onto z).
 
 ``sapien`` is imported inside functions only, so importing this module stays cheap. Without
 a GPU only a physics-only scene can be made (``PhysxCpuSystem``); ``render=True`` asks for
@@ -31,6 +31,8 @@ from folifarm.workers.sim.shapes import (
     HELD_BIT,
     add_shape,
     add_visual,
+    attach_shape,
+    convex_render_shape,
     filter_self_collisions,
     physx_shape,
     pose_matrix,
@@ -249,11 +251,28 @@ def _rigid_dynamic() -> type:
 def _build_cup(scene: sapien.Scene, obj: ManipulatedObject, material: Any,
                options: SapienSceneOptions) -> Any:
     builder = scene.create_actor_builder()
-    add_shape(builder, obj.shape, obj.X_ObjectShape, material, options.object_density,
-              static=False)
+    shape, color = obj.shape, (0.8, 0.3, 0.2, 1.0)
+    if shape.kind != "convex":
+        add_shape(builder, shape, obj.X_ObjectShape, material, options.object_density,
+                  static=False)
+        if options.render:
+            add_visual(builder, shape, obj.X_ObjectShape, color)
+        return builder.build(name=obj.name)
+    # A mesh object's hull: the actor builder reads convex meshes from files only, and the
+    # problem carries the vertices (never a path), so the shape joins the built body.
+    import sapien
+
+    builder.set_name(obj.name)
+    entity = builder.build_entity()
+    attach_shape(entity.find_component_by_type(_rigid_dynamic()), shape, obj.X_ObjectShape,
+                 material, options.object_density)
     if options.render:
-        add_visual(builder, obj.shape, obj.X_ObjectShape, (0.8, 0.3, 0.2, 1.0))
-    return builder.build(name=obj.name)
+        visual = sapien.render.RenderBodyComponent()
+        visual.attach(convex_render_shape(shape, obj.X_ObjectShape, color))
+        entity.add_component(visual)
+    entity.name = obj.name
+    scene.add_entity(entity)
+    return entity
 
 
 def build_sapien_scene(scene: Scene, object_pose: ArrayLike | None = None,

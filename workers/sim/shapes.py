@@ -2,8 +2,10 @@
 
 The helpers :mod:`folifarm.workers.sim.scene` builds a SAPIEN 3 scene with: conversions
 between 4x4 poses and ``sapien.Pose``, the description's :class:`~folifarm.shared.scene.Shape`
-kinds (box, cylinder, sphere, mesh) as actor-builder collision or visual shapes, and the
-Panda SRDF's disabled link pairs as PhysX collision groups.
+kinds (box, cylinder, sphere, mesh) as actor-builder collision or visual shapes, a mesh
+object's convex hull (``convex``: a PhysX convex mesh cooked from the hull's own vertices,
+which the actor builder cannot take, so it is attached to the built body:
+:func:`attach_shape`), and the Panda SRDF's disabled link pairs as PhysX collision groups.
 
 Frames and units: poses are 4x4 homogeneous matrices ``X_AB`` (frame B in frame A), metres.
 SAPIEN/PhysX cylinders have their axis along local x, the description's along local z, so
@@ -81,11 +83,17 @@ def add_shape(builder: Any, shape: Shape, X_ActorShape: NDArray[np.float64], mat
 
 
 def physx_shape(shape: Shape, material: Any) -> Any:
-    """A free-standing PhysX collision shape of a box or cylinder ``shape`` (sizes in m;
-    the caller sets its local pose with :func:`shape_local_pose`): what a held object
-    becomes when it is attached to the tool link."""
+    """A free-standing PhysX collision shape of a box, cylinder or convex ``shape`` (sizes
+    in m; the caller sets its local pose with :func:`shape_local_pose`): what a held object
+    becomes when it is attached to the tool link. A convex shape is cooked from its points
+    (the hull Coal checks; :data:`~folifarm.shared.scene.MAX_HULL_VERTICES` keeps PhysX from
+    simplifying it)."""
     import sapien
 
+    if shape.kind == "convex":
+        return sapien.physx.PhysxCollisionShapeConvexMesh(
+            vertices=np.asarray(shape.points, dtype=np.float32),
+            scale=np.ones(3, dtype=np.float32), material=material)
     if shape.kind == "box":
         return sapien.physx.PhysxCollisionShapeBox(
             half_size=[s / 2.0 for s in shape.size], material=material)
@@ -93,6 +101,39 @@ def physx_shape(shape: Shape, material: Any) -> Any:
         return sapien.physx.PhysxCollisionShapeCylinder(
             radius=shape.radius, half_length=shape.length / 2.0, material=material)
     raise ValueError(f"a held object cannot be a {shape.kind}")
+
+
+def attach_shape(body: Any, shape: Shape, X_ActorShape: NDArray[np.float64], material: Any,
+                 density: float) -> Any:
+    """Attach ``shape`` (frame ``X_ActorShape`` in the body's actor frame) to a PhysX rigid
+    body component as a collision shape, with the actor builder's default collision groups:
+    how a convex shape joins an actor (:func:`add_shape` takes the other kinds)."""
+    s = physx_shape(shape, material)
+    s.set_local_pose(sapien_pose(X_ActorShape @ shape_local_pose(shape)))
+    s.set_density(float(density))
+    s.set_collision_groups([1, 1, 0, 0])
+    body.attach(s)
+    return s
+
+
+def convex_render_shape(shape: Shape, X_ActorShape: NDArray[np.float64],
+                        color: tuple[float, float, float, float]) -> Any:
+    """The visual of a convex ``shape`` (render-capable scenes only): its triangles, with
+    per-vertex normals averaged from the faces'."""
+    import sapien
+
+    V = np.asarray(shape.points, dtype=np.float32)
+    T = np.asarray(shape.faces, dtype=np.uint32)
+    n = np.cross(V[T[:, 1]] - V[T[:, 0]], V[T[:, 2]] - V[T[:, 0]])
+    N = np.zeros_like(V)
+    for k in range(3):
+        np.add.at(N, T[:, k], n)
+    N /= np.maximum(np.linalg.norm(N, axis=1, keepdims=True), 1e-12)
+    mat = sapien.render.RenderMaterial(base_color=list(color))
+    r = sapien.render.RenderShapeTriangleMesh(V, T, N.astype(np.float32),
+                                              np.zeros((len(V), 2), np.float32), mat)
+    r.local_pose = sapien_pose(X_ActorShape)
+    return r
 
 
 def add_visual(builder: Any, shape: Shape, X_ActorShape: NDArray[np.float64],
