@@ -154,7 +154,8 @@ def test_problems_list_and_show_json(capsys: pytest.CaptureFixture, built_proble
     assert main(["problems", "list"]) == 0
     assert capsys.readouterr().out.split() == ["crossing", "crossing-small", "sequential",
                                                "sequential-small", "simple",
-                                               "simple-box", "simple-obstacles"]
+                                               "simple-box", "simple-mesh",
+                                               "simple-obstacles", "simple-ur5"]
     png = tmp_path / "scene.png"
     assert main(["problems", "show", "simple", "--json", "--plot", str(png)]) == 0
     assert png.read_bytes()[:4] == b"\x89PNG" and png.stat().st_size > 10_000

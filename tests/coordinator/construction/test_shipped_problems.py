@@ -11,15 +11,18 @@ from folifarm.shared.problem import FoliationKind, Problem
 from folifarm.shared.robot import load_panda
 from folifarm.shared.transforms import inverse
 
-NAMES = ["simple", "simple-box", "simple-obstacles", "sequential-small", "crossing-small",
-         "sequential", "crossing"]
+NAMES = ["simple", "simple-box", "simple-mesh", "simple-obstacles", "sequential-small",
+         "crossing-small", "sequential", "crossing"]
 # the benchmark problems take minutes to build on 2 cores (crossing: 40 cells x 100 grasps)
 HARD = {"sequential", "crossing"}
 # kept grasps per grasp foliation: in the hard sequential only some drag grasps fit under
 # the upper board (17 of 100 at seed 0), and fewer deliver grasps clear its front edge (35)
-MIN_GRASPS = {"sequential": 15, "simple-box": 6}
-# grasps generated per grasp foliation (100; a box has 3 sides x 2 heights x 2 pitches)
-GENERATED = {"simple-box": 12}
+# (the bottle's antipodal grasps: 27 of 60 at seed 0, the others put the palm or a finger
+# into the bottle or are out of reach)
+MIN_GRASPS = {"sequential": 15, "simple-box": 6, "simple-mesh": 15}
+# grasps generated per grasp foliation (100; a box has 3 sides x 2 heights x 2 pitches;
+# simple-mesh asks for 60)
+GENERATED = {"simple-box": 12, "simple-mesh": 60}
 
 
 def test_shipped_names() -> None:
