@@ -108,6 +108,9 @@ class PlanResult:
     fixed_joints: tuple[tuple[str, float], ...] = ()
     total_seconds: float | None = None
     robot_digest: str = ""  # the robot description's content hash (robot_description.py)
+    # the problem it solves, as plain data: {spec, file, digest} (docs/plan-format.md;
+    # folifarm.plan_problem.source_record), so that a plan file rebuilds its own problem
+    problem_source: dict[str, Any] | None = None
 
     @property
     def success(self) -> bool:
@@ -165,6 +168,8 @@ class PlanResult:
                                    for k, v in dict(d.get("fixed_joints", {})).items()),
                 total_seconds=(float(d["total_seconds"]) if "total_seconds" in d else None),
                 robot_digest=str(d.get("robot_digest", "")),
+                problem_source=(dict(d["problem_source"]) if d.get("problem_source")
+                                is not None else None),
                 tasks_attempted=int(d.get("tasks_attempted", 0)),
                 tasks_failed=int(d.get("tasks_failed", 0)),
                 grasp_tasks_attempted=int(d.get("grasp_tasks_attempted", 0)),
@@ -174,8 +179,11 @@ class PlanResult:
                 from exc
 
     def to_json_dict(self) -> dict[str, Any]:
-        return {"format_version": PLAN_FORMAT_VERSION, **self.summary(), "robot": self.robot,
-                "robot_digest": self.robot_digest, "joint_names": list(self.joint_names),
-                "tool_frame": self.tool_frame,
-                "fixed_joints": dict(self.fixed_joints),
-                "tasks": [s.to_json() for s in self.steps]}
+        out = {"format_version": PLAN_FORMAT_VERSION, **self.summary(), "robot": self.robot,
+               "robot_digest": self.robot_digest, "joint_names": list(self.joint_names),
+               "tool_frame": self.tool_frame,
+               "fixed_joints": dict(self.fixed_joints),
+               "tasks": [s.to_json() for s in self.steps]}
+        if self.problem_source is not None:
+            out["problem_source"] = self.problem_source
+        return out

@@ -72,6 +72,8 @@ class Solver:
         self._owned: Any = None
         self._client: Any = None
         self._farm_size: int | None = None  # a farm's own workers: speculation plans for them
+        # id(problem) -> (problem, its plan-file record): each problem this solver loaded
+        self._sources: dict[int, tuple[Problem, dict[str, Any]]] = {}
         self.backend = self._resolve(backend, workers)
 
     def _resolve(self, backend: Any, workers: int | None) -> Any:
@@ -109,10 +111,20 @@ class Solver:
 
     def problem(self, source: ProblemSource, *, seed: int = 0,
                 progress: bool = False) -> Problem:
-        """:func:`load_problem`, once per shipped name or file (and ``seed``)."""
-        if isinstance(source, str | os.PathLike) and not isinstance(source, Problem):
-            return self.cache.problem(os.fspath(source), seed, progress=progress)
-        return load_problem(source, seed=seed, progress=progress)
+        """:func:`load_problem`, once per shipped name or file (and ``seed``). The plans of
+        a problem loaded here from a name, file or description carry it (their
+        ``problem_source``: :func:`folifarm.plan_problem.source_record`)."""
+        if isinstance(source, Problem):
+            return source
+        if isinstance(source, str | os.PathLike):
+            problem = self.cache.problem(os.fspath(source), seed, progress=progress)
+        else:
+            problem = load_problem(source, seed=seed, progress=progress)
+        if id(problem) not in self._sources:
+            from folifarm.plan_problem import source_record
+
+            self._sources[id(problem)] = (problem, source_record(source))
+        return problem
 
     def solve(self, problem: ProblemSource, planner: str = DEFAULT_PLANNER, *,
               options: SolveOptions | None = None,
@@ -129,10 +141,15 @@ class Solver:
             options = replace(options, speculative_workers=self._farm_size)
         problem = problem if isinstance(problem, Problem) else self.problem(problem)
         if self._client is not None:
-            return self._remote(problem, planner, options, experience)
-        return self.cache.solve(problem, planner, self.backend, options,
-                                experience=experience, progress=progress,
-                                on_experience=on_experience)
+            result = self._remote(problem, planner, options, experience)
+        else:
+            result = self.cache.solve(problem, planner, self.backend, options,
+                                      experience=experience, progress=progress,
+                                      on_experience=on_experience)
+        known = self._sources.get(id(problem))
+        if known is not None and known[0] is problem and result.problem_source is None:
+            result = replace(result, problem_source=known[1])
+        return result
 
     def _remote(self, problem: Problem, planner: str, options: SolveOptions,
                 experience: Any) -> PlanResult:
@@ -177,17 +194,18 @@ def _plan_and_problem(plan: Any, problem: ProblemSource | None) -> tuple[Any, Pr
         plan = plan_from_dict(dict(plan))
     elif isinstance(plan, str | os.PathLike):
         plan = load_plan(plan)
-    if problem is None:
-        problem = load_problem(plan.problem, seed=plan.problem_seed)
-    return plan, load_problem(problem)
+    from folifarm.plan_problem import problem_for_plan
+
+    return plan, problem_for_plan(plan, problem)
 
 
 def validate(plan: Any, problem: ProblemSource | None = None, *, limits: Any = None) -> Any:
     """Execute ``plan`` (a :class:`PlanResult`, a plan file's path or its JSON object)
     under physics (SAPIEN, in this process) and check it; returns the
     :class:`~folifarm.shared.validation.ValidationReport` (``executed``: within every
-    tolerance). ``problem``: the one it solves (default: loaded by the plan's name, which
-    a problem built from a ``dict`` needs given). ``limits``: a
+    tolerance). ``problem``: the one it solves (default: the one the plan carries, from a
+    :class:`Solver` or ``folifarm solve``, else the shipped problem it names; built with the
+    plan's ``problem_seed``). ``limits``: a
     :class:`~folifarm.shared.validation.ValidationLimits` (default: the CLI's)."""
     from folifarm.workers.sim.execute import ExecutionOptions, execute_plan
 
@@ -210,7 +228,8 @@ def view(plan: Any, out: str | os.PathLike, problem: ProblemSource | None = None
         raise OptionError("time", f"must be a fraction of the plan in [0, 1] (got {time!r})")
     plan, problem = _plan_and_problem(plan, problem)
     data = view_data(plan, problem.scene, ViewOptions(fps=fps),
-                     finger_opening=finger_opening_of(plan, problem.finger_opening))
+                     finger_opening=finger_opening_of(plan, None, problem.robot),
+                     robot=problem.robot)
     page = write_page(data, Path(out))
     if png is not None:
         from folifarm.viewer.browser import run_headless

@@ -50,13 +50,29 @@ class PlanStep:
 
 
 @dataclass(frozen=True)
+class PlanProblem:
+    """The problem a plan file carries (its ``problem_source``): the problem description it
+    was built from (``spec``, the problem file's content as plain data), the file it was read
+    from (``file``, an absolute path; ``None`` for a description given as data: relative
+    paths in ``spec`` are relative to that file's folder) and ``digest``, the description's
+    content hash (:func:`folifarm.plan_problem.spec_digest`)."""
+
+    spec: dict[str, Any] = field(repr=False)
+    file: str | None
+    digest: str
+
+
+@dataclass(frozen=True)
 class Plan:
-    """A solved plan: the problem it solves, its problem-construction seed and its steps."""
+    """A solved plan: the problem it solves (``problem``: its name; ``source``: the problem
+    itself where the file carries it, ``None`` in files written before plans did), its
+    problem-construction seed and its steps."""
 
     problem: str
     problem_seed: int
     steps: tuple[PlanStep, ...]
     raw: dict[str, Any] = field(repr=False)
+    source: PlanProblem | None = None
 
 
 def _pose(entry: dict[str, Any], key: str, where: str) -> NDArray[np.float64] | None:
@@ -66,6 +82,23 @@ def _pose(entry: dict[str, Any], key: str, where: str) -> NDArray[np.float64] | 
         return as_pose(entry[key], f"{where}.{key}")
     except FolifarmError as exc:
         raise PlanError(f"{where}.{key}", str(exc)) from None
+
+
+def _problem_source(raw: dict[str, Any]) -> PlanProblem | None:
+    src = raw.get("problem_source")
+    if src is None:
+        return None
+    if not isinstance(src, dict):
+        raise PlanError("problem_source", "expected an object {spec, file, digest}")
+    spec, file, digest = src.get("spec"), src.get("file"), src.get("digest")
+    if not isinstance(spec, dict):
+        raise PlanError("problem_source.spec", "expected the problem description (an object)")
+    if file is not None and (not isinstance(file, str) or not file):
+        raise PlanError("problem_source.file", f"expected a file path or null, got {file!r}")
+    if not (isinstance(digest, str) and len(digest) == 16
+            and all(c in "0123456789abcdef" for c in digest)):
+        raise PlanError("problem_source.digest", f"expected 16 hex digits, got {digest!r}")
+    return PlanProblem(spec, file, digest)
 
 
 def plan_from_dict(raw: Any) -> Plan:
@@ -112,7 +145,8 @@ def plan_from_dict(raw: Any) -> Plan:
         steps.append(PlanStep(kind, str(t.get("foliation", "")), str(t.get("manifold", "")),
                               path, X_WO, X_OH, None if tilt is None else float(tilt),
                               t.get("grasp_foliation")))
-    return Plan(raw["problem"], int(raw.get("problem_seed", 0)), tuple(steps), raw)
+    return Plan(raw["problem"], int(raw.get("problem_seed", 0)), tuple(steps), raw,
+                _problem_source(raw))
 
 
 def load_plan(path: Path | str) -> Plan:

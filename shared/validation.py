@@ -8,7 +8,7 @@ sends a :class:`ValidateRequest` to one worker's queryable ``<p>/validate/<worke
 :class:`~folifarm.shared.messages.ErrorReply` (``malformed``: the plan or the problem, the
 message names the field; ``unknown_problem``: a ``problem_key`` neither the worker nor the
 coordinator holds; ``busy``: the worker's validation queue is full, ask another;
-``sim_failed``: the simulation itself could not run). Frames and units: world = Panda base;
+``sim_failed``: the simulation itself could not run). Frames and units: world = the robot's base;
 m, rad, deg, s (see ``workers/sim/execute.py``). Wire schemas: ``docs/protocol.md``.
 """
 
@@ -104,7 +104,7 @@ class ValidationLimits(WireMessage):
     """The tolerances of a check (``folifarm validate``'s options; defaults = the CLI's):
     tilt beyond each grasp task's tolerance (deg), the cup's final distance from the goal
     (m), the joint tracking error (rad), the cup's distance from the planned grasp (m), and
-    fractions (0, 1] of the Panda's velocity/acceleration limits."""
+    fractions (0, 1] of the robot's velocity/acceleration limits."""
 
     tilt_margin_deg: float = 2.0
     max_final_error_m: float = 0.02

@@ -75,10 +75,14 @@ def _solve(args: argparse.Namespace) -> int:
     # after the farm has stopped: the process's wall time up to the summary
     result = replace(result, total_seconds=process_seconds())
     if args.out is not None:
-        # problem_seed: the construction seed, so that `folifarm validate`/`view` rebuild the
-        # same grasps, placements and intersections
-        Path(args.out).write_text(json.dumps({**result.to_json_dict(),
-                                              "problem_seed": args.problem_seed}))
+        # problem_seed: the construction seed, and problem_source: the problem itself, so
+        # that `folifarm validate`/`view` rebuild the same grasps, placements and
+        # intersections of the same problem (a problem file of one's own included)
+        from folifarm.plan_problem import source_record
+
+        Path(args.out).write_text(json.dumps({
+            **result.to_json_dict(), "problem_seed": args.problem_seed,
+            "problem_source": result.problem_source or source_record(args.problem)}))
     if args.plot is not None:
         from folifarm.plots import plot_plan, plot_unsolved
 

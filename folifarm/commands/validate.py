@@ -50,16 +50,15 @@ def _on_farm(args: argparse.Namespace, plan_path: str, problem, limits):
 
 
 def _validate(args: argparse.Namespace) -> int:
-    from folifarm.coordinator.construction import load_problem
+    from folifarm.plan_problem import problem_for_plan
     from folifarm.shared.plan_file import load_plan
 
     limits = _limits(args)
     if not args.timeout > 0:
         raise FolifarmError("--timeout must be a positive number of seconds")
     plan = load_plan(args.plan)
-    problem = load_problem(args.problem or plan.problem,
-                           seed=plan.problem_seed if args.problem_seed is None
-                           else args.problem_seed, progress=not args.json)
+    problem = problem_for_plan(plan, args.problem, seed=args.problem_seed,
+                               progress=not args.json)
     if args.connect or args.zenoh_config:
         report, where = _on_farm(args, args.plan, problem, limits)
     else:
@@ -87,9 +86,10 @@ def _validate(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "validate", help="execute a plan under physics (SAPIEN, CPU) and check it",
-        description="Rebuild the plan's scene in SAPIEN, time every task's path with TOPP-RA "
-        "under the Panda's velocity/acceleration limits, track it with joint drives and "
-        "gravity compensation, hold the cup during grasp tasks, and check the tracking error, "
+        description="Rebuild the plan's scene and robot in SAPIEN (the problem's robot: its "
+        "URDF, SRDF and gripper), time every task's path with TOPP-RA under the robot's "
+        "velocity/acceleration limits, track it with joint drives and gravity compensation "
+        "(locked joints held), hold the cup during grasp tasks, and check the tracking error, "
         "the held cup's tilt, its final distance from the goal placement and contacts with the "
         "environment. Exit code 0 when the plan executes within the tolerances, 1 when a check "
         "fails (the failure names the field, task and time), 2 on bad input. With --connect "
@@ -98,7 +98,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("plan", metavar="PLAN.json", help="a plan written by `folifarm solve --out`")
     p.add_argument("--json", action="store_true", help="print the report as one JSON object")
     p.add_argument("--problem", default=None,
-                   help="problem name or file (default: the one the plan names)")
+                   help="problem name or file (default: the one the plan carries, else the "
+                   "shipped problem it names)")
     p.add_argument("--problem-seed", type=int, default=None,
                    help="problem construction seed (default: the plan's, else 0)")
     p.add_argument("--tilt-margin", type=float, default=2.0, metavar="DEG",
@@ -110,9 +111,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-grasp-offset", type=float, default=0.02, metavar="M",
                    help="cup's distance from the planned grasp when grasped (default 0.02 m)")
     p.add_argument("--velocity-scale", type=float, default=1.0,
-                   help="fraction of the Panda's joint velocity limits (default 1)")
+                   help="fraction of the robot's joint velocity limits (default 1)")
     p.add_argument("--acceleration-scale", type=float, default=1.0,
-                   help="fraction of the Panda's joint acceleration limits (default 1)")
+                   help="fraction of the robot's joint acceleration limits (default 1)")
     p.add_argument("--timeout", type=float, default=600.0, metavar="S",
                    help="with --connect: seconds to wait for a worker's report (default 600)")
     add_zenoh_arguments(p)

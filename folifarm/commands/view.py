@@ -11,7 +11,7 @@ from folifarm.shared.errors import FolifarmError
 
 
 def _view(args: argparse.Namespace) -> int:
-    from folifarm.coordinator.construction import load_problem
+    from folifarm.plan_problem import problem_for_plan
     from folifarm.shared.plan_file import load_plan
     from folifarm.viewer.data import ViewOptions, finger_opening_of, view_data
     from folifarm.viewer.page import write_page
@@ -23,9 +23,10 @@ def _view(args: argparse.Namespace) -> int:
     if not 0.0 <= args.time <= 1.0:
         raise FolifarmError("--time must be a fraction of the plan in [0, 1]")
     plan = load_plan(args.plan)
-    problem = load_problem(args.problem or plan.problem, seed=plan.problem_seed)
+    problem = problem_for_plan(plan, args.problem)
     data = view_data(plan, problem.scene, ViewOptions(fps=args.fps),
-                     finger_opening=finger_opening_of(plan, problem.finger_opening))
+                     finger_opening=finger_opening_of(plan, None, problem.robot),
+                     robot=problem.robot)
     page = Path(args.out) if args.out is not None else None
     if page is None:
         import tempfile
@@ -56,9 +57,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "view", help="an offline browser viewer (three.js) of a plan, and still images",
         description="Write one self-contained HTML page that animates the plan: the scene, the "
-        "Panda (its own meshes) and the cup, with play/pause, a time slider and the task list "
-        "(foliation, co-parameter) highlighted as it plays. The page makes no network request. "
-        "--png takes a still with headless Chromium (Debian package `chromium`).")
+        "problem's robot (its URDF's own meshes) and the cup, with play/pause, a time slider "
+        "and the task list (foliation, co-parameter) highlighted as it plays. The page makes "
+        "no network request. --png takes a still with headless Chromium (Debian package "
+        "`chromium`).")
     p.add_argument("plan", metavar="PLAN.json", help="a plan written by `folifarm solve --out`")
     p.add_argument("--out", metavar="PAGE.html", default=None,
                    help="write the page here (a path without .html is a folder: index.html)")
@@ -73,5 +75,6 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="serve the page on 127.0.0.1 until interrupted")
     p.add_argument("--port", type=int, default=0, help="port for --serve (default: any free)")
     p.add_argument("--problem", default=None,
-                   help="problem name or file (default: the one the plan names)")
+                   help="problem name or file (default: the one the plan carries, else the "
+                   "shipped problem it names)")
     p.set_defaults(func=_view)

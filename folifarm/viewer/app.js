@@ -1,5 +1,5 @@
 // folifarm plan viewer: draws the data in <script id="plan-data"> with three.js (global THREE,
-// bundled into the page). World frame: the Panda's base, z up, metres.
+// bundled into the page). World frame: the robot's base, z up, metres.
 (function () {
   "use strict";
   const D = JSON.parse(document.getElementById("plan-data").textContent);

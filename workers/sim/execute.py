@@ -1,26 +1,28 @@
 """Execution check: run a plan under physics in SAPIEN and measure how well it executes.
 
-The plan's scene is rebuilt from the problem's scene description (:mod:`.scene`); every
-task's joint path is timed from rest to rest by TOPP-RA under the Panda's velocity and
-acceleration limits (:mod:`folifarm.shared.timing`) and tracked by the joint drives (PD with
-velocity feed-forward) with gravity compensation. The cup stands free on its support during
-placement and intersection tasks; at the start of a grasp task it is attached to the tool at
-the plan's grasp (``X_ObjectHand``: the closing gripper centres it; how far the free cup was
-from there is reported as ``max_grasp_offset_m``) and released at the task's end. PhysX
-shapes cannot be detached, so a release rebuilds the scene with the arm's state and the cup
-where it was let go.
+The plan's scene is rebuilt from the problem's scene description and robot (:mod:`.scene`:
+the robot's URDF, its SRDF's disabled pairs, its gripper); every task's joint path is timed
+from rest to rest by TOPP-RA under the robot's velocity and acceleration limits
+(:func:`folifarm.shared.timing.limits_of`) and tracked by the arm's joint drives (PD with
+velocity feed-forward) with gravity compensation, the locked joints held. The cup stands
+free on its support during placement and intersection tasks; at the start of a grasp task
+it is attached to the tool at the plan's grasp (``X_ObjectHand``: the closing gripper
+centres it; how far the free cup was from there is reported as ``max_grasp_offset_m``) and
+released at the task's end. PhysX shapes cannot be detached, so a release rebuilds the
+scene with the arm's state and the cup where it was let go.
 
-Measured (frames: world = Panda base; units m, rad, deg, s): the largest joint tracking error,
-the cup's largest tilt from vertical while held, its final distance from the goal placement
-after ``settle_seconds``, and contacts of the arm or the cup with an obstacle other than the
-support the cup stands or slides on (with an impulse above ``contact_impulse`` N s).
+Measured (frames: world = the robot's base; units m, rad, deg, s): the largest joint
+tracking error, the cup's largest tilt from vertical while held, its final distance from the
+goal placement after ``settle_seconds``, and contacts of the arm or the cup with an obstacle
+other than the support the cup stands or slides on (with an impulse above
+``contact_impulse`` N s).
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -28,8 +30,8 @@ from numpy.typing import NDArray
 
 from folifarm.shared.plan_file import Plan, PlanError, PlanStep, StepKind
 from folifarm.shared.problem import Problem
-from folifarm.shared.robot import TOOL_FRAME
-from folifarm.shared.timing import TimingOptions, task_start_times, time_plan
+from folifarm.shared.robot import Robot, load_robot
+from folifarm.shared.timing import TimingOptions, limits_of, task_start_times, time_plan
 from folifarm.shared.transforms import inverse
 from folifarm.shared.validation import (  # noqa: F401  (re-exported: the report's types)
     Check,
@@ -79,7 +81,20 @@ class ExecutionOptions:
 
 def check_plan_fits(problem: Problem, plan: Plan) -> None:
     """Raise :class:`PlanError` naming the first task whose foliation ``problem`` lacks (a
-    plan of another problem, or a corrupted one)."""
+    plan of another problem, or a corrupted one), a path with another number of joints than
+    the problem's robot, or a plan whose robot digest is not the problem robot's."""
+    digest = plan.raw.get("robot_digest")
+    if digest and problem.robot.digest and digest != problem.robot.digest:
+        raise PlanError("robot_digest", f"the plan was made for robot "
+                        f"{plan.raw.get('robot', '?')!r} with digest {digest}; problem "
+                        f"{problem.name!r} has robot {problem.robot.name!r} with digest "
+                        f"{problem.robot.digest}")
+    dof = problem.robot.dof
+    for i, step in enumerate(plan.steps):
+        if step.path.shape[1] != dof:
+            raise PlanError(f"tasks[{i}].path", f"{step.path.shape[1]} joints per waypoint; "
+                            f"the robot {problem.robot.name!r} of problem {problem.name!r} "
+                            f"has {dof}")
     names = {f.name for f in problem.foliations}
     for i, step in enumerate(plan.steps):
         if step.foliation not in names:
@@ -116,9 +131,11 @@ def _allowed_cup_contacts(problem: Problem, steps: tuple[PlanStep, ...], i: int)
 class _Run:
     """State of one execution (the current SAPIEN scene and the running maxima)."""
 
-    def __init__(self, problem: Problem, plan: Plan, options: ExecutionOptions) -> None:
-        self.problem, self.plan, self.o = problem, plan, options
+    def __init__(self, problem: Problem, plan: Plan, options: ExecutionOptions,
+                 robot: Robot) -> None:
+        self.problem, self.plan, self.o, self.robot = problem, plan, options, robot
         self.obstacles = {ob.name for ob in problem.scene.obstacles}
+        self.base_link = robot.base_link  # never moves: rests on its support, as planned
         self.cup_name = problem.scene.object.name
         self.track = (0.0, 0, 0.0)  # value, task, time
         self.tilt = (0.0, 0, 0.0)
@@ -130,20 +147,17 @@ class _Run:
 
     # -- scene --------------------------------------------------------------------------
     def build(self, q: NDArray[np.float64], X_WorldObject: NDArray[np.float64]) -> None:
-        options = replace(self.o.scene, finger_opening=self.problem.finger_opening)
-        self.sim = build_sapien_scene(self.problem.scene, X_WorldObject, options)
+        self.sim = build_sapien_scene(self.problem.scene, X_WorldObject, self.o.scene,
+                                      self.robot)
         self.sim.set_arm_qpos(q)
 
     def _body_name(self, contact: Any, k: int) -> str | None:
         """Name of side ``k`` of a contact: an obstacle, ``cup``, or an arm link."""
-        import sapien
-
-        entity = contact.bodies[k].entity
-        name = entity.name
-        if isinstance(contact.shapes[k], sapien.physx.PhysxCollisionShapeCylinder) and (
-                name == TOOL_FRAME or name == self.cup_name):
+        assert self.sim is not None
+        held = self.sim.held_shape
+        if held is not None and contact.shapes[k] is held:  # the cup, held by the tool link
             return self.cup_name
-        return name
+        return contact.bodies[k].entity.name
 
     def record_contacts(self, task: int, t: float, allowed_cup: set[str]) -> None:
         assert self.sim is not None
@@ -151,7 +165,8 @@ class _Run:
             a, b = self._body_name(c, 0), self._body_name(c, 1)
             if a in self.obstacles:
                 a, b = b, a
-            if b not in self.obstacles or a in self.obstacles or a is None:
+            if b not in self.obstacles or a in self.obstacles or a is None or (
+                    a == self.base_link):
                 continue
             if a == self.cup_name and b in allowed_cup:
                 continue
@@ -228,11 +243,12 @@ def execute_plan(problem: Problem, plan: Plan, options: ExecutionOptions | None 
     o = options or ExecutionOptions()
     wall0 = time.perf_counter()
     check_plan_fits(problem, plan)
+    robot = load_robot(problem.robot)
     steps = plan.steps
-    trajs = time_plan([s.path for s in steps], o.timing)
+    trajs = time_plan([s.path for s in steps], o.timing, limits_of(robot))
     starts = task_start_times(trajs)
     first_cup = next(s.X_WorldObject for s in steps if s.X_WorldObject is not None)
-    run = _Run(problem, plan, o)
+    run = _Run(problem, plan, o, robot)
     run.build(steps[0].path[0], first_cup)
     for i, (step, traj) in enumerate(zip(steps, trajs, strict=True)):
         run.run_task(i, step, traj, float(starts[i]))

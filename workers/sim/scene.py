@@ -1,11 +1,19 @@
-"""A SAPIEN 3 physics scene built from the project's scene description and the Panda.
+"""A SAPIEN 3 physics scene built from the project's scene description and a robot.
 
-Frames and units: the world frame is the robot base frame (``panda_link0`` at the origin),
+The robot is a :class:`~folifarm.shared.robot.Robot` (the problem's description, loaded by
+:func:`~folifarm.shared.robot.load_robot`): SAPIEN loads its URDF (mesh URIs resolved with the
+description's ``package_dirs``), the SRDF's disabled pairs become collision groups, a
+parametric parallel jaw is added as three boxes on its mount link (where
+:func:`folifarm.shared.robot.load_robot` puts them), and every joint gets a PD drive: the arm
+joints (``arm_joints``) track the plan, every other movable joint is held at its locked
+value (:attr:`~folifarm.shared.robot.Robot.fixed_joints`, e.g. the Panda's fingers).
+
+Frames and units: the world frame is the robot base frame (its ``base_link`` at the origin),
 positions in metres, angles in radians, poses as 4x4 homogeneous matrices ``X_AB`` (frame B
-in frame A, see :mod:`folifarm.shared.transforms`). Arm configurations are 7-vectors in the
-order of :attr:`folifarm.shared.robot.Robot.joint_names`; the two finger joints are driven to
-:attr:`SapienSceneOptions.finger_opening` (the problem's, default
-:data:`folifarm.shared.robot.FINGER_OPENING_M`) and never appear in those vectors.
+in frame A, see :mod:`folifarm.shared.transforms`). Arm configurations are ``dof``-vectors in
+the order of :attr:`folifarm.shared.robot.Robot.joint_names`; locked joints never appear in
+them. The tool frame is the robot's (a URDF link, or an offset frame that SAPIEN has no link
+for: its pose is computed from the link it is fixed to).
 
 Obstacles are static actors; the cup (``scene.object``, a cylinder, a box or a mesh's
 hull: its own collision shape) is a dynamic actor whose frame is the centre of its base, z
@@ -19,14 +27,26 @@ the default render-capable scene and fails (without retrying) where there is no 
 
 from __future__ import annotations
 
+import tempfile
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from folifarm.shared.robot import FINGER_OPENING_M, TOOL_FRAME, load_panda
+from folifarm.shared.robot import Robot, default_robot, load_robot
+from folifarm.shared.robot_description import (
+    RobotDescription,
+    RobotError,
+    _with_uris,
+    mesh_uris,
+    read_text,
+    resolve_uri,
+)
 from folifarm.shared.scene import ManipulatedObject, Scene
+from folifarm.shared.transforms import inverse
 from folifarm.workers.sim.shapes import (
     HELD_BIT,
     add_shape,
@@ -57,8 +77,7 @@ class SapienSceneOptions:
     the cup's and obstacles' material. ``ground_z``: height (m) of an extra ground plane,
     or ``None`` for none. ``joint_friction``: PhysX joint friction coefficient (unitless).
     ``solver_*_iterations``: the articulation's PhysX solver iterations.
-    ``finger_opening``: where the finger drives hold each finger (m; the problem's
-    ``finger_opening``, which the planner's model locks the fingers at).
+    ``jaw_density`` (kg/m^3): a parametric parallel jaw's boxes.
     """
 
     timestep: float = 1.0 / 500.0
@@ -74,7 +93,7 @@ class SapienSceneOptions:
     joint_friction: float = 0.0
     solver_position_iterations: int = 16
     solver_velocity_iterations: int = 4
-    finger_opening: float = FINGER_OPENING_M
+    jaw_density: float = 1000.0
 
 
 def _make_scene(options: SapienSceneOptions) -> sapien.Scene:
@@ -94,71 +113,114 @@ def _make_scene(options: SapienSceneOptions) -> sapien.Scene:
     return scene
 
 
+def link_of_frame(robot: Robot, frame: str, links: set[str], field: str = "robot.tool_frame"
+                  ) -> tuple[str, NDArray[np.float64]]:
+    """``(link, X_LinkFrame)``: the URDF link (one of ``links``, the links SAPIEN loaded)
+    that Pinocchio frame ``frame`` of ``robot`` is rigidly fixed to, and the frame's pose in
+    it (4x4, m): the frame itself when it is a link, else the nearest link up its chain of
+    parent frames on the same joint (an offset tool frame, the jaw's boxes). Raises
+    :class:`RobotError` naming ``field`` where there is none."""
+    model = robot.model
+    fid = model.getFrameId(frame)
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, robot.home)
+    joint = model.frames[fid].parentJoint
+    f = fid
+    while True:
+        fr = model.frames[f]
+        if fr.parentJoint != joint:
+            break
+        if fr.type == pin.FrameType.BODY and fr.name in links:
+            return str(fr.name), inverse(data.oMf[f].homogeneous) @ data.oMf[fid].homogeneous
+        if fr.parentFrame == f:
+            break
+        f = fr.parentFrame
+    raise RobotError(field, f"frame {frame!r} is fixed to no link of the URDF")
+
+
 class SapienScene:
-    """A built physics scene: ``scene`` (``sapien.Scene``), ``robot`` (the Panda's
-    ``PhysxArticulation``), ``cup`` (the cup's entity, ``None`` when not placed or while
-    held), ``obstacles`` (name -> static entity). Made by :func:`build_sapien_scene`."""
+    """A built physics scene: ``scene`` (``sapien.Scene``), ``robot`` (the robot's
+    ``PhysxArticulation``), ``robot_model`` (its :class:`~folifarm.shared.robot.Robot`),
+    ``cup`` (the cup's entity, ``None`` when not placed or while held), ``obstacles`` (name
+    -> static entity). Made by :func:`build_sapien_scene`."""
 
     def __init__(self, scene: sapien.Scene, robot: Any, description: Scene,
-                 options: SapienSceneOptions) -> None:
+                 options: SapienSceneOptions, robot_model: Robot) -> None:
         self.scene = scene
         self.robot = robot
+        self.robot_model = robot_model
         self.description = description
         self.options = options
         self.obstacles: dict[str, Any] = {}
         self.cup: Any | None = None
         self.held_shape: Any | None = None
         self.X_ToolObject: NDArray[np.float64] | None = None
-        names = load_panda().joint_names
+        names = robot_model.joint_names
         joints = {j.get_name(): j for j in robot.get_active_joints()}
+        missing = [n for n in names if n not in joints]
+        if missing:
+            raise RobotError("robot.arm_joints", f"SAPIEN loaded no movable joint "
+                             f"{missing[0]!r} from the URDF")
+        locked = dict(robot_model.fixed_joints)
         self._arm_joints = [joints[n] for n in names]
-        self._finger_joints = [j for n, j in joints.items() if n not in names]
+        self._locked_joints = [j for n, j in joints.items() if n not in names]
+        # every movable joint outside the arm is held where the planning model locks it
+        self._locked_values = np.array([locked.get(j.get_name(), 0.0)
+                                        for j in self._locked_joints], dtype=float)
         order = [j.get_name() for j in robot.get_active_joints()]
         self._arm_index = np.array([order.index(n) for n in names], dtype=int)
-        self._finger_index = np.array([order.index(j.get_name()) for j in self._finger_joints],
+        self._locked_index = np.array([order.index(j.get_name()) for j in self._locked_joints],
                                       dtype=int)
-        self._tool_link = robot.find_link_by_name(TOOL_FRAME)
+        link_names = {link.get_name() for link in robot.get_links()}
+        tool_link, self._X_LinkTool = link_of_frame(robot_model, robot_model.tool_frame,
+                                                    link_names)
+        self._tool_link = robot.find_link_by_name(tool_link)
         self._target = np.zeros(len(names))
+
+    @property
+    def dof(self) -> int:
+        return len(self._arm_joints)
 
     # -- robot state ---------------------------------------------------------------------
 
     def set_arm_qpos(self, q: ArrayLike) -> None:
-        """Teleport the arm to ``q`` (7, rad) at rest; drive targets follow, fingers open."""
+        """Teleport the arm to ``q`` (dof, rad) at rest; drive targets follow, locked joints
+        at their locked values."""
         q = np.asarray(q, dtype=float).reshape(-1)
         full = np.asarray(self.robot.get_qpos(), dtype=float).copy()
         full[self._arm_index] = q
-        full[self._finger_index] = self.options.finger_opening
+        full[self._locked_index] = self._locked_values
         self.robot.set_qpos(full.astype(np.float32))
         self.robot.set_qvel(np.zeros_like(full, dtype=np.float32))
         self.set_drive_target(q)
 
     def arm_qpos(self) -> NDArray[np.float64]:
-        """Current arm joint positions (7, rad)."""
+        """Current arm joint positions (dof, rad)."""
         return np.asarray(self.robot.get_qpos(), dtype=float)[self._arm_index]
 
     def arm_qvel(self) -> NDArray[np.float64]:
-        """Current arm joint velocities (7, rad/s)."""
+        """Current arm joint velocities (dof, rad/s)."""
         return np.asarray(self.robot.get_qvel(), dtype=float)[self._arm_index]
 
     def set_drive_target(self, q: ArrayLike, qd: ArrayLike | None = None) -> None:
         """Set the arm drives' position target ``q`` (rad) and velocity target ``qd`` (rad/s,
-        zero when omitted); finger drives stay at the open width."""
+        zero when omitted); the locked joints' drives stay at their locked values."""
         q = np.asarray(q, dtype=float).reshape(-1)
         qd = np.zeros_like(q) if qd is None else np.asarray(qd, dtype=float).reshape(-1)
         for j, v, w in zip(self._arm_joints, q, qd, strict=True):
             j.set_drive_target(float(v))
             j.set_drive_velocity_target(float(w))
-        for j in self._finger_joints:
-            j.set_drive_target(self.options.finger_opening)
+        for j, v in zip(self._locked_joints, self._locked_values, strict=True):
+            j.set_drive_target(float(v))
         self._target = q.copy()
 
     def drive_target(self) -> NDArray[np.float64]:
-        """The arm drives' current position target (7, rad)."""
+        """The arm drives' current position target (dof, rad)."""
         return self._target.copy()
 
     def tool_pose(self) -> NDArray[np.float64]:
-        """``X_WorldTool``: pose of ``panda_hand_tcp`` in the world (4x4, m)."""
-        return pose_matrix(self._tool_link.get_entity_pose())
+        """``X_WorldTool``: pose of the robot's tool frame in the world (4x4, m)."""
+        return pose_matrix(self._tool_link.get_entity_pose()) @ self._X_LinkTool
 
     def object_pose(self) -> NDArray[np.float64] | None:
         """``X_WorldObject`` of the cup (base centre, z along its axis): from the free actor,
@@ -179,7 +241,7 @@ class SapienScene:
             self.scene.step()
 
     def drive_to(self, q: ArrayLike, steps: int, *, interpolate: bool = True) -> float:
-        """Drive the arm to ``q`` (7, rad) over ``steps`` steps and return the final error
+        """Drive the arm to ``q`` (dof, rad) over ``steps`` steps and return the final error
         ``max |q - arm_qpos()|`` (rad). With ``interpolate`` the target ramps linearly from
         the current target (with the matching velocity target) and holds ``q`` at the end;
         otherwise ``q`` is the target for every step."""
@@ -200,11 +262,12 @@ class SapienScene:
     # -- the cup -------------------------------------------------------------------------
 
     def attach_object(self, X_ToolObject: ArrayLike) -> None:
-        """Hold the cup rigidly at ``X_ToolObject`` (object frame in ``panda_hand_tcp``, 4x4).
+        """Hold the cup rigidly at ``X_ToolObject`` (object frame in the tool frame, 4x4).
 
         The free cup actor (if any) leaves the scene and the cup becomes a collision shape of
-        the tool link (a driven/locked joint would let it spin). It never collides with the
-        hand links. Only one attachment per scene: PhysX shapes cannot be detached again.
+        the link the tool frame is fixed to (a driven/locked joint would let it spin). It
+        never collides with the hand links. Only one attachment per scene: PhysX shapes
+        cannot be detached again.
         """
         if self.held_shape is not None:
             raise RuntimeError("the cup is already attached (shapes cannot be detached)")
@@ -214,7 +277,8 @@ class SapienScene:
             self.cup = None
         obj = self.description.object
         shape = physx_shape(obj.shape, self._material())  # the object's own collision shape
-        shape.set_local_pose(sapien_pose(X @ obj.X_ObjectShape @ shape_local_pose(obj.shape)))
+        shape.set_local_pose(sapien_pose(self._X_LinkTool @ X @ obj.X_ObjectShape
+                                         @ shape_local_pose(obj.shape)))
         shape.set_density(self.options.object_density)
         shape.set_collision_groups([1, 1, HELD_BIT, 0])
         self._tool_link.attach(shape)
@@ -275,15 +339,72 @@ def _build_cup(scene: sapien.Scene, obj: ManipulatedObject, material: Any,
     return entity
 
 
-def build_sapien_scene(scene: Scene, object_pose: ArrayLike | None = None,
-                       options: SapienSceneOptions | None = None) -> SapienScene:
-    """Build the physics scene: static obstacles, the Panda fixed at the world origin with
-    drives on every joint (fingers open), and the cup at ``object_pose`` (``X_WorldObject``,
-    4x4; ``None`` leaves the cup out until :func:`place_object` or
-    :meth:`SapienScene.attach_object`). The arm starts at rest in the home configuration.
-    """
-    from folifarm.shared.robot import home_configuration
+def _resolved_urdf(d: RobotDescription, folder: Path) -> Path:
+    """The description's URDF with each mesh URI replaced by the absolute path of the file it
+    names (``package://`` resolved over every one of ``package_dirs``, as Pinocchio does;
+    SAPIEN's loader takes one folder), written to ``folder/robot.urdf``. No SRDF lies beside
+    it: SAPIEN's own SRDF reader needs a ``reason`` on every pair (the UR5's have none), and
+    the pairs are applied by :func:`~folifarm.workers.sim.shapes.filter_self_collisions`."""
+    text = read_text(d.urdf, "robot.urdf")
+    paths = {u: str(resolve_uri(u, d.urdf, d.package_dirs).resolve()) for u in mesh_uris(text)}
+    out = folder / "robot.urdf"
+    out.write_text(_with_uris(text, paths))
+    return out
 
+
+def _add_jaw(builder: Any, robot: Robot, material: Any, options: SapienSceneOptions
+             ) -> tuple[str, set[str]] | None:
+    """Add a parametric parallel jaw's boxes (the Pinocchio model's ``gripper_*`` geometry,
+    placed by :func:`folifarm.shared.robot.load_robot`) as collision (and, when rendering,
+    visual) shapes of the link its mount frame is fixed to. Returns that link and the links
+    fixed to the same joint (which the jaw must not collide with: the planning model never
+    checks those pairs), or ``None`` without a jaw."""
+    d = robot.description
+    if d.gripper.jaw is None:
+        return None
+    import coal
+
+    model = robot.model
+    by_name = {lb.name: lb for lb in builder.link_builders}
+    mount, _ = link_of_frame(robot, d.gripper.jaw.mount_frame, set(by_name),
+                             "robot.gripper.parallel_jaw.mount_frame")
+    link = by_name[mount]
+    parts = set(d.gripper.links)
+    for go in robot.geometry.geometryObjects:
+        frame = model.frames[go.parentFrame]
+        if frame.name not in parts:
+            continue
+        if not isinstance(go.geometry, coal.Box):  # pragma: no cover - load_robot adds boxes
+            raise RobotError("robot.gripper", f"{go.name}: a jaw part must be a box")
+        _, X_LinkFrame = link_of_frame(robot, str(frame.name), set(by_name))
+        X_LinkBox = X_LinkFrame @ inverse(frame.placement.homogeneous) @ go.placement.homogeneous
+        half = [float(h) for h in go.geometry.halfSide]
+        link.add_box_collision(sapien_pose(X_LinkBox), half, material=material,
+                               density=options.jaw_density)
+        if options.render:
+            link.add_box_visual(sapien_pose(X_LinkBox), half,
+                                material=[float(c) for c in go.meshColor])
+    joint = model.frames[model.getFrameId(mount)].parentJoint
+    rigid = {str(f.name) for f in model.frames if f.type == pin.FrameType.BODY
+             and f.parentJoint == joint and f.name in by_name}
+    return mount, rigid
+
+
+def build_sapien_scene(scene: Scene, object_pose: ArrayLike | None = None,
+                       options: SapienSceneOptions | None = None,
+                       robot: Robot | RobotDescription | None = None) -> SapienScene:
+    """Build the physics scene: static obstacles, ``robot`` (a problem's robot or its
+    description; default: :func:`~folifarm.shared.robot.default_robot`) fixed at the world
+    origin with drives on every joint (locked joints at their locked values), and the cup at
+    ``object_pose`` (``X_WorldObject``, 4x4; ``None`` leaves the cup out until
+    :func:`place_object` or :meth:`SapienScene.attach_object`). The arm starts at rest in the
+    robot's home configuration.
+    """
+    if robot is None:
+        robot = default_robot()
+    elif isinstance(robot, RobotDescription):
+        robot = load_robot(robot)
+    d = robot.description
     options = options or SapienSceneOptions()
     sc = _make_scene(options)
     material = sc.create_physical_material(options.static_friction, options.dynamic_friction,
@@ -291,26 +412,30 @@ def build_sapien_scene(scene: Scene, object_pose: ArrayLike | None = None,
     if options.ground_z is not None:
         sc.add_ground(options.ground_z, render=options.render, material=material)
 
-    panda = load_panda()
     loader = sc.create_urdf_loader()
-    builder = loader.load_file_as_articulation_builder(
-        str(panda.files.urdf), srdf_file=str(panda.files.srdf),
-        package_dir=str(panda.files.package_dir))
+    with tempfile.TemporaryDirectory(prefix="folifarm-urdf-") as folder:
+        builder = loader.load_file_as_articulation_builder(
+            str(_resolved_urdf(d, Path(folder))))
     if not options.render:
         for lb in builder.link_builders:
             lb.visual_records = []
-    filter_self_collisions(builder, srdf_disabled_pairs(panda.files.srdf))
-    robot = builder.build(fix_root_link=True)
-    robot.set_name(panda.name)
-    robot.set_solver_position_iterations(options.solver_position_iterations)
-    robot.set_solver_velocity_iterations(options.solver_velocity_iterations)
-    for joint in robot.get_active_joints():
+    names = {lb.name for lb in builder.link_builders}
+    jaw = _add_jaw(builder, robot, material, options)
+    hand = {link_of_frame(robot, link, names, "robot.gripper.links")[0]
+            for link in d.gripper.links}
+    pairs = srdf_disabled_pairs(d.srdf) if d.srdf is not None else []
+    filter_self_collisions(builder, pairs, hand, rigid=() if jaw is None else (jaw[1],))
+    art = builder.build(fix_root_link=True)
+    art.set_name(d.name)
+    art.set_solver_position_iterations(options.solver_position_iterations)
+    art.set_solver_velocity_iterations(options.solver_velocity_iterations)
+    for joint in art.get_active_joints():
         # PhysX joint friction is a coefficient on the joint's constraint force: the loader's
         # default (0.05) made the drives stick a few mrad short of their targets.
         joint.set_friction(options.joint_friction)
         joint.set_drive_property(options.drive_stiffness, options.drive_damping)
 
-    result = SapienScene(sc, robot, scene, options)
+    result = SapienScene(sc, art, scene, options, robot)
     for obstacle in scene.obstacles:
         ob = sc.create_actor_builder()
         add_shape(ob, obstacle.shape, np.eye(4), material, 1000.0, static=True)
@@ -318,7 +443,7 @@ def build_sapien_scene(scene: Scene, object_pose: ArrayLike | None = None,
             add_visual(ob, obstacle.shape, np.eye(4), (0.6, 0.6, 0.6, 1.0))
         ob.set_initial_pose(sapien_pose(obstacle.X_WorldShape))
         result.obstacles[obstacle.name] = ob.build_static(name=obstacle.name)
-    result.set_arm_qpos(home_configuration())
+    result.set_arm_qpos(robot.home)
     if object_pose is not None:
         place_object(result, object_pose)
     return result
@@ -326,7 +451,7 @@ def build_sapien_scene(scene: Scene, object_pose: ArrayLike | None = None,
 
 def execute_path(sapien_scene: SapienScene, path: ArrayLike, steps_per_waypoint: int = 10,
                  *, start_at_first: bool = True, settle_steps: int = 0) -> float:
-    """Drive the arm along ``path`` (``[n, 7]`` rad, joint order of ``load_panda()``) and
+    """Drive the arm along ``path`` (``[n, dof]`` rad, the robot's joint order) and
     return the largest tracking error (rad): ``max |reference - arm_qpos()|`` over joints and
     every simulated step, where the reference ramps linearly between consecutive waypoints
     over ``steps_per_waypoint`` steps (with velocity feed-forward).
@@ -335,10 +460,10 @@ def execute_path(sapien_scene: SapienScene, path: ArrayLike, steps_per_waypoint:
     from its current drive target. ``settle_steps`` more steps hold the last waypoint (and
     count toward the error).
     """
-    P = np.asarray(path, dtype=float)
-    if P.ndim != 2 or P.shape[1] != 7 or len(P) == 0:
-        raise ValueError(f"path must have shape [n, 7], got {P.shape}")
     s = sapien_scene
+    P = np.asarray(path, dtype=float)
+    if P.ndim != 2 or P.shape[1] != s.dof or len(P) == 0:
+        raise ValueError(f"path must have shape [n, {s.dof}], got {P.shape}")
     dt = s.options.timestep
     m = max(int(steps_per_waypoint), 1)
     if start_at_first:

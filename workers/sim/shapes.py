@@ -17,13 +17,13 @@ every cylinder shape is rotated by ``R_ZX`` (local x to z) before it is added.
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from collections.abc import Iterable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from folifarm.shared.robot import HAND_LINKS
 from folifarm.shared.scene import Shape
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
@@ -159,24 +159,37 @@ def srdf_disabled_pairs(srdf: Path) -> list[tuple[str, str]]:
     return [(e.attrib["link1"], e.attrib["link2"]) for e in root.iter("disable_collisions")]
 
 
-def filter_self_collisions(builder: Any, pairs: list[tuple[str, str]]) -> None:
+def filter_self_collisions(builder: Any, pairs: list[tuple[str, str]],
+                           hand_links: Iterable[str] = (),
+                           rigid: Iterable[Iterable[str]] = ()) -> None:
     """Give each disabled pair (not parent/child, which PhysX already skips) its own bit in
     collision-group word 2 of both links; shapes sharing a word-2 bit (word 3 equal) never
-    collide. The hand links also get :data:`HELD_BIT` (see
-    :meth:`folifarm.workers.sim.scene.SapienScene.attach_object`)."""
+    collide. Each set of ``rigid`` links (links fixed to one joint, which the planning model
+    never checks against each other: a parametric jaw's mount link and its neighbours) gets
+    one bit of its own. The ``hand_links`` (the robot's gripper) also get :data:`HELD_BIT`
+    (see :meth:`folifarm.workers.sim.scene.SapienScene.attach_object`)."""
     by_name = {lb.name: lb for lb in builder.link_builders}
     for lb in builder.link_builders:
         lb.collision_groups = [1, 1, 0, 0]
     bit = 0
+
+    def share(links: list[Any]) -> None:
+        nonlocal bit
+        if bit >= 31:
+            raise ValueError("too many SRDF disabled pairs for PhysX collision groups")
+        for link in links:
+            link.collision_groups[2] |= 1 << bit
+        bit += 1
+
     for a, b in pairs:
         la, lb = by_name.get(a), by_name.get(b)
         if la is None or lb is None or la.parent is lb or lb.parent is la:
             continue
-        if bit >= 31:
-            raise ValueError("too many SRDF disabled pairs for PhysX collision groups")
-        la.collision_groups[2] |= 1 << bit
-        lb.collision_groups[2] |= 1 << bit
-        bit += 1
-    for name in HAND_LINKS:
+        share([la, lb])
+    for group in rigid:
+        links = [by_name[n] for n in group if n in by_name]
+        if len(links) > 1:
+            share(links)
+    for name in hand_links:
         if name in by_name:
             by_name[name].collision_groups[2] |= HELD_BIT
