@@ -28,8 +28,9 @@ def uses_roadmap(name: str) -> bool:
 
 def make_task_planner(name: str, problem: Problem, roadmap=None, informed_init: bool = True,
                       seed: int = 0) -> TaskPlanner:
-    """Build a task planner; ``roadmap`` (a :class:`Roadmap`, default: the shipped one) is
-    used by the RepMap planners, as is ``informed_init`` (SPEC §7; always off for the
+    """Build a task planner; ``roadmap`` (a :class:`Roadmap`, default: the roadmap of the
+    problem's robot, :func:`~folifarm.coordinator.roadmap.roadmap_for`) is used by the
+    RepMap planners, as is ``informed_init`` (SPEC §7; always off for the
     ``-uniform`` variants). The planner's ``name`` is ``name``."""
     if name not in PLANNER_NAMES:
         raise UnknownNameError("planner", name, list(PLANNER_NAMES))
@@ -46,9 +47,10 @@ def make_task_planner(name: str, problem: Problem, roadmap=None, informed_init: 
     from folifarm.coordinator.informed_init import InformedInitOptions
     from folifarm.coordinator.informed_init import informed_init as seed_counts
     from folifarm.coordinator.planner_repmap import MDPRepMapPlanner, MTGRepMapPlanner
-    from folifarm.coordinator.roadmap import load_default_roadmap
+    from folifarm.coordinator.roadmap import roadmap_for
 
-    repmap = FoliatedRepMap(problem, roadmap if roadmap is not None else load_default_roadmap())
+    repmap = FoliatedRepMap(problem, roadmap if roadmap is not None
+                            else roadmap_for(problem.robot))
     if informed_init and not name.endswith(UNIFORM_SUFFIX):
         seed_counts(repmap, InformedInitOptions(seed=seed))
     planner = (MTGRepMapPlanner(repmap, seed=seed) if base == "mtg-repmap"

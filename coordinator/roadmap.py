@@ -5,14 +5,21 @@ File format (``FORMAT_VERSION``): a compressed ``.npz`` holding the arrays of
 :class:`~folifarm.coordinator.roadmap_gmm.GaussianComponents`, the graph's ``edges`` and
 ``edge_counts``, every dataset waypoint's component (``labels`` with ``path_offsets``, so the
 graph can be rebuilt for another ``min_transitions`` without refitting) and ``metadata_json``:
-UTF-8 JSON of :class:`RoadmapMetadata` (robot, joint names and limits, dataset size, seeds,
-library versions, build time split). It loads with ``allow_pickle=False`` and never refits.
+UTF-8 JSON of :class:`RoadmapMetadata` (robot, its description's content digest, joint names
+and limits, dataset size, seeds, library versions, build time split). It loads with
+``allow_pickle=False`` and never refits.
+
+Each robot has its own roadmap (:func:`roadmap_for`): the ``panda`` preset's ships with the
+package (whatever its locked finger opening: the fingers are not planned joints); any other
+robot's is built by ``folifarm roadmap build --robot …`` into the cache folder, keyed by the
+description's content digest (:func:`roadmap_cache_path`).
 """
 
 from __future__ import annotations
 
 import io
 import json
+import os
 import time
 from dataclasses import asdict, dataclass, field, replace
 from importlib import resources
@@ -30,14 +37,28 @@ from folifarm.coordinator.roadmap_gmm import (
 )
 from folifarm.coordinator.roadmap_graph import ComponentGraph, build_graph
 from folifarm.shared.errors import FolifarmError
+from folifarm.shared.robot_description import RobotDescription
 
 FORMAT_VERSION = 1
 DEFAULT_FILE = "panda_roadmap.npz"
+SHIPPED_PRESET = "panda"  # the preset whose roadmap ships (DEFAULT_FILE)
 _ARRAYS = ("means", "covariances", "precision_cholesky", "weights", "log_det", "log_prior")
 
 
 class RoadmapError(FolifarmError):
     """A roadmap file is missing, malformed, of another format version or another robot."""
+
+
+class MissingRoadmapError(RoadmapError):
+    """No roadmap has been built for a robot: the one-line message says how to build it."""
+
+    def __init__(self, robot: RobotDescription, path: Path) -> None:
+        self.robot, self.path = robot, path
+        file = "" if robot.preset else ", FILE: its description or a problem file of it"
+        super().__init__(
+            f"no roadmap for robot {robot.name!r} (digest {robot.digest}): build it with "
+            f"`{build_command(robot)}` ({build_estimate(robot)}{file}), or solve with "
+            f"--build-roadmap to build it first")
 
 
 @dataclass(frozen=True)
@@ -82,6 +103,7 @@ class RoadmapMetadata:
     peak_memory_mb: float = 0.0  # this process (dataset assembly, fit, edges)
     peak_worker_memory_mb: float = 0.0  # largest finished child process (dataset workers)
     created: str = ""
+    robot_digest: str = ""  # content digest of the robot description ("": not recorded)
     format_version: int = FORMAT_VERSION
 
     def to_json(self) -> str:
@@ -174,7 +196,8 @@ class Roadmap:
         """Summary for ``folifarm roadmap info`` (JSON-serialisable)."""
         m = self.metadata
         return {
-            "robot": m.robot, "dof": self.dof, "n_components": self.n_components,
+            "robot": m.robot, "robot_digest": m.robot_digest, "dof": self.dof,
+            "n_components": self.n_components,
             "n_edges": self.graph.n_edges, "n_paths": m.n_paths, "n_waypoints": m.n_waypoints,
             "largest_connected_fraction": self.graph.largest_connected_fraction(),
             "mean_degree": float(self.graph.degree().mean()) if self.n_components else 0.0,
@@ -207,11 +230,71 @@ def load_default_roadmap() -> Roadmap:
     return Roadmap.load(default_roadmap_path())
 
 
+def roadmap_cache_path(robot: RobotDescription) -> Path:
+    """Where a built roadmap of ``robot`` is kept: ``<cache>/roadmaps/<name>-<digest>.npz``
+    (cache: :func:`folifarm.shared.sphere_model.cache_folder`)."""
+    from folifarm.shared.sphere_model import cache_folder
+
+    digest = robot.digest or robot.with_digest().digest
+    safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in robot.name)[:64] or "robot"
+    return cache_folder() / "roadmaps" / f"{safe}-{digest}.npz"
+
+
+def is_shipped(robot: RobotDescription) -> bool:
+    """Whether ``robot``'s roadmap is the shipped one (the ``panda`` preset, any opening)."""
+    return robot.preset == SHIPPED_PRESET
+
+
+def roadmap_path_for(robot: RobotDescription) -> Path:
+    """The roadmap file of ``robot``: the shipped one for the ``panda`` preset, else
+    :func:`roadmap_cache_path` (which may not exist yet)."""
+    return default_roadmap_path() if is_shipped(robot) else roadmap_cache_path(robot)
+
+
+def roadmap_for(robot: RobotDescription) -> Roadmap:
+    """The roadmap of ``robot`` (:func:`roadmap_path_for`). Raises
+    :class:`MissingRoadmapError` (one line: the command that builds it and about how long
+    it takes) when none has been built, :class:`RoadmapError` when the file is of another
+    robot."""
+    path = roadmap_path_for(robot)
+    if not path.is_file():
+        raise MissingRoadmapError(robot, path)
+    roadmap = Roadmap.load(path)
+    got = roadmap.metadata.robot_digest
+    if not is_shipped(robot) and got != robot.digest:
+        raise RoadmapError(f"{path}: built for robot digest {got or '(none)'}, not "
+                           f"{robot.name!r}'s {robot.digest}; rebuild it with "
+                           f"`{build_command(robot)} --force`")
+    return roadmap
+
+
+def build_command(robot: RobotDescription) -> str:
+    """The command that builds ``robot``'s roadmap: a preset by name, another robot by its
+    description or problem file (``FILE``: this module does not know which)."""
+    return f"folifarm roadmap build --robot {robot.preset or 'FILE'}"
+
+
+# Measured on 2 cores (BENCHMARKS.md, "Roadmap per robot"): the dataset's paths take about
+# this long per path and core, the mixture fit (on a fixed subsample) about this long.
+ESTIMATE_PATH_CORE_SECONDS = 0.05
+ESTIMATE_FIT_SECONDS = 600.0
+
+
+def build_estimate(robot: RobotDescription, n_paths: int = 10_000,
+                   cores: int | None = None) -> str:
+    """About how long building ``robot``'s roadmap takes here (``cores``: this machine's),
+    as words for a message; a rough figure from the UR5's measured build, not a promise."""
+    cores = max(1, cores or os.cpu_count() or 1)
+    seconds = n_paths * ESTIMATE_PATH_CORE_SECONDS / cores + ESTIMATE_FIT_SECONDS
+    return f"about {max(1, round(seconds / 60))} min on {cores} cores"
+
+
 def build_roadmap(waypoints: NDArray[np.float64], offsets: NDArray[np.int64], *,
                   robot: str, joint_names: list[str], lower: NDArray[np.float64],
                   upper: NDArray[np.float64], options: RoadmapOptions = RoadmapOptions(),
                   dataset_seed: int = 0, dataset_seconds: float = 0.0,
-                  dataset_options: dict[str, Any] | None = None) -> RoadmapBuild:
+                  dataset_options: dict[str, Any] | None = None,
+                  robot_digest: str = "") -> RoadmapBuild:
     """Fit the components and build the graph from a path dataset.
 
     ``waypoints`` [n, dof] (rad) concatenates the paths; path ``k`` is
@@ -262,7 +345,7 @@ def build_roadmap(waypoints: NDArray[np.float64], offsets: NDArray[np.int64], *,
         versions={"sklearn": sklearn.__version__, "numpy": np.__version__,
                   "folifarm": __version__},
         peak_memory_mb=_peak_memory_mb(), peak_worker_memory_mb=_peak_memory_mb(children=True),
-        created=time.strftime("%Y-%m-%dT%H:%M:%S%z"))
+        created=time.strftime("%Y-%m-%dT%H:%M:%S%z"), robot_digest=str(robot_digest))
     return RoadmapBuild(Roadmap(fit.components, graph, fit.labels, offsets, meta), fit)
 
 

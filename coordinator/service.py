@@ -84,7 +84,7 @@ class Coordinator:
                        else PlanLedger(state_dir, self.backend.coordinator_id))
         self._lock = threading.Lock()  # the in-flight table only: never held long
         self._inflight: dict[str, tuple[str, str, float]] = {}
-        self.cache = SolveCache()  # shipped problems and the roadmap, each loaded once
+        self.cache = SolveCache()  # problems and each robot's roadmap, each loaded once
         self._pool = ThreadPoolExecutor(max_workers=max_plans, thread_name_prefix="plan")
         #: plan requests waiting for a plan thread, and their payload bytes (bounded by
         #: ``max_queued_plans``/``max_queued_bytes``: beyond, ``busy``; issue 26: an

@@ -5,6 +5,8 @@ Every caller that plans a whole problem (``folifarm solve``, :meth:`Coordinator.
 :func:`folifarm.solve`) goes through :meth:`SolveCache.solve` with a :class:`SolveOptions`,
 so each default lives here once:
 
+* the roadmap of the problem's robot (the shipped one for the Panda), unless a roadmap file
+  is given;
 * ``seed`` 0, ``time_limit`` 2 s per motion task (the paper), no ``wall_limit``,
   ``max_loops`` 100 (SPEC §6), ``rho`` 0.8 (SPEC §4);
 * ``informed_init`` on (SPEC §7; the ``-uniform`` planners are always uninformed);
@@ -33,6 +35,7 @@ from typing import Any
 
 from folifarm.shared.errors import OptionError
 from folifarm.shared.problem import Problem
+from folifarm.shared.robot_description import RobotDescription
 
 
 @dataclass(frozen=True)
@@ -130,8 +133,9 @@ def alive_workers(backend: Any) -> int:
 
 class SolveCache:
     """The problems and roadmaps of repeated solves, each loaded once (thread-safe), and
-    the recipe itself (:meth:`solve`). ``roadmap``: a roadmap file for the RepMap planners
-    (default: the shipped one)."""
+    the recipe itself (:meth:`solve`). ``roadmap``: a roadmap file for the RepMap planners,
+    whatever the problem's robot (default: the roadmap of each problem's robot,
+    :func:`~folifarm.coordinator.roadmap.roadmap_for`)."""
 
     def __init__(self, roadmap: str | os.PathLike | None = None) -> None:
         self._loads = LoadOnce()
@@ -146,14 +150,23 @@ class SolveCache:
         return self._loads.get(key, lambda: load_problem(str(name_or_path), seed=seed,
                                                          progress=progress))
 
-    def roadmap(self) -> Any:
-        """The RepMap planners' :class:`~folifarm.coordinator.roadmap.Roadmap`, loaded once."""
-        from folifarm.coordinator.roadmap import Roadmap, load_default_roadmap
+    def roadmap(self, robot: RobotDescription | None = None) -> Any:
+        """The RepMap planners' :class:`~folifarm.coordinator.roadmap.Roadmap` for a problem
+        of ``robot`` (default: the ``panda`` preset), loaded once: the explicit roadmap file
+        when one was given, else the robot's own. A robot without a roadmap raises
+        :class:`~folifarm.coordinator.roadmap.MissingRoadmapError` (one line: how to build
+        it), and is looked for again on the next call."""
+        from folifarm.coordinator.roadmap import Roadmap, roadmap_for, roadmap_path_for
 
         path = self.roadmap_path
-        return self._loads.get(("roadmap", str(path)),
-                               load_default_roadmap if path is None
-                               else (lambda: Roadmap.load(path)))
+        if path is not None:
+            return self._loads.get(("roadmap", str(path)), lambda: Roadmap.load(path))
+        if robot is None:
+            from folifarm.shared.robot_presets import panda
+
+            robot = panda()
+        own = roadmap_path_for(robot)
+        return self._loads.get(("roadmap", str(own)), lambda: roadmap_for(robot))
 
     def solve(self, problem: Problem, planner: str, backend: Any,
               options: SolveOptions | None = None, *,
@@ -169,7 +182,7 @@ class SolveCache:
         from folifarm.coordinator.planners import make_task_planner, uses_roadmap
 
         options = options or SolveOptions()
-        roadmap = self.roadmap() if uses_roadmap(planner) else None
+        roadmap = self.roadmap(problem.robot) if uses_roadmap(planner) else None
         task_planner = make_task_planner(planner, problem, roadmap,
                                          informed_init=options.informed_init,
                                          seed=options.seed)

@@ -56,7 +56,10 @@ class Solver:
     """Repeated solves on one backend (module docstring), with each problem and the
     roadmap loaded once. ``options``: the default :class:`SolveOptions` of :meth:`solve`;
     ``workers``: the embedded farm's size (``backend="farm"``; default one per core);
-    ``roadmap``: a roadmap file for the RepMap planners (default: the shipped one).
+    ``roadmap``: a roadmap file for the RepMap planners (default: the roadmap of each
+    problem's robot, :func:`~folifarm.coordinator.roadmap.roadmap_for`; a robot without one
+    raises :class:`~folifarm.coordinator.roadmap.MissingRoadmapError`, built by
+    ``folifarm roadmap build --robot`` or :func:`folifarm.roadmaps.ensure_roadmap`).
     Close it (or use ``with``) to stop what it started."""
 
     def __init__(self, *, backend: Any = "local", options: SolveOptions | None = None,

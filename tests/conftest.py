@@ -213,3 +213,56 @@ def _push_plan_into_table(tasks: list[dict]) -> tuple[int, int]:
 def push_into_table():
     """:func:`_push_plan_into_table`, for the execution-check tests here and on a farm."""
     return _push_plan_into_table
+
+
+UR5_ROADMAP_PATHS = 60
+"""Paths of the suite's small UR5 roadmap (:func:`ur5_roadmap`): enough for ``simple-ur5``."""
+
+
+def ur5_roadmap_options():
+    """The :class:`~folifarm.roadmaps.RoadmapBuildOptions` of the suite's UR5 roadmap: one
+    pool process (chunks in order, so one OMPL random stream: the same roadmap on every
+    run) and a quick fit."""
+    from folifarm.roadmaps import RoadmapBuildOptions
+
+    return RoadmapBuildOptions(n_paths=UR5_ROADMAP_PATHS, workers=1, subsample=4000,
+                               max_iter=60, seed=3)
+
+
+@pytest.fixture(scope="session")
+def ur5_roadmap(_private_cache: Path, kept_folder) -> Path:
+    """A small ``ur5`` roadmap where :func:`~folifarm.coordinator.roadmap.roadmap_for`
+    looks for it in the suite's cache, so ``simple-ur5`` plans with the RepMap planners.
+    Built once (about 15 s) into a folder kept across runs, named by a digest of the code
+    that builds it, and copied into the cache."""
+    import shutil
+
+    from folifarm.coordinator.roadmap import roadmap_cache_path
+    from folifarm.roadmaps import build_robot_roadmap
+    from folifarm.shared.robot_presets import ur5
+
+    robot = ur5()
+    kept = kept_folder("roadmap-ur5", "folifarm/roadmaps.py") / f"ur5-{robot.digest}.npz"
+    build_robot_roadmap(robot, ur5_roadmap_options(), out=kept, progress=False, say=None)
+    dest = roadmap_cache_path(robot)
+    if not dest.is_file() or dest.read_bytes() != kept.read_bytes():
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        tmp = dest.with_name(f".{dest.name}.{os.getpid()}.tmp")
+        shutil.copyfile(kept, tmp)
+        os.replace(tmp, dest)
+    return dest
+
+
+@pytest.fixture
+def cache_without_roadmaps(_private_cache: Path, tmp_path: Path, monkeypatch) -> Path:
+    """A folifarm cache folder of this test's own with no robot roadmap in it: the suite's
+    cache entries (problems, sphere models, …) linked in, ``roadmaps/`` left out."""
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    for name in ("problems", "spheres", "robots", "meshes"):  # linked even when not made yet
+        (_private_cache / name).mkdir(exist_ok=True)
+    for entry in _private_cache.iterdir():
+        if entry.name != "roadmaps":
+            (cache / entry.name).symlink_to(entry)
+    monkeypatch.setenv("FOLIFARM_CACHE_DIR", str(cache))
+    return cache

@@ -7,6 +7,9 @@ only, motions checked every ``resolution`` rad) and then greedily shortcut. Ever
 finally densified so that consecutive waypoints are at most ``spacing`` rad apart (L2 in joint
 space), which makes the waypoints cover the path for the Gaussian mixture fit.
 
+The robot is any :class:`~folifarm.shared.robot_description.RobotDescription` (default: the
+``panda`` preset); the pool processes get the description and load it themselves.
+
 Generation is split into chunks of ``chunk_size`` paths, each computed in a worker process of a
 ``multiprocessing`` pool (all cores by default) and written to its own ``.npz`` file in a parts
 folder, so an interrupted build resumes where it stopped. Path ``k``'s start and goal are drawn
@@ -32,7 +35,9 @@ from numpy.typing import NDArray
 
 from folifarm.shared.collision import CollisionWorld, ObjectState
 from folifarm.shared.errors import FolifarmError
-from folifarm.shared.robot import Robot, load_panda
+from folifarm.shared.robot import Robot, load_robot
+from folifarm.shared.robot_description import RobotDescription
+from folifarm.shared.robot_presets import panda as panda_description
 from folifarm.shared.scene import scene_from_dict
 from folifarm.workers.ompl_space import joint_space
 
@@ -76,11 +81,13 @@ class DatasetOptions:
         if self.plan_time <= 0 or self.attempts < 1:
             raise DatasetError("plan_time must be > 0 and attempts >= 1")
 
-    def fingerprint(self) -> str:
-        """Hash of everything that changes a chunk's content (not ``n_paths``/``workers``)."""
-        d = asdict(self)
+    def fingerprint(self, robot_digest: str = "") -> str:
+        """Hash of everything that changes a chunk's content (not ``n_paths``/``workers``),
+        the robot's content digest included (chunks of another robot are recomputed)."""
+        d: dict[str, object] = asdict(self)
         for k in ("n_paths", "workers"):
             d.pop(k)
+        d["robot_digest"] = robot_digest
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -94,6 +101,7 @@ class PathDataset:
     seed: int
     seconds: float  # wall time of the generation (s), resumed chunks included as measured
     n_replanned: int  # paths that needed RRT-Connect (straight segment in self collision)
+    robot_digest: str = ""  # content digest of the robot description the paths are for
 
     @property
     def n_paths(self) -> int:
@@ -125,12 +133,13 @@ class PathGenerator:
     """Plans dataset paths in one process (robot, collision world and OMPL set up once)."""
 
     def __init__(self, options: DatasetOptions, robot: Robot | None = None) -> None:
+        """``robot``: the loaded robot (default: the ``panda`` preset)."""
         from ompl import base as ob
         from ompl import geometric as og
 
         self._ob, self._og = ob, og
         self.options = options
-        self.robot = load_panda() if robot is None else robot
+        self.robot = load_robot(panda_description()) if robot is None else robot
         self.world = CollisionWorld(self.robot, scene_from_dict(EMPTY_SCENE), ObjectState(),
                                     options.clearance)
         dof = self.robot.dof
@@ -218,7 +227,8 @@ class PathGenerator:
 _GENERATOR: PathGenerator | None = None
 
 
-def _init_worker(options: DatasetOptions, ompl_seed: int) -> None:
+def _init_worker(options: DatasetOptions, ompl_seed: int, description: RobotDescription
+                 ) -> None:
     global _GENERATOR
     from ompl import util as ou
 
@@ -226,7 +236,7 @@ def _init_worker(options: DatasetOptions, ompl_seed: int) -> None:
     # OMPL refuses a seed once an RNG exists in the process; the old seed is kept then.
     with contextlib.suppress(Exception):
         ou.RNG.setSeed(ompl_seed)
-    _GENERATOR = PathGenerator(options)
+    _GENERATOR = PathGenerator(options, load_robot(description))
 
 
 def _run_chunk(args: tuple[int, int, int, str]) -> int:
@@ -236,8 +246,9 @@ def _run_chunk(args: tuple[int, int, int, str]) -> int:
     data = _GENERATOR.plan_chunk(first, count)
     # hidden (not a chunk_*.npz) and per process: sessions may share a parts folder
     tmp = os.path.join(os.path.dirname(path), f".{os.path.basename(path)}.{os.getpid()}.tmp.npz")
+    fingerprint = _GENERATOR.options.fingerprint(_GENERATOR.robot.digest)
     np.savez(tmp, **data, seconds=np.array(time.perf_counter() - t0),
-             fingerprint=np.array(_GENERATOR.options.fingerprint()), first=np.array(first))
+             fingerprint=np.array(fingerprint), first=np.array(first))
     os.replace(tmp, path)
     return count
 
@@ -256,20 +267,25 @@ def _chunk_valid(path: Path, fingerprint: str, first: int, count: int) -> bool:
 
 
 def generate_dataset(options: DatasetOptions, parts_dir: Path,
-                     progress: Callable[[int], None] | None = None) -> PathDataset:
-    """Generate (or resume) the dataset; chunks are kept in ``parts_dir``.
+                     progress: Callable[[int], None] | None = None,
+                     robot: RobotDescription | None = None) -> PathDataset:
+    """Generate (or resume) the dataset of ``robot`` (default: the ``panda`` preset);
+    chunks are kept in ``parts_dir``.
 
     ``progress(n)`` is called with the number of paths finished since the last call
     (existing chunks are reported first). Chunk files whose fingerprint differs from
-    ``options`` are recomputed.
+    ``options`` and the robot's digest are recomputed.
     """
     options.validate()
+    description = panda_description() if robot is None else robot
+    if not description.digest:
+        description = description.with_digest()
     parts_dir = Path(parts_dir)
     try:
         parts_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise DatasetError(f"cannot create the parts folder {parts_dir}: {exc}") from exc
-    fp = options.fingerprint()
+    fp = options.fingerprint(description.digest)
     n_chunks = -(-options.n_paths // options.chunk_size)
     jobs, done = [], 0
     for c in range(n_chunks):
@@ -287,23 +303,27 @@ def generate_dataset(options: DatasetOptions, parts_dir: Path,
     if jobs:
         ctx = mp.get_context("spawn")
         with ctx.Pool(workers, initializer=_init_worker,
-                      initargs=(options, options.seed * 1000 + 1)) as pool:
+                      initargs=(options, options.seed * 1000 + 1, description)) as pool:
             for n in pool.imap_unordered(_run_chunk, jobs):
                 if progress is not None:
                     progress(n)
     seconds = time.perf_counter() - t0
-    return load_parts(options, parts_dir, seconds)
+    return load_parts(options, parts_dir, seconds, description.digest)
 
 
-def load_parts(options: DatasetOptions, parts_dir: Path, seconds: float = 0.0) -> PathDataset:
-    """Assemble the dataset from a complete parts folder."""
+def load_parts(options: DatasetOptions, parts_dir: Path, seconds: float = 0.0,
+               robot_digest: str | None = None) -> PathDataset:
+    """Assemble the dataset from a complete parts folder (of the robot with content digest
+    ``robot_digest``; default: the ``panda`` preset's)."""
+    if robot_digest is None:
+        robot_digest = panda_description().digest
     n_chunks = -(-options.n_paths // options.chunk_size)
     wps, lengths, replanned, chunk_seconds = [], [], 0, 0.0
     for c in range(n_chunks):
         path = _chunk_path(Path(parts_dir), c)
         first = c * options.chunk_size
         count = min(options.chunk_size, options.n_paths - first)
-        if not _chunk_valid(path, options.fingerprint(), first, count):
+        if not _chunk_valid(path, options.fingerprint(robot_digest), first, count):
             raise DatasetError(f"missing or stale dataset chunk {path}")
         with np.load(path, allow_pickle=False) as z:
             wps.append(z["waypoints"])
@@ -312,4 +332,5 @@ def load_parts(options: DatasetOptions, parts_dir: Path, seconds: float = 0.0) -
             chunk_seconds += float(z["seconds"])
     lengths_all = np.concatenate(lengths)
     offsets = np.concatenate([[0], np.cumsum(lengths_all)]).astype(np.int64)
-    return PathDataset(np.vstack(wps), offsets, options.seed, seconds, replanned)
+    return PathDataset(np.vstack(wps), offsets, options.seed, seconds, replanned,
+                       robot_digest)

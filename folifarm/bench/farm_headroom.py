@@ -168,9 +168,9 @@ def _dispatch_phase(problem: Any, options: HeadroomOptions, piggyback: bool = Tr
 
 def _ingest_phase(problem: Any, options: HeadroomOptions, mode: SimMode) -> dict[str, Any]:
     from folifarm.coordinator.foliated_repmap import FoliatedRepMap
-    from folifarm.coordinator.roadmap import load_default_roadmap
+    from folifarm.coordinator.roadmap import roadmap_for
 
-    roadmap = load_default_roadmap()
+    roadmap = roadmap_for(problem.robot)
     repmap = FoliatedRepMap(problem, roadmap)
     backend, endpoint, prefix = _backend(options)
     sim = SimProcess(SimOptions(endpoint, prefix, mode, batch_samples=options.batch_samples,

@@ -72,10 +72,10 @@ def run_plan_time_bench(options: PlanTimeOptions) -> dict[str, Any]:
     """Measure (see the module docstring); returns the JSON-ready report."""
     from folifarm.coordinator.construction import load_problem
     from folifarm.coordinator.planners import make_task_planner
-    from folifarm.coordinator.roadmap import load_default_roadmap
+    from folifarm.coordinator.roadmap import roadmap_for
 
     problem = load_problem(options.problem)
-    roadmap = load_default_roadmap()
+    roadmap = roadmap_for(problem.robot)
     rows = []
     for name in options.planners:
         for case in ("none", "one", "spread"):

@@ -1,41 +1,35 @@
-"""``folifarm roadmap build|info``: build the robot's repetition roadmap or describe one.
+"""``folifarm roadmap build|info``: build a robot's repetition roadmap or describe one.
 
-``build`` composes the worker-side path dataset (:mod:`folifarm.workers.dataset`) with the
-coordinator-side mixture fit and graph (:mod:`folifarm.coordinator.roadmap`); the dataset's
+Argument parsing and printing only: the build is :mod:`folifarm.roadmaps`' (the dataset's
 chunks are kept in ``<out>.parts/`` until the roadmap is written, so an interrupted build
-resumes. ``info`` prints a roadmap file's summary (default: the shipped Panda roadmap).
+resumes; ``--robot``: written to the cache folder keyed by the robot's content digest, and
+a second build is a cache hit). ``info`` prints a roadmap file's summary (default: the
+shipped Panda roadmap).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import sys
-import time
-from dataclasses import asdict
 from pathlib import Path
 
-from tqdm import tqdm
-
-from folifarm.coordinator.roadmap import (
-    Roadmap,
-    RoadmapError,
-    RoadmapOptions,
-    build_roadmap,
-    default_roadmap_path,
-)
-from folifarm.coordinator.roadmap_gmm import GmmOptions
-from folifarm.shared.robot import load_panda
-from folifarm.workers.dataset import DatasetOptions, generate_dataset
+from folifarm.coordinator.roadmap import Roadmap, default_roadmap_path
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser("roadmap", help="build or describe the repetition roadmap")
+    p = subparsers.add_parser("roadmap", help="build or describe a robot's repetition roadmap")
     sub = p.add_subparsers(dest="roadmap_command", metavar="ACTION")
     sub.required = True
 
     b = sub.add_parser("build", help="generate the path dataset, fit the DPGMM, save")
+    b.add_argument("--robot", metavar="PRESET|FILE", default=None,
+                   help="the robot: a preset (panda, ur5), a robot description file or a "
+                   "problem file (its robot); written to <cache>/roadmaps/<name>-<digest>.npz "
+                   "(the panda preset: the shipped roadmap), and a second build with the same "
+                   "options is a cache hit. Default: the Panda, rebuilt in place")
+    b.add_argument("--force", action="store_true",
+                   help="rebuild even when the roadmap is already there (with --robot)")
     b.add_argument("--paths", type=int, default=10_000,
                    help="dataset paths (default 10000, as the authors)")
     b.add_argument("--max-components", type=int, default=400,
@@ -43,7 +37,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     b.add_argument("--seed", type=int, default=0, help="dataset and fit seed (default 0)")
     b.add_argument("--out", type=Path, default=None,
-                   help="roadmap file (default: the shipped roadmap, rebuilt in place)")
+                   help="roadmap file (default: the robot's, see --robot)")
     b.add_argument("--subsample", type=int, default=40_000,
                    help="waypoints the mixture is fitted on (default 40000)")
     b.add_argument("--max-iter", type=int, default=100, help="variational EM iterations")
@@ -56,7 +50,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument("--parts-dir", type=Path, default=None,
                    help="where dataset chunks are kept (default: <out>.parts)")
     b.add_argument("--keep-parts", action="store_true", help="keep the dataset chunks")
-    b.add_argument("--quiet", action="store_true", help="no progress bar")
+    b.add_argument("--quiet", action="store_true", help="no progress bar or notes")
     b.set_defaults(func=_build)
 
     i = sub.add_parser("info", help="summary of a roadmap file")
@@ -67,44 +61,38 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _build(args: argparse.Namespace) -> int:
-    if args.paths < 2:
-        raise RoadmapError(f"--paths must be >= 2, got {args.paths}")
-    if args.max_components < 1:
-        raise RoadmapError(f"--max-components must be >= 1, got {args.max_components}")
-    out: Path = args.out if args.out is not None else default_roadmap_path()
-    parts = args.parts_dir if args.parts_dir is not None else out.with_name(out.name + ".parts")
-    robot = load_panda()
-    ds_opts = DatasetOptions(n_paths=args.paths, seed=args.seed, workers=args.workers,
-                             spacing=args.spacing)
-    ds_opts.validate()
-    with tqdm(total=args.paths, desc="paths", unit="path", disable=args.quiet,
-              file=sys.stderr) as bar:
-        dataset = generate_dataset(ds_opts, parts, progress=bar.update)
-    if not args.quiet:
-        print(f"dataset: {dataset.n_paths} paths, {dataset.n_waypoints} waypoints "
-              f"({dataset.n_replanned} needed RRT-Connect) in {dataset.seconds:.1f} s; "
-              f"fitting the DPGMM (<= {args.max_components} components, at least "
-              f"{args.min_paths_per_component} paths each)...", file=sys.stderr)
-    t0 = time.perf_counter()
-    opts = RoadmapOptions(GmmOptions(max_components=args.max_components,
-                                     subsample=args.subsample, max_iter=args.max_iter),
-                          min_transitions=args.min_transitions, seed=args.seed,
-                          min_paths_per_component=args.min_paths_per_component)
-    built = build_roadmap(dataset.waypoints, dataset.offsets, robot=robot.name,
-                          joint_names=robot.joint_names, lower=robot.lower, upper=robot.upper,
-                          options=opts, dataset_seed=dataset.seed,
-                          dataset_seconds=dataset.seconds, dataset_options=asdict(ds_opts))
-    size = built.roadmap.save(out)
-    if not args.keep_parts:
-        shutil.rmtree(parts, ignore_errors=True)
-    info = built.roadmap.info(size)
+    from folifarm.roadmaps import RoadmapBuildOptions, build_robot_roadmap, robot_from_source
+    from folifarm.shared.robot_presets import panda
+
+    options = RoadmapBuildOptions(
+        n_paths=args.paths, max_components=args.max_components, workers=args.workers,
+        seed=args.seed, subsample=args.subsample, max_iter=args.max_iter,
+        min_transitions=args.min_transitions,
+        min_paths_per_component=args.min_paths_per_component, spacing=args.spacing)
+    options.validate()
+    robot = panda() if args.robot is None else robot_from_source(args.robot)
+    done = build_robot_roadmap(robot, options, out=args.out, parts_dir=args.parts_dir,
+                               keep_parts=args.keep_parts, force=args.force,
+                               use_cache=args.robot is not None, progress=not args.quiet,
+                               say=None if args.quiet else _say)
+    if done.cached:
+        m = done.roadmap.metadata
+        print(f"cache hit: {done.path} already holds the roadmap of robot {m.robot!r} "
+              f"(digest {robot.digest}, {m.n_paths} paths, {done.roadmap.n_components} "
+              f"components); --force rebuilds it")
+        return 0
+    info = done.roadmap.info(done.file_bytes)
     split = ", ".join(f"{k} {v:.1f} s" for k, v in info["build_time_split"].items())
-    print(f"wrote {out} ({size / 1e6:.2f} MB): {info['n_components']} components, "
-          f"{info['n_edges']} edges, largest connected {info['largest_connected_fraction']:.3f};"
-          f" {split}; peak memory {info['peak_memory_mb']:.0f} MB"
-          f" (workers {info['peak_worker_memory_mb']:.0f} MB); fit + edges + save"
-          f" {time.perf_counter() - t0:.1f} s")
+    print(f"wrote {done.path} ({done.file_bytes / 1e6:.2f} MB): {info['n_components']} "
+          f"components, {info['n_edges']} edges, largest connected "
+          f"{info['largest_connected_fraction']:.3f}; {split}; peak memory "
+          f"{info['peak_memory_mb']:.0f} MB (workers {info['peak_worker_memory_mb']:.0f} MB);"
+          f" this call {done.seconds:.1f} s")
     return 0
+
+
+def _say(text: str) -> None:
+    print(text, file=sys.stderr, flush=True)
 
 
 def _info(args: argparse.Namespace) -> int:
@@ -116,8 +104,10 @@ def _info(args: argparse.Namespace) -> int:
         print(json.dumps(info, indent=2, sort_keys=True))
         return 0
     split = ", ".join(f"{k} {v:.1f} s" for k, v in info["build_time_split"].items())
-    print(f"{path}\n  robot {info['robot']} ({info['dof']} dof), {info['n_components']} "
-          f"components, {info['n_edges']} edges (min_transitions {info['min_transitions']})\n"
+    digest = f", digest {info['robot_digest']}" if info["robot_digest"] else ""
+    print(f"{path}\n  robot {info['robot']} ({info['dof']} dof{digest}), "
+          f"{info['n_components']} components, {info['n_edges']} edges (min_transitions "
+          f"{info['min_transitions']})\n"
           f"  largest connected fraction {info['largest_connected_fraction']:.3f}, mean degree"
           f" {info['mean_degree']:.1f}\n  dataset {info['n_paths']} paths, "
           f"{info['n_waypoints']} waypoints (fit on {info['n_fit_points']}, "

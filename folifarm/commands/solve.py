@@ -62,14 +62,27 @@ def _solve(args: argparse.Namespace) -> int:
         raise FolifarmError("--workers must be at least 1")
     if args.problem_seed < 0:
         raise FolifarmError("--problem-seed must be a non-negative integer")
+    if args.build_roadmap and args.roadmap is not None:
+        raise FolifarmError("--build-roadmap builds the problem's robot's own roadmap; "
+                            "--roadmap names another file: give one of them")
     options = options_from_args(args)
-    from folifarm.api import Solver
+    from folifarm.api import Solver, load_problem
+    from folifarm.coordinator.planners import uses_roadmap
     from folifarm.timing import process_seconds
 
+    problem = None
+    if args.build_roadmap and uses_roadmap(args.planner):
+        # before the farm starts: the build uses every core
+        from folifarm.roadmaps import ensure_roadmap
+
+        problem = load_problem(args.problem, seed=args.problem_seed, progress=not args.json)
+        ensure_roadmap(problem.robot, progress=not args.json)
     # the farm first: its workers import and warm up while the problem and planner load
     with Solver(backend="local" if args.local else "farm", options=options,
                 workers=args.workers, roadmap=args.roadmap) as solver:
-        problem = solver.problem(args.problem, seed=args.problem_seed, progress=not args.json)
+        if problem is None:
+            problem = solver.problem(args.problem, seed=args.problem_seed,
+                                     progress=not args.json)
         result = solver.solve(problem, args.planner, experience=args.experience,
                               progress=_progress, on_experience=_experience_note)
     # after the farm has stopped: the process's wall time up to the summary
@@ -145,7 +158,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "before each round, a round that has begun is finished; ends with status "
                    "time_limit")
     p.add_argument("--roadmap", type=Path, default=None,
-                   help="roadmap file for the RepMap planners (default: the shipped one)")
+                   help="roadmap file for the RepMap planners (default: the problem's robot's:"
+                   " the shipped one for the Panda, else the one `folifarm roadmap build "
+                   "--robot` wrote to the cache folder)")
+    p.add_argument("--build-roadmap", action="store_true",
+                   help="build the problem's robot's roadmap first if it has none (RepMap "
+                   "planners; the default 10000 paths, minutes on a few cores), as "
+                   "`folifarm roadmap build --robot` does")
     p.add_argument("--no-informed-init", action="store_true",
                    help="start the RepMap counts at zero instead of seeding them from the scene")
     p.add_argument("--experience", metavar="DIR", type=Path, default=None,
