@@ -331,13 +331,16 @@ def _check_keys(d: dict[str, Any], allowed: set[str], f: str) -> None:
 
 def _number(v: Any, f: str, *, positive: bool = False, lo: float | None = None,
             hi: float | None = None) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-        raise RobotError(f, f"expected a finite number, got {v!r}")
+    """A finite number (the messages of the rest of a problem file's checks)."""
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise RobotError(f, f"expected a number, got {v!r}")
     x = float(v)
+    if not math.isfinite(x):
+        raise RobotError(f, "is NaN or inf")
     if positive and x <= 0:
         raise RobotError(f, f"expected a positive number, got {v!r}")
     if (lo is not None and x < lo) or (hi is not None and x > hi):
-        raise RobotError(f, f"expected a number in [{lo}, {hi}], got {v!r}")
+        raise RobotError(f, f"{x} is outside [{lo}, {hi}]")
     return x
 
 

@@ -64,7 +64,8 @@ see :func:`object_summary`)."""
 
     return {
         "name": problem.name,
-        "robot": problem.robot,
+        "robot": problem.robot.name,
+        "robot_digest": problem.robot.digest,
         "dof": robot.dof,
         "joint_names": robot.joint_names,
         "tool_frame": robot.tool_frame,

@@ -15,6 +15,7 @@ from folifarm.shared.problem import (
     ManifoldRef,
     Problem,
 )
+from folifarm.shared.robot_presets import panda as panda_preset
 from folifarm.shared.scene import scene_from_dict
 from folifarm.shared.similarity import similarity_matrix
 from folifarm.shared.tags import SampleTag
@@ -43,7 +44,7 @@ def hand_made_problem(roadmap) -> Problem:
            Intersection(ManifoldRef(0, 0), ManifoldRef(1, 0), m[2][None]),
            Intersection(ManifoldRef(2, 0), ManifoldRef(1, 2), np.stack([m[3], m[3], m[4]])),
            Intersection(ManifoldRef(2, 0), ManifoldRef(1, 1), m[1][None]))
-    return Problem("hand-made", "panda", scene_from_dict(EMPTY_SCENE), fols, its,
+    return Problem("hand-made", panda_preset(), scene_from_dict(EMPTY_SCENE), fols, its,
                    Endpoint(ManifoldRef(0, 0), m[5]), Endpoint(ManifoldRef(2, 0), m[6]))
 
 

@@ -28,6 +28,7 @@ from folifarm.shared.problem import (
     Problem,
 )
 from folifarm.shared.robot import home_configuration, load_panda
+from folifarm.shared.robot_presets import panda as panda_preset
 from folifarm.shared.scene import scene_from_dict
 from folifarm.shared.similarity import similarity_matrix
 from folifarm.shared.tags import SampleTag
@@ -72,7 +73,7 @@ def problem(scene_raw: dict | None = None) -> Problem:
         its.append(Intersection(ManifoldRef(2, 0), ManifoldRef(1, g), MEANS[[4, 4]]))
     raw = scene_raw or {"obstacles": [], "supports": [],
                         "object": {"radius": 0.035, "height": 0.1}}
-    return Problem("tiny", "panda", scene_from_dict(raw), fols, tuple(its),
+    return Problem("tiny", panda_preset(), scene_from_dict(raw), fols, tuple(its),
                    Endpoint(ManifoldRef(0, 0), MEANS[0]), Endpoint(ManifoldRef(2, 0), MEANS[5]),
                    cache_key="tiny")
 
@@ -238,7 +239,7 @@ def long_problem(also_meet_p0_at: tuple[int, ...] = ()) -> tuple[Problem, Roadma
         its.append(Intersection(ManifoldRef(2, 0), ManifoldRef(1, g), LONG_MEANS[[K - 2] * 2]))
         its += [Intersection(ManifoldRef(0, 0), ManifoldRef(1, g), LONG_MEANS[[j, j]])
                 for j in also_meet_p0_at]
-    prob = Problem("long", "panda", base.scene, base.foliations, tuple(its),
+    prob = Problem("long", panda_preset(), base.scene, base.foliations, tuple(its),
                    Endpoint(ManifoldRef(0, 0), LONG_MEANS[0]),
                    Endpoint(ManifoldRef(2, 0), LONG_MEANS[K - 1]), cache_key="long")
     return prob, roadmap
@@ -580,7 +581,7 @@ def one_node_problem() -> Problem:
     base = problem()
     its = tuple(Intersection(it.placement, it.grasp, MEANS[[2, 2]])
                 for it in base.intersections)
-    return Problem("tiny1", "panda", base.scene, base.foliations, its, base.start, base.goal,
+    return Problem("tiny1", panda_preset(), base.scene, base.foliations, its, base.start, base.goal,
                    cache_key="tiny1")
 
 

@@ -78,9 +78,10 @@ def test_planners_use_the_problems_finger_opening(simple) -> None:
     """A problem with another ``finger_opening`` is planned with that model, not the
     process's default one."""
     from folifarm.shared.robot import load_panda
+    from folifarm.shared.robot_presets import panda as panda_preset
 
     planners = JobPlanners(load_panda())
     assert planners.robot_for(simple) is planners.robot
-    wide = replace(simple, finger_opening=0.05)
+    wide = replace(simple, robot=panda_preset(0.05))
     planner = planners.planner_for("wide", wide, _job(wide, 1))
-    assert planner.robot.finger_opening == 0.05
+    assert planner.robot.finger_gap == pytest.approx(0.10)

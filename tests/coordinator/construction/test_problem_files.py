@@ -62,7 +62,7 @@ CASES = {
         "robot.finger_opening: expected a number"),
     "unknown robot key": (lambda r: r.update(robot={"name": "panda", "gripper": 1}),
                           "robot.gripper"),
-    "unknown robot in a robot map": (lambda r: r.update(robot={"name": "ur5"}), "robot.name"),
+    "unknown robot in a robot map": (lambda r: r.update(robot={"name": "kuka"}), "robot.name"),
     "goal foliation missing": (lambda r: r["goal"].update(foliation="elsewhere"),
                                "goal.foliation"),
     # the cup's centre 1 mm inside the table's edge (y = 0.8): it would overhang by 34 mm

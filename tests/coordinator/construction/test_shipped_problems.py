@@ -8,10 +8,10 @@ import pytest
 from folifarm.coordinator.construction import shipped_problems
 from folifarm.shared.collision import CollisionWorld, ObjectState
 from folifarm.shared.problem import FoliationKind, Problem
-from folifarm.shared.robot import load_panda
+from folifarm.shared.robot import load_robot
 from folifarm.shared.transforms import inverse
 
-NAMES = ["simple", "simple-box", "simple-mesh", "simple-obstacles", "sequential-small",
+NAMES = ["simple", "simple-box", "simple-mesh", "simple-obstacles", "simple-ur5", "sequential-small",
          "crossing-small", "sequential", "crossing"]
 # the benchmark problems take minutes to build on 2 cores (crossing: 40 cells x 100 grasps)
 HARD = {"sequential", "crossing"}
@@ -30,7 +30,7 @@ def test_shipped_names() -> None:
 
 
 def _worlds(problem: Problem):
-    robot = load_panda()
+    robot = load_robot(problem.robot)
     scene = problem.scene
     cache: dict = {}
 
@@ -59,7 +59,7 @@ def _worlds(problem: Problem):
                                   if n in HARD else n for n in NAMES])
 def test_problem_is_sound(name: str, built_problems) -> None:
     problem: Problem = built_problems(name)
-    robot = load_panda()
+    robot = load_robot(problem.robot)
     worlds = _worlds(problem)
     # enough kept grasps per grasp foliation (50, fewer where the problem says why)
     for fol in problem.foliations:
@@ -84,7 +84,7 @@ def test_problem_is_sound(name: str, built_problems) -> None:
     sample = [its[i] for i in rng.choice(len(its), size=min(len(its), 150), replace=False)]
     for it in sample:
         m = it.motion
-        assert m.shape[1] == 7 and len(m) >= 2
+        assert m.shape[1] == robot.dof and len(m) >= 2
         assert np.abs(np.diff(m, axis=0)).max() <= 0.05 + 1e-9  # continuous approach
         constraint = problem.constraint(it.grasp)
         q_grasp, q_pre = it.q_grasp, it.q_placement

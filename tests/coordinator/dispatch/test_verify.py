@@ -161,7 +161,9 @@ def test_verifier_uses_the_problems_finger_opening(robot, simple) -> None:
     """The coordinator re-checks a problem's results with its fingers' opening."""
     from dataclasses import replace
 
+    from folifarm.shared.robot_presets import panda as panda_preset
+
     v = ResultVerifier(robot=robot)
     assert v._world("a", simple, simple.start.manifold).robot is robot
-    wide = replace(simple, finger_opening=0.05)
-    assert v._world("b", wide, wide.start.manifold).robot.finger_opening == 0.05
+    wide = replace(simple, robot=panda_preset(0.05))
+    assert v._world("b", wide, wide.start.manifold).robot.finger_gap == pytest.approx(0.10)
