@@ -1,8 +1,9 @@
 """Side grasps of the object (the co-parameters of grasp foliations): around a cylinder's
 axis, or closing on a box's parallel vertical faces.
 
-A grasp is ``X_ObjectHand``: the tool frame (``panda_hand_tcp``) in the object frame (origin
-at the centre of the object's base, z up its axis). For approach yaw φ (direction from the
+A grasp is ``X_ObjectHand``: the robot's tool frame (midway between the pads, z the approach,
+y the closing axis) in the object frame (origin at the centre of the object's base, z up
+its axis). For approach yaw φ (direction from the
 object's axis to the hand, around object z), pitch β (approach tilted downward by β) and
 height h (m along the axis):
 
@@ -90,8 +91,9 @@ def side_grasps(count: int, heights: tuple[float, ...], pitches_deg: tuple[float
 
 
 def finger_gap(finger_opening: float) -> float:
-    """Distance (m) between the finger pads when each finger is locked ``finger_opening``
-    (m) from closed: the Panda's fingers open 0.04 m each, 0.08 m in all."""
+    """Distance (m) between the pads for half of it, ``finger_opening`` (m): the robot's
+    ``gripper.opening_m`` is ``finger_gap(problem.finger_opening)`` (a Panda finger locked
+    0.04 m from closed: 0.08 m in all)."""
     return 2.0 * float(finger_opening)
 
 
