@@ -21,7 +21,7 @@ def main() -> int:
     if not result.success:
         print(f"not solved: {result.status.value} {result.message}")
         return 1
-    report = validate(result)  # the problem is loaded by the plan's name
+    report = validate(result)  # the plan carries its problem
     print(f"executes under physics: {report.executed} (max tracking error "
           f"{report.max_tracking_error_rad:.4f} rad, final cup error "
           f"{report.object_final_position_error_m * 100:.2f} cm)")
