@@ -274,19 +274,21 @@ def build_command(robot: RobotDescription) -> str:
     return f"folifarm roadmap build --robot {robot.preset or 'FILE'}"
 
 
-# Measured on 2 cores (BENCHMARKS.md, "Roadmap per robot"): the dataset's paths take about
-# this long per path and core, the mixture fit (on a fixed subsample) about this long.
-ESTIMATE_PATH_CORE_SECONDS = 0.05
-ESTIMATE_FIT_SECONDS = 600.0
+# From the UR5's build on 2 cores (BENCHMARKS.md, "Roadmap per robot"): the dataset takes
+# about this much CPU per path (a core's seconds), the mixture fit (on a fixed subsample of
+# 40000 waypoints) about this long whatever the dataset's size.
+ESTIMATE_PATH_CORE_SECONDS = 0.12
+ESTIMATE_FIT_SECONDS = 300.0
 
 
 def build_estimate(robot: RobotDescription, n_paths: int = 10_000,
                    cores: int | None = None) -> str:
-    """About how long building ``robot``'s roadmap takes here (``cores``: this machine's),
-    as words for a message; a rough figure from the UR5's measured build, not a promise."""
+    """About how long building ``robot``'s roadmap takes here (``cores``: this machine's,
+    idle), as words for a message; a rough figure from the UR5's measured build, not a
+    promise (other work on the cores stretches it: 25 min on 2 cores at load 4-5)."""
     cores = max(1, cores or os.cpu_count() or 1)
     seconds = n_paths * ESTIMATE_PATH_CORE_SECONDS / cores + ESTIMATE_FIT_SECONDS
-    return f"about {max(1, round(seconds / 60))} min on {cores} cores"
+    return f"about {max(1, round(seconds / 60))} min on {cores} idle cores"
 
 
 def build_roadmap(waypoints: NDArray[np.float64], offsets: NDArray[np.int64], *,
