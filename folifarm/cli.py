@@ -22,7 +22,7 @@ COMMANDS = {
     "problems": "list the shipped problems or show what one builds",
     "solve": "plan a problem end to end (task planner + motion planner)",
     "bench": "benchmarks (motion planner, farm, the paper's experiment)",
-    "roadmap": "build or describe the repetition roadmap",
+    "roadmap": "build or describe a robot's repetition roadmap",
     "robots": "list the robot presets or show a description",
     "coordinator": "run the farm coordinator (Zenoh router) without local workers",
     "worker": "run motion-planning worker processes for a farm",

@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from folifarm.shared.errors import FolifarmError
-from folifarm.shared.robot import panda_files
+from folifarm.shared.robot_presets import panda as panda_preset
 from folifarm.shared.scene import Scene
 
 WORKER = Path(__file__).with_name("mplib_worker.py")
@@ -90,11 +90,11 @@ class MplibPeer:
             raise MplibUnavailableError(f"cannot start {self.python}: {exc}") from exc
         self._sel = selectors.DefaultSelector()
         self._sel.register(self._proc.stdout, selectors.EVENT_READ)
-        files = panda_files()
+        files = panda_preset()
         try:
             self.info = self._call({"op": "setup", "urdf": str(files.urdf),
                                     "srdf": str(files.srdf),
-                                    "package_dir": str(files.package_dir)}, start_timeout)
+                                    "package_dir": str(files.package_dirs[0])}, start_timeout)
         except MplibUnavailableError:
             self.close()
             raise

@@ -51,7 +51,7 @@ def _request(problem_bytes: bytes | None = None, name: str | None = None) -> byt
 def test_doc_example_decodes_to_what_it_says() -> None:
     ns = doc_example()
     p = Problem.from_bytes(ns["problem_bytes"], allow_files=False)
-    assert p.name == "my-reach" and p.robot == "panda" and p.cache_key == "my-reach"
+    assert p.name == "my-reach" and p.robot.name == "panda" and p.cache_key == "my-reach"
     assert "finger_opening" not in ns["problem"] and p.finger_opening == 0.04  # optional
     (fol,) = p.foliations
     assert fol.kind is FoliationKind.PLACEMENT and fol.coparams.shape == (1, 4, 4)
