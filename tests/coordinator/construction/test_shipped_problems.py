@@ -11,8 +11,8 @@ from folifarm.shared.problem import FoliationKind, Problem
 from folifarm.shared.robot import load_robot
 from folifarm.shared.transforms import inverse
 
-NAMES = ["simple", "simple-box", "simple-mesh", "simple-obstacles", "simple-ur5", "sequential-small",
-         "crossing-small", "sequential", "crossing"]
+NAMES = ["simple", "simple-box", "simple-mesh", "simple-obstacles", "simple-ur5",
+         "sequential-small", "crossing-small", "sequential", "crossing"]
 # the benchmark problems take minutes to build on 2 cores (crossing: 40 cells x 100 grasps)
 HARD = {"sequential", "crossing"}
 # kept grasps per grasp foliation: in the hard sequential only some drag grasps fit under
