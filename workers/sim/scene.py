@@ -339,16 +339,27 @@ def _build_cup(scene: sapien.Scene, obj: ManipulatedObject, material: Any,
     return entity
 
 
-def _resolved_urdf(d: RobotDescription, folder: Path) -> Path:
+def _resolved_urdf(d: RobotDescription, folder: Path, visuals: bool = True) -> Path:
     """The description's URDF with each mesh URI replaced by the absolute path of the file it
     names (``package://`` resolved over every one of ``package_dirs``, as Pinocchio does;
     SAPIEN's loader takes one folder), written to ``folder/robot.urdf``. No SRDF lies beside
     it: SAPIEN's own SRDF reader needs a ``reason`` on every pair (the UR5's have none), and
-    the pairs are applied by :func:`~folifarm.workers.sim.shapes.filter_self_collisions`."""
+    the pairs are applied by :func:`~folifarm.workers.sim.shapes.filter_self_collisions`.
+    ``visuals=False`` drops the ``<visual>`` elements: physics needs none, and SAPIEN makes a
+    render material (which needs a rendering device) for every coloured one (the xArm's)."""
+    import xml.etree.ElementTree as ET
+
     text = read_text(d.urdf, "robot.urdf")
     paths = {u: str(resolve_uri(u, d.urdf, d.package_dirs).resolve()) for u in mesh_uris(text)}
+    text = _with_uris(text, paths)
+    if not visuals:
+        root = ET.fromstring(text)
+        for link in root.iter("link"):
+            for v in link.findall("visual"):
+                link.remove(v)
+        text = ET.tostring(root, encoding="unicode")
     out = folder / "robot.urdf"
-    out.write_text(_with_uris(text, paths))
+    out.write_text(text)
     return out
 
 
@@ -415,7 +426,7 @@ def build_sapien_scene(scene: Scene, object_pose: ArrayLike | None = None,
     loader = sc.create_urdf_loader()
     with tempfile.TemporaryDirectory(prefix="folifarm-urdf-") as folder:
         builder = loader.load_file_as_articulation_builder(
-            str(_resolved_urdf(d, Path(folder))))
+            str(_resolved_urdf(d, Path(folder), visuals=options.render)))
     if not options.render:
         for lb in builder.link_builders:
             lb.visual_records = []
