@@ -21,16 +21,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from folifarm.shared import codec
+from folifarm.shared import codec, robot_wire
 from folifarm.shared.collision import ObjectState
 from folifarm.shared.constraint import ManifoldConstraint
 from folifarm.shared.errors import MessageError, clip
-from folifarm.shared.robot_description import (
-    RobotDescription,
-    RobotError,
-    description_from_wire,
-    description_to_wire,
-)
+from folifarm.shared.robot_description import RobotDescription, RobotError
 from folifarm.shared.robot_presets import PANDA_FINGER_OPENING_M, PANDA_MAX_FINGER_OPENING_M
 from folifarm.shared.scene import Scene, scene_from_dict
 from folifarm.shared.transforms import inverse
@@ -210,7 +205,7 @@ class Problem:
         its = np.array([[i.placement.foliation, i.placement.coparam, i.grasp.foliation,
                          i.grasp.coparam] for i in self.intersections], dtype=np.int64)
         return {
-            "name": self.name, "robot": description_to_wire(self.robot),
+            "name": self.name, "robot": robot_wire.description_to_wire(self.robot),
             "scene": self.scene.to_dict(),
             "foliations": fols,
             "intersection_refs": its.reshape(-1, 4),
@@ -308,7 +303,7 @@ def _robot(body: dict[str, Any]) -> RobotDescription:
                 return robot_presets.panda(_finger(body.get("finger_opening",
                                                             PANDA_FINGER_OPENING_M)))
             return robot_presets.preset(raw, "problem.robot")
-        return description_from_wire(raw, cache_folder())
+        return robot_wire.description_from_wire(raw, cache_folder())
     except RobotError as exc:
         raise MessageError(str(exc)) from None
 

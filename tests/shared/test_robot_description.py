@@ -16,10 +16,9 @@ from folifarm.shared.robot_description import (
     GripperKind,
     description_digest,
     description_from_dict,
-    description_from_wire,
-    description_to_wire,
 )
 from folifarm.shared.robot_presets import _share, panda, ur5
+from folifarm.shared.robot_wire import description_from_wire, description_to_wire
 
 
 def xarm_description(folder: Path, **overrides) -> Path:

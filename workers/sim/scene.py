@@ -40,10 +40,10 @@ from folifarm.shared.robot import Robot, default_robot, load_robot
 from folifarm.shared.robot_description import (
     RobotDescription,
     RobotError,
-    _with_uris,
     mesh_uris,
     read_text,
     resolve_uri,
+    with_uris,
 )
 from folifarm.shared.scene import ManipulatedObject, Scene
 from folifarm.shared.transforms import inverse
@@ -351,7 +351,7 @@ def _resolved_urdf(d: RobotDescription, folder: Path, visuals: bool = True) -> P
 
     text = read_text(d.urdf, "robot.urdf")
     paths = {u: str(resolve_uri(u, d.urdf, d.package_dirs).resolve()) for u in mesh_uris(text)}
-    text = _with_uris(text, paths)
+    text = with_uris(text, paths)
     if not visuals:
         root = ET.fromstring(text)
         for link in root.iter("link"):
