@@ -67,7 +67,7 @@ class Robot:
     _local: threading.local = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        self.tool_frame_id = self.model.getFrameId(self.tool_frame)
+        self.tool_frame_id = frame_id(self.model, self.tool_frame)
         self._local = threading.local()
 
     @property
@@ -198,7 +198,7 @@ class Robot:
 
     def frame_pose(self, q: ArrayLike, frame: str) -> NDArray[np.float64]:
         pin.framesForwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
-        return self.data.oMf[self.model.getFrameId(frame)].homogeneous.copy()
+        return self.data.oMf[frame_id(self.model, frame)].homogeneous.copy()
 
     def tool_jacobian(self, q: ArrayLike, data: pin.Data | None = None,
                       frame: pin.ReferenceFrame = pin.LOCAL_WORLD_ALIGNED) -> NDArray[np.float64]:
@@ -297,6 +297,16 @@ def _load(digest: str) -> Robot:
 def _check_frame(model: pin.Model, name: str, field_name: str) -> int:
     if not model.existFrame(name):
         raise RobotError(field_name, f"no frame or link {name!r} in the model")
+    return frame_id(model, name)
+
+
+def frame_id(model: pin.Model, name: str) -> int:
+    """The id of frame ``name``: the link's (a body frame) where a joint of the URDF has
+    the same name (Z1's ``gripperStator``), else an operational frame, else any. Raises
+    ``ValueError`` when there is none."""
+    for kind in (pin.FrameType.BODY, pin.FrameType.OP_FRAME):
+        if model.existFrame(name, kind):
+            return int(model.getFrameId(name, kind))
     return int(model.getFrameId(name))
 
 

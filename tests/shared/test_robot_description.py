@@ -134,3 +134,26 @@ def test_the_wire_form_rebuilds_the_same_robot(tmp_path: Path) -> None:
     body["digest"] = "f" * 16
     with pytest.raises(ProblemError, match=r"problem\.robot\.digest"):
         description_from_wire(body, cache)
+
+
+def test_a_link_named_like_a_joint_is_the_link(tmp_path: Path) -> None:
+    """Unitree Z1's URDF has a fixed joint and a link both called ``gripperStator``: the
+    gripper links and the tool frame name the link (Pinocchio's body frame), not an error."""
+    share = _share()
+    root = share / "example-robot-data" / "robots" / "z1_description"
+    d = description_from_dict({
+        "name": "z1", "urdf": str(root / "urdf" / "z1.urdf"),
+        "srdf": str(root / "srdf" / "z1.srdf"), "package_dirs": [str(share)],
+        "base_link": "link00", "arm_joints": [f"joint{i}" for i in range(1, 7)],
+        "locked_joints": {"jointGripper": -0.9},
+        "gripper": {"links": ["gripperStator", "gripperMover"], "opening_m": 0.08},
+        "tool_frame": {"frame": "gripperStator", "xyz": [0.1, 0, 0]},
+        "home": [0.0, 1.2, -1.0, -0.2, 0.0, 0.0]})
+    robot = load_robot(d)
+    import pinocchio as pin
+
+    link = robot.model.getFrameId("gripperStator", pin.FrameType.BODY)
+    X = robot.frame_pose(robot.home, "gripperStator")
+    np.testing.assert_allclose(X, robot.data.oMf[link].homogeneous)
+    np.testing.assert_allclose(robot.fk(robot.home)[:3, 3], X[:3, :3] @ [0.1, 0, 0] + X[:3, 3])
+    assert dict(robot.fixed_joints)["jointGripper"] == -0.9

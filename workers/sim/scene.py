@@ -36,7 +36,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from folifarm.shared.robot import Robot, default_robot, load_robot
+from folifarm.shared.robot import Robot, default_robot, frame_id, load_robot
 from folifarm.shared.robot_description import (
     RobotDescription,
     RobotError,
@@ -121,7 +121,7 @@ def link_of_frame(robot: Robot, frame: str, links: set[str], field: str = "robot
     parent frames on the same joint (an offset tool frame, the jaw's boxes). Raises
     :class:`RobotError` naming ``field`` where there is none."""
     model = robot.model
-    fid = model.getFrameId(frame)
+    fid = frame_id(model, frame)
     data = model.createData()
     pin.framesForwardKinematics(model, data, robot.home)
     joint = model.frames[fid].parentJoint
@@ -395,7 +395,7 @@ def _add_jaw(builder: Any, robot: Robot, material: Any, options: SapienSceneOpti
         if options.render:
             link.add_box_visual(sapien_pose(X_LinkBox), half,
                                 material=[float(c) for c in go.meshColor])
-    joint = model.frames[model.getFrameId(mount)].parentJoint
+    joint = model.frames[frame_id(model, mount)].parentJoint
     rigid = {str(f.name) for f in model.frames if f.type == pin.FrameType.BODY
              and f.parentJoint == joint and f.name in by_name}
     return mount, rigid
