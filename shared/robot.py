@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import threading
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 import pinocchio as pin
@@ -127,27 +127,23 @@ class Robot:
     def upper(self) -> NDArray[np.float64]:
         return np.asarray(self.model.upperPositionLimit, dtype=float)
 
-    @property
+    @cached_property
     def reach(self) -> tuple[NDArray[np.float64], float]:
         """``(shoulder, radius)``: the world position (m) of the second arm joint at home and
         how far the tool frame reaches from it (m): the description's ``reach_m``, else the
         largest distance over 4000 seeded random configurations, plus 2 %."""
-        cached = getattr(self, "_reach", None)
-        if cached is None:
-            data = self.model.createData()
-            pin.framesForwardKinematics(self.model, data, self.home)
-            shoulder = np.array(data.oMi[min(2, self.model.njoints - 1)].translation)
-            r = self.description.reach_m
-            if r is None:
-                Q = self.random_configurations(np.random.default_rng(0), 4000)
-                far = 0.0
-                for q in Q:
-                    pin.framesForwardKinematics(self.model, data, q)
-                    far = max(far, float(np.linalg.norm(
-                        data.oMf[self.tool_frame_id].translation - shoulder)))
-                r = 1.02 * far
-            cached = self._reach = (shoulder, float(r))
-        return cached
+        data = self.model.createData()
+        pin.framesForwardKinematics(self.model, data, self.home)
+        shoulder = np.array(data.oMi[min(2, self.model.njoints - 1)].translation)
+        r = self.description.reach_m
+        if r is None:
+            far = 0.0
+            for q in self.random_configurations(np.random.default_rng(0), 4000):
+                pin.framesForwardKinematics(self.model, data, q)
+                far = max(far, float(np.linalg.norm(
+                    data.oMf[self.tool_frame_id].translation - shoulder)))
+            r = 1.02 * far
+        return shoulder, float(r)
 
     def nearest_equivalent(self, q: NDArray[np.float64], ref: NDArray[np.float64]
                            ) -> NDArray[np.float64]:
